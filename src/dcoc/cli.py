@@ -1,0 +1,40 @@
+"""The ``dcoc`` command: ``dcoc studies`` lists the case studies, ``dcoc run STUDY [--quick] [--out DIR]``
+reproduces one and writes DIR/results.json and PNG figures."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="dcoc", description="Drift counteraction optimal control")
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("studies", help="list the case studies")
+    run = sub.add_parser("run", help="run a case study")
+    run.add_argument("study", help="study id (see 'dcoc studies')")
+    run.add_argument("--quick", action="store_true", help="smaller grids / fewer runs, finishes in seconds")
+    run.add_argument("--out", default=None, help="output folder (default results/STUDY)")
+    run.add_argument("--no-progress", action="store_true", help="no progress bars")
+    args = parser.parse_args(argv)
+
+    from .studies import REGISTRY, run_study
+
+    if args.command == "studies":
+        width = max(len(s) for s in REGISTRY)
+        for sid, st in REGISTRY.items():
+            print(f"{sid:<{width}}  Section {st.section:<8}  {st.title}")
+        return 0
+    if args.study not in REGISTRY:
+        print(f"dcoc: unknown study {args.study!r}; known: {', '.join(REGISTRY)}", file=sys.stderr)
+        return 2
+    try:
+        run_study(args.study, quick=args.quick, out=args.out, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print("dcoc: interrupted; no results file was written", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

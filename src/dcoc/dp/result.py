@@ -1,0 +1,64 @@
+"""Result objects of the DP solvers, in the manner of scipy.optimize.OptimizeResult."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..grid import Grid
+from ..interpolation import ValueFunction
+from ..problem import Problem
+
+STATUSES = ("converged", "max_iter", "diverged", "interrupted")
+
+
+@dataclass
+class VIResult:
+    """What a value-iteration solve returns.
+
+    status: 'converged' (max |e_n| <= eps, (2.67)), 'max_iter', 'diverged' (non-finite or growing errors) or
+    'interrupted' (Ctrl-C; the last completed iterate is kept). ``max_error[n]`` is max |e_n| of (2.24) over the
+    grid and ``delta_v[n]`` the signed Delta V_n of (2.68)."""
+
+    problem: Problem
+    grid: Grid
+    values: np.ndarray
+    status: str
+    message: str
+    iterations: int
+    max_error: np.ndarray
+    delta_v: np.ndarray
+    wall_time: float
+    gains: np.ndarray | None = None
+    settings: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.status == "converged"
+
+    @property
+    def value(self) -> np.ndarray:
+        """The value on the grid, shaped like the grid."""
+        return self.values.reshape(self.grid.shape)
+
+    def value_function(self, method: str = "linear") -> ValueFunction:
+        return ValueFunction(self.grid, self.values, self.problem.G, method)
+
+    def policy(self, method: str = "linear", tie_tol: float = 1e-9):
+        """The greedy policy (2.7) for these values."""
+        from ..policy import GreedyPolicy
+
+        return GreedyPolicy(self.problem, self.value_function(method), tie_tol=tie_tol)
+
+    def save(self, path) -> None:
+        from ..io import save_solution
+
+        save_solution(path, self.problem, self.grid, self.values, meta={
+            "solver": "value_iteration", "status": self.status, "iterations": self.iterations,
+            "settings": self.settings})
+
+    def __repr__(self) -> str:
+        return (f"VIResult(status={self.status!r}, iterations={self.iterations}, "
+                f"max_error={self.max_error[-1] if self.max_error.size else float('nan'):.3g}, "
+                f"wall_time={self.wall_time:.2f}s)\n  message: {self.message}")

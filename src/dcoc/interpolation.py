@@ -1,0 +1,108 @@
+"""Interpolants of grid values: multilinear (the F_n of (2.56)), nearest neighbour, and cubic (Keys cubic
+convolution, used for closed-loop simulation in Section 2.6.1.3).
+
+Outside G the interpolant is 0, (2.56). Inside G but beyond the grid along an axis that G leaves open
+(the velocities of LEO 1, say), the point is clamped onto the grid: the value at the nearest grid face.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels
+from .grid import Grid
+from .sets import ConstraintSet
+
+__all__ = ["METHODS", "GridArrays", "locate", "ValueFunction"]
+
+METHODS = {"linear": kernels.METHOD_LINEAR, "nearest": kernels.METHOD_NEAREST, "cubic": kernels.METHOD_CUBIC}
+
+
+def method_code(method: str) -> int:
+    try:
+        return METHODS[method]
+    except KeyError:
+        raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}") from None
+
+
+@dataclass(frozen=True)
+class GridArrays:
+    """A grid as flat arrays for the compiled kernels."""
+
+    ndim: int
+    axes: np.ndarray
+    starts: np.ndarray
+    lens: np.ndarray
+    strides: np.ndarray
+    uniform: np.ndarray
+    spacing: np.ndarray
+    offsets: np.ndarray
+
+    @classmethod
+    def from_grid(cls, grid: Grid) -> "GridArrays":
+        lens = np.array(grid.shape, dtype=np.int64)
+        starts = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
+        return cls(grid.ndim, np.concatenate(grid.axes).astype(np.float64), starts, lens,
+                   grid.strides.astype(np.int64), grid.uniform.astype(np.bool_), grid.spacing.astype(np.float64),
+                   kernels.corner_offsets(grid.strides, grid.shape))
+
+
+def locate(grid: Grid, points: np.ndarray):
+    """Cells of ``points`` (N, d): the flat index of each lower cell corner and the fractions in [0, 1].
+
+    Points are clamped onto the grid box first. Vectorized NumPy; used to build the successor operator."""
+    points = np.asarray(points, dtype=float)
+    N = points.shape[0]
+    base = np.zeros(N, dtype=np.int64)
+    frac = np.zeros((N, grid.ndim), dtype=np.float64)
+    for i, ax in enumerate(grid.axes):
+        q = ax.size
+        if q == 1:
+            continue
+        y = np.clip(points[:, i], ax[0], ax[-1])
+        if grid.uniform[i]:
+            pos = (y - ax[0]) / grid.spacing[i]
+            c = np.minimum(np.floor(pos).astype(np.int64), q - 2)
+            f = pos - c
+        else:
+            c = np.clip(np.searchsorted(ax, y, side="right") - 1, 0, q - 2)
+            f = (y - ax[c]) / (ax[c + 1] - ax[c])
+        np.clip(f, 0.0, 1.0, out=f)
+        frac[:, i] = f
+        base += c * grid.strides[i]
+    return base, frac
+
+
+class ValueFunction:
+    """Grid values with their interpolant, F(x) = Interpolant[V](x) in G and 0 outside, (2.56) and (2.59)."""
+
+    def __init__(self, grid: Grid, values, G: ConstraintSet, method: str = "linear"):
+        values = np.asarray(values, dtype=np.float64)
+        if values.shape not in (grid.shape, (grid.size,)):
+            raise ValueError(f"values must have the grid's shape {grid.shape} or ({grid.size},), "
+                             f"got {values.shape}")
+        if G.ndim != grid.ndim:
+            raise ValueError(f"G has dimension {G.ndim} but the grid has {grid.ndim}")
+        self.grid, self.G = grid, G
+        self.values = np.ascontiguousarray(values.reshape(-1))
+        self.method = method
+        method_code(method)
+        self.arrays = GridArrays.from_grid(grid)
+
+    def __call__(self, x, method: str | None = None) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 0 or x.shape[-1] != self.grid.ndim:
+            raise ValueError(f"x must have shape (..., {self.grid.ndim}), got {x.shape}")
+        lead = x.shape[:-1]
+        flat = x.reshape(-1, self.grid.ndim)
+        out = np.zeros(flat.shape[0])
+        inside = self.G.contains(flat)
+        if inside.any():
+            out[inside] = kernels.interpolate(self.values, self.arrays, flat[inside],
+                                              method_code(method or self.method))
+        return out.reshape(lead)
+
+    def on_grid(self) -> np.ndarray:
+        return self.values.reshape(self.grid.shape)

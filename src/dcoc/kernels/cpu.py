@@ -1,0 +1,439 @@
+"""Numba CPU kernels: value-iteration sweeps, Bellman backups, interpolation and the closed-loop step loop.
+
+The successor operator is stored compactly (see :mod:`dcoc.operator`): for each grid state s and control j, the
+flat index ``base[s, j]`` of the lower corner of the grid cell holding f(x_s, u_j) (or -1 when f(x_s, u_j) is
+outside G, where F = 0 by (2.56)) and the d cell fractions ``frac[s, j, :]``. The 2^d multilinear weights are
+formed on the fly, so a sweep reads 4 (1 + d) bytes per (state, control) instead of 12 * 2^d for a CSR matrix.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+from numba import njit, prange
+
+METHOD_LINEAR, METHOD_NEAREST, METHOD_CUBIC = 0, 1, 2
+
+
+def corner_offsets(strides: np.ndarray, shape) -> np.ndarray:
+    """Flat-index offsets of the 2^d cell corners; bit i of the corner number selects the upper node on axis i.
+
+    Axes with a single point get offset 0 (their fraction is always 0)."""
+    d = len(strides)
+    off = np.zeros(2 ** d, dtype=np.int64)
+    for c in range(2 ** d):
+        for i in range(d):
+            if (c >> i) & 1 and shape[i] > 1:
+                off[c] += strides[i]
+    return off
+
+
+@njit(inline="always")
+def _stencil_value(V, b, fr, offsets):
+    d = fr.shape[0]
+    total = 0.0
+    for c in range(offsets.shape[0]):
+        w = 1.0
+        for i in range(d):
+            if (c >> i) & 1:
+                w *= fr[i]
+            else:
+                w *= 1.0 - fr[i]
+        total += w * V[b + offsets[c]]
+    return total
+
+
+@njit(inline="always")
+def _update(V_read, V_write, s, sv, best, K, adapt, delta, kmin, kmax):
+    v = V_read[sv]
+    e = best - v
+    k = K[sv]
+    dv = k * e
+    V_write[sv] = v + dv
+    if adapt:
+        kn = k + delta * e
+        if kn < kmin:
+            kn = kmin
+        elif kn > kmax:
+            kn = kmax
+        K[sv] = kn
+    return e, dv
+
+
+def _stencil_source(d: int) -> str:
+    """Source of an unrolled multilinear evaluation for d axes: 2^d loads and 2^d - 1 lerps."""
+    lines = ["def stencil_value(V, b, fr, off):"]
+    lines += [f"    f{i} = fr[{i}]" for i in range(d)]
+    lines += [f"    a{c} = V[b + off[{c}]]" for c in range(2 ** d)]
+    level = [f"a{c}" for c in range(2 ** d)]
+    for i in range(d):
+        nxt = []
+        for k in range(0, len(level), 2):
+            name = f"l{i}_{k // 2}"
+            lines.append(f"    {name} = {level[k]} + f{i} * ({level[k + 1]} - {level[k]})")
+            nxt.append(name)
+        level = nxt
+    lines.append(f"    return {level[0]}")
+    return "\n".join(lines)
+
+
+@functools.lru_cache(maxsize=None)
+def _sweep_kernels(d: int):
+    """Sweep, in-place sweep and backup kernels specialized (unrolled) for d grid axes."""
+    if d <= 6:
+        ns: dict = {}
+        exec(_stencil_source(d), ns)
+        stencil_value = njit(inline="always")(ns["stencil_value"])
+    else:
+        stencil_value = _stencil_value
+
+    @njit(inline="always")
+    def best_q(V, s, base, frac, gy, use_gy, gconst, offsets):
+        best = -np.inf
+        for j in range(base.shape[1]):
+            q = gy[s, j] if use_gy else gconst
+            b = base[s, j]
+            if b >= 0:
+                q += stencil_value(V, b, frac[s, j], offsets)
+            if q > best:
+                best = q
+        return best
+
+    @njit(inline="always")
+    def sweep_range(V_read, V_write, lo, hi, s0, base, frac, gy, use_gy, gconst, offsets, active, K, adapt, delta,
+                    kmin, kmax):
+        emax = 0.0
+        dvabs = -1.0
+        dvs = 0.0
+        for s in range(lo, hi):
+            sv = s0 + s
+            if not active[sv]:
+                V_write[sv] = V_read[sv]
+                continue
+            best = best_q(V_read, s, base, frac, gy, use_gy, gconst, offsets)
+            e, dv = _update(V_read, V_write, s, sv, best, K, adapt, delta, kmin, kmax)
+            ae = abs(e)
+            if not ae <= emax:  # NaN propagates
+                emax = ae
+            if abs(dv) > dvabs:
+                dvabs = abs(dv)
+                dvs = dv
+        return emax, dvs
+
+    @njit(parallel=True)
+    def sweep_parallel(V_read, V_write, s0, base, frac, gy, use_gy, gconst, offsets, active, K, adapt, delta,
+                       kmin, kmax, nchunks, emax_out, dv_out):
+        S = base.shape[0]
+        size = (S + nchunks - 1) // nchunks
+        for ci in prange(nchunks):
+            lo = ci * size
+            hi = min(S, lo + size)
+            emax_out[ci], dv_out[ci] = sweep_range(V_read, V_write, lo, hi, s0, base, frac, gy, use_gy, gconst,
+                                                   offsets, active, K, adapt, delta, kmin, kmax)
+
+    @njit
+    def sweep_serial(V_read, V_write, s0, base, frac, gy, use_gy, gconst, offsets, active, K, adapt, delta,
+                     kmin, kmax):
+        """Jacobi when V_write is another array, Gauss-Seidel in lexicographic order when it is V_read."""
+        return sweep_range(V_read, V_write, 0, base.shape[0], s0, base, frac, gy, use_gy, gconst, offsets, active,
+                           K, adapt, delta, kmin, kmax)
+
+    @njit(parallel=True)
+    def backup(V_next, V_out, s0, base, frac, gy, use_gy, gconst, offsets, active):
+        for s in prange(base.shape[0]):
+            sv = s0 + s
+            if active[sv]:
+                V_out[sv] = best_q(V_next, s, base, frac, gy, use_gy, gconst, offsets)
+            else:
+                V_out[sv] = 0.0
+
+    return sweep_parallel, sweep_serial, backup
+
+
+_EMPTY_G = np.zeros((1, 1))
+# below this many (state, control) pairs a sweep runs on one thread: starting threads costs more
+PARALLEL_MIN_PAIRS = 200_000
+
+
+def _yield_args(gy, gconst):
+    if gy is None:
+        return _EMPTY_G, False, float(gconst)
+    return gy, True, 0.0
+
+
+def sweep(V_read, V_write, s0, block, active, K, *, adapt=False, delta=0.0, kmin=-np.inf, kmax=np.inf,
+          nchunks=8):
+    """One sweep of (2.24)-(2.25) / (2.37) over the states s0 .. s0 + len(block) - 1.
+
+    ``block`` has ``base``, ``frac``, ``offsets``, ``gy`` (None when g is constant ``gconst``). Jacobi when
+    ``V_write is not V_read``, in place (Gauss-Seidel, lexicographic order) when it is. Returns
+    (max |e_n| over active states, the signed Delta V of (2.68))."""
+    gy, use_gy, gconst = _yield_args(block.gy, block.gconst)
+    parallel, serial, _ = _sweep_kernels(block.frac.shape[2])
+    if V_write is V_read or block.base.size < PARALLEL_MIN_PAIRS:
+        emax, dvs = serial(V_read, V_write, s0, block.base, block.frac, gy, use_gy, gconst, block.offsets, active,
+                           K, adapt, delta, kmin, kmax)
+        return float(emax), float(dvs)
+    e_out = np.zeros(nchunks)
+    dv_out = np.zeros(nchunks)
+    parallel(V_read, V_write, s0, block.base, block.frac, gy, use_gy, gconst, block.offsets, active, K,
+             adapt, delta, kmin, kmax, nchunks, e_out, dv_out)
+    if not np.all(np.isfinite(e_out)):
+        return float("nan"), float("nan")
+    i = int(np.argmax(np.abs(dv_out)))
+    return float(e_out.max()), float(dv_out[i])
+
+
+def backup(V_next, V_out, s0, block, active):
+    """V_out = max_u g + F_next(f(x, u)) on the block's states (one backward step of a time-indexed DP)."""
+    gy, use_gy, gconst = _yield_args(block.gy, block.gconst)
+    _sweep_kernels(block.frac.shape[2])[2](V_next, V_out, s0, block.base, block.frac, gy, use_gy, gconst,
+                                           block.offsets, active)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# point evaluation of interpolants
+
+
+@njit(inline="always")
+def _locate(x, axes, start, q, uni, h):
+    if q == 1:
+        return 0, 0.0
+    a0 = axes[start]
+    a1 = axes[start + q - 1]
+    if x <= a0:
+        return 0, 0.0
+    if x >= a1:
+        return q - 2, 1.0
+    if uni:
+        pos = (x - a0) / h
+        c = int(pos)
+        if c > q - 2:
+            c = q - 2
+        f = pos - c
+    else:
+        lo = 0
+        hi = q - 1
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if axes[start + mid] <= x:
+                lo = mid
+            else:
+                hi = mid
+        c = lo
+        f = (x - axes[start + c]) / (axes[start + c + 1] - axes[start + c])
+    if f < 0.0:
+        f = 0.0
+    elif f > 1.0:
+        f = 1.0
+    return c, f
+
+
+@njit
+def _value_linear(V, x, axes, starts, lens, strides, uni, spacing, offsets, fr):
+    b = 0
+    for i in range(x.shape[0]):
+        c, f = _locate(x[i], axes, starts[i], lens[i], uni[i], spacing[i])
+        b += c * strides[i]
+        fr[i] = f
+    return _stencil_value(V, b, fr, offsets)
+
+
+@njit
+def _value_nearest(V, x, axes, starts, lens, strides, uni, spacing):
+    b = 0
+    for i in range(x.shape[0]):
+        c, f = _locate(x[i], axes, starts[i], lens[i], uni[i], spacing[i])
+        if f >= 0.5:
+            c += 1
+        b += c * strides[i]
+    return V[b]
+
+
+@njit(inline="always")
+def _keys_weights(t, w):
+    t2 = t * t
+    t3 = t2 * t
+    w[0] = 0.5 * (-t3 + 2.0 * t2 - t)
+    w[1] = 0.5 * (3.0 * t3 - 5.0 * t2 + 2.0)
+    w[2] = 0.5 * (-3.0 * t3 + 4.0 * t2 + t)
+    w[3] = 0.5 * (t3 - t2)
+
+
+@njit
+def _value_cubic(V, x, axes, starts, lens, strides, uni, spacing, idx, wts, cnt):
+    """Keys cubic convolution (a = -1/2), as MATLAB's interpn 'cubic' on uniform grids; the ghost nodes at the
+    ends follow Keys' boundary rule f(-1) = 3 f(0) - 3 f(1) + f(2). Axes of 2 points fall back to linear."""
+    d = x.shape[0]
+    w = np.empty(4)
+    for i in range(d):
+        q = lens[i]
+        c, f = _locate(x[i], axes, starts[i], q, uni[i], spacing[i])
+        if q < 3:
+            cnt[i] = 2 if q == 2 else 1
+            idx[i, 0] = c
+            wts[i, 0] = 1.0 - f
+            idx[i, 1] = c + 1 if q == 2 else c
+            wts[i, 1] = f if q == 2 else 0.0
+            continue
+        _keys_weights(f, w)
+        if c == 0:  # ghost node -1
+            w[1] += 3.0 * w[0]
+            w[2] -= 3.0 * w[0]
+            w[3] += w[0]
+            w[0] = 0.0
+        if c + 2 > q - 1:  # ghost node q
+            w[2] += 3.0 * w[3]
+            w[1] -= 3.0 * w[3]
+            w[0] += w[3]
+            w[3] = 0.0
+        cnt[i] = 4
+        for k in range(4):
+            j = c - 1 + k
+            if j < 0:
+                j = 0
+            elif j > q - 1:
+                j = q - 1
+            idx[i, k] = j
+            wts[i, k] = w[k]
+    total = 0.0
+    ncomb = 1
+    for i in range(d):
+        ncomb *= cnt[i]
+    for comb in range(ncomb):
+        r = comb
+        wprod = 1.0
+        flat = 0
+        for i in range(d - 1, -1, -1):
+            k = r % cnt[i]
+            r //= cnt[i]
+            wprod *= wts[i, k]
+            flat += idx[i, k] * strides[i]
+        if wprod != 0.0:
+            total += wprod * V[flat]
+    return total
+
+
+@njit
+def _value_at(V, x, method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx, wts, cnt):
+    if method == 0:
+        return _value_linear(V, x, axes, starts, lens, strides, uni, spacing, offsets, fr)
+    if method == 1:
+        return _value_nearest(V, x, axes, starts, lens, strides, uni, spacing)
+    return _value_cubic(V, x, axes, starts, lens, strides, uni, spacing, idx, wts, cnt)
+
+
+@njit(inline="always")
+def _interpolate_range(V, X, lo, hi, method, axes, starts, lens, strides, uni, spacing, offsets, out):
+    d = X.shape[1]
+    fr = np.empty(d)
+    idx = np.empty((d, 4), dtype=np.int64)
+    wts = np.empty((d, 4))
+    cnt = np.empty(d, dtype=np.int64)
+    for p in range(lo, hi):
+        out[p] = _value_at(V, X[p], method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx, wts, cnt)
+
+
+@njit(parallel=True, cache=True)
+def _interpolate_parallel(V, X, method, axes, starts, lens, strides, uni, spacing, offsets, out, nchunks):
+    N = X.shape[0]
+    size = (N + nchunks - 1) // nchunks
+    for ci in prange(nchunks):
+        _interpolate_range(V, X, ci * size, min(N, (ci + 1) * size), method, axes, starts, lens, strides, uni,
+                           spacing, offsets, out)
+
+
+@njit(cache=True)
+def _interpolate_serial(V, X, method, axes, starts, lens, strides, uni, spacing, offsets, out):
+    _interpolate_range(V, X, 0, X.shape[0], method, axes, starts, lens, strides, uni, spacing, offsets, out)
+
+
+def interpolate(values, ga, points, method: int) -> np.ndarray:
+    """Evaluate the interpolant of flat grid ``values`` at ``points`` (N, d); ``ga`` from GridArrays."""
+    X = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, ga.ndim)
+    out = np.empty(X.shape[0])
+    args = (values, X, method, ga.axes, ga.starts, ga.lens, ga.strides, ga.uniform, ga.spacing, ga.offsets, out)
+    if X.shape[0] < 20_000:
+        _interpolate_serial(*args)
+    else:
+        _interpolate_parallel(*args, 16)
+    return out
+
+
+# --------------------------------------------------------------------------------------------------------------
+# compiled closed-loop simulation
+
+
+@njit(inline="always")
+def _in_poly(x, C, b):
+    for r in range(C.shape[0]):
+        s = 0.0
+        for i in range(x.shape[0]):
+            s += C[r, i] * x[i]
+        if not s <= b[r]:
+            return False
+    return True
+
+
+@njit
+def _simulate_greedy(step, x0, t0, U, order, gconst, V, method, axes, starts, lens, strides, uni, spacing,
+                     offsets, C, b, max_steps, record_every, tie_tol):
+    n = x0.shape[0]
+    d = n
+    fr = np.empty(d)
+    idx = np.empty((d, 4), dtype=np.int64)
+    wts = np.empty((d, 4))
+    cnt = np.empty(d, dtype=np.int64)
+    x = x0.copy()
+    y = np.empty(n)
+    ybest = np.empty(n)
+    nrec = max_steps // record_every + 2
+    X = np.empty((nrec, n))
+    T = np.empty(nrec, dtype=np.int64)
+    J = np.empty(nrec, dtype=np.int64)
+    rec = 0
+    t = 0
+    exited = False
+    while t < max_steps:
+        if not _in_poly(x, C, b):
+            exited = True
+            break
+        best = -np.inf
+        jbest = -1
+        for jj in range(order.shape[0]):
+            j = order[jj]
+            step(x, U[j], t0 + t, y)
+            q = gconst
+            if _in_poly(y, C, b):
+                q += _value_at(V, y, method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx,
+                               wts, cnt)
+            if q > best + tie_tol:
+                best = q
+                jbest = j
+                ybest[:] = y
+        if t % record_every == 0:
+            X[rec] = x
+            T[rec] = t
+            J[rec] = jbest
+            rec += 1
+        x[:] = ybest
+        t += 1
+    if not exited and not _in_poly(x, C, b):
+        exited = True
+    X[rec] = x
+    T[rec] = t
+    J[rec] = -1
+    rec += 1
+    return t, exited, X[:rec], T[:rec], J[:rec]
+
+
+def simulate_greedy(step, x0, t0, U, order, gconst, values, ga, method, C, b, max_steps, record_every, tie_tol):
+    """Closed-loop run of the greedy policy (2.7) with compiled dynamics ``step(x, u, t, out)``.
+
+    Returns (tau, exited, recorded states, their times, recorded control indices; -1 for the final state)."""
+    return _simulate_greedy(step, np.asarray(x0, np.float64), int(t0), np.ascontiguousarray(U, np.float64),
+                            np.asarray(order, np.int64), float(gconst), values, int(method), ga.axes, ga.starts,
+                            ga.lens, ga.strides, ga.uniform, ga.spacing, ga.offsets,
+                            np.ascontiguousarray(C, np.float64), np.ascontiguousarray(b, np.float64),
+                            int(max_steps), int(record_every), float(tie_tol))

@@ -1,0 +1,75 @@
+"""LEO satellite station keeping 1, Section 2.6.1, (2.65)-(2.66).
+
+An equatorial near-circular LEO with drag and J2, Euler-discretized with Delta t = 1 s. The polar angle theta does
+not influence the other states (the value function does not depend on it, Section 2.6.1), so the state used here is
+x = [r, v_r, v_theta, m] (theta_{t+1} = theta_t + Delta t v_theta can be integrated beside it if wanted).
+
+Reading of a misprint: (2.65) prints the mass rate as -c|u_t|; with c = 2171.4 m/s that is kilograms per second of
+propellant per newton. The rocket equation gives dm/dt = -|u|/c (0.96 N burns 0.44 g/s, so the 350 g of fuel
+last 792 s of thrust), which is what is used here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..grid import Grid, gd
+from ..problem import Problem
+from ..sets import Box, FiniteControls
+
+MU = 3.986004418e14  # m^3/s^2
+R_E = 6378.137e3  # m
+J2 = 1082.64e-6
+RHO = 3.5e-11  # kg/m^3
+CD_R, A_R = 2.1, 0.0374
+CD_T, A_T = 2.3, 0.0154
+F_T = 0.96  # N
+ISP = 221.4  # s
+C_EX = ISP * 9.81  # 2171.9 m/s (the text rounds to 2171.4)
+M_DRY, M_0 = 4.0, 4.35
+DT = 1.0
+ALT_MIN, ALT_MAX = 270e3, 330e3
+
+
+def leo_dynamics(x, u):
+    """(2.65) on x = [r, v_r, v_theta, m] (..., 4), u (..., 1): thrust along theta-hat in newtons."""
+    r, vr, vt, m = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
+    ut = u[..., 0]
+    fdt = A_T * RHO * CD_T * (r * vt) ** 2 / 2.0
+    fdr = A_R * RHO * CD_R * vr * np.abs(vr) / 2.0
+    ar = r * vt**2 - MU / r**2 - fdr / m - 3.0 * MU * R_E**2 * J2 / (2.0 * r**4)
+    at = -2.0 * vr * vt / r - fdt / (r * m) + ut / (r * m)
+    return np.stack([r + DT * vr, vr + DT * ar, vt + DT * at, m - DT * np.abs(ut) / C_EX], axis=-1)
+
+
+@njit(cache=True)
+def leo_step(x, u, t, out):
+    r, vr, vt, m = x[0], x[1], x[2], x[3]
+    ut = u[0]
+    fdt = A_T * RHO * CD_T * (r * vt) ** 2 / 2.0
+    fdr = A_R * RHO * CD_R * vr * abs(vr) / 2.0
+    ar = r * vt**2 - MU / r**2 - fdr / m - 3.0 * MU * R_E**2 * J2 / (2.0 * r**4)
+    at = -2.0 * vr * vt / r - fdt / (r * m) + ut / (r * m)
+    out[0] = r + DT * vr
+    out[1] = vr + DT * ar
+    out[2] = vt + DT * at
+    out[3] = m - DT * abs(ut) / C_EX
+
+
+def leo_problem() -> Problem:
+    G = Box([R_E + ALT_MIN, -np.inf, -np.inf, M_DRY], [R_E + ALT_MAX, np.inf, np.inf, np.inf])
+    return Problem(leo_dynamics, G, FiniteControls([[0.0], [F_T]]), jit_dynamics=leo_step, name="leo1",
+                   state_names=["r", "v_r", "v_theta", "m"], dt=DT)
+
+
+def leo_grid(q=(90, 30, 20, 10)) -> Grid:
+    """The grid of Section 2.6.1: 90 x 30 x 20 x 10 states."""
+    return Grid([R_E + gd(ALT_MIN, ALT_MAX, q[0]), gd(-7.0, 7.0, q[1]), gd(1.145e-3, 1.168e-3, q[2]),
+                 gd(M_DRY, M_0, q[3])])
+
+
+def circular_orbit(altitude_m: float, mass: float = M_0) -> np.ndarray:
+    """Initial state of a circular orbit: v_theta = sqrt(mu / r^3), v_r = 0."""
+    r = R_E + altitude_m
+    return np.array([r, 0.0, np.sqrt(MU / r**3), mass])

@@ -1,0 +1,205 @@
+"""The successor operator of a problem on a grid: for every grid state x_s and control u_j, where f(x_s, u_j)
+falls and with what interpolation weights.
+
+For a time-invariant problem the successors never change, so they are computed once (``StencilOperator``).
+The storage is compact: the lower-corner flat index (int32/int64, -1 when f(x_s, u_j) is outside G) and d
+fractions (float32) per pair; the kernels form the 2^d multilinear weights on the fly. ``to_csr`` gives the same
+operator as one SciPy CSR matrix per control. When even the compact form would not fit in memory, the
+``MatrixFreeOperator`` recomputes successors block by block in every sweep.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import kernels
+from .grid import Grid
+from .interpolation import locate
+from .problem import Problem
+
+__all__ = ["StencilBlock", "StencilOperator", "MatrixFreeOperator", "build_operator", "stencil_bytes"]
+
+
+@dataclass
+class StencilBlock:
+    """Successors of the states s0 .. s0 + len - 1 for every control."""
+
+    base: np.ndarray  # (S, M) lower-corner flat index, -1 outside G
+    frac: np.ndarray  # (S, M, d) float32 fractions
+    gy: np.ndarray | None  # (S, M) yields, None when constant
+    gconst: float
+    offsets: np.ndarray  # (2^d,) corner offsets
+
+    def __len__(self) -> int:
+        return self.base.shape[0]
+
+
+def stencil_bytes(grid: Grid, n_controls: int, constant_yield: bool) -> int:
+    """Memory of the compact operator in bytes."""
+    idx = 4 if grid.size < 2**31 else 8
+    per = idx + 4 * grid.ndim + (0 if constant_yield else 8)
+    return grid.size * n_controls * per
+
+
+def available_memory() -> int:
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
+        return 8 * 2**30
+
+
+def _successor_block(problem: Problem, grid: Grid, points: np.ndarray, in_g: np.ndarray, t, offsets,
+                     beyond_grid: str = "clamp"):
+    """Stencil of the given grid points (rows outside G get base -1 everywhere).
+
+    A successor in G but outside the grid box is clamped onto the grid (``beyond_grid='clamp'``) or counted as
+    an exit with value 0 (``'zero'``, the zero extrapolation of an interpolant defined on the grid only)."""
+    S, M, d = points.shape[0], len(problem.U), grid.ndim
+    itype = np.int32 if grid.size < 2**31 else np.int64
+    base = np.full((S, M), -1, dtype=itype)
+    frac = np.zeros((S, M, d), dtype=np.float32)
+    gy = None if problem.constant_yield is not None else np.zeros((S, M))
+    rows = np.nonzero(in_g)[0]
+    if rows.size:
+        X = points[rows]
+        tt = None if t is None else np.full(rows.size, t, dtype=np.int64)
+        for j, u in enumerate(problem.U.points):
+            Uj = np.broadcast_to(u, (rows.size, problem.p))
+            Y = np.asarray(problem.step(X, Uj, tt), dtype=float)
+            if Y.shape != X.shape:
+                raise ValueError(f"dynamics returned shape {Y.shape} for states of shape {X.shape}")
+            bad = ~np.isfinite(Y).all(axis=1)
+            if bad.any():
+                i = rows[np.argmax(bad)]
+                raise ValueError(f"dynamics returned NaN or inf at grid state {points[i].tolist()} "
+                                 f"with control {u.tolist()}")
+            inside = problem.in_G(Y)
+            if beyond_grid == "zero":
+                inside &= np.all((Y >= grid.lower) & (Y <= grid.upper), axis=1)
+            b, f = locate(grid, Y)
+            b[~inside] = -1
+            base[rows, j] = b
+            frac[rows, j] = f
+            if gy is not None:
+                gy[rows, j] = problem.yield_value(X, Uj)
+    return StencilBlock(base, frac, gy, 0.0 if problem.constant_yield is None else problem.constant_yield,
+                        offsets)
+
+
+class StencilOperator:
+    """The whole successor operator held in memory (time-invariant problems, or one time layer)."""
+
+    kind = "stencil"
+
+    def __init__(self, problem: Problem, grid: Grid, t=None, chunk: int = 200_000, beyond_grid: str = "clamp"):
+        if grid.ndim != problem.n:
+            raise ValueError(f"the grid has {grid.ndim} axes but the problem's state has dimension {problem.n}")
+        _check_beyond(beyond_grid)
+        self.problem, self.grid, self.t, self.beyond_grid = problem, grid, t, beyond_grid
+        self.offsets = kernels.corner_offsets(grid.strides, grid.shape)
+        self.in_G = np.zeros(grid.size, dtype=np.bool_)
+        blocks = []
+        for start, pts in grid.point_chunks(chunk):
+            ing = problem.in_G(pts)
+            self.in_G[start:start + len(pts)] = ing
+            blocks.append(_successor_block(problem, grid, pts, ing, t, self.offsets, beyond_grid))
+        cat = (lambda name: np.concatenate([getattr(b, name) for b in blocks]))
+        self.block = StencilBlock(cat("base"), cat("frac"), None if blocks[0].gy is None else cat("gy"),
+                                  blocks[0].gconst, self.offsets)
+
+    def blocks(self):
+        yield 0, self.block
+
+    @property
+    def exits_all(self) -> np.ndarray:
+        """States in G whose every successor leaves G: the set K0 of (2.27) on the grid."""
+        return self.in_G & np.all(self.block.base < 0, axis=1)
+
+    @property
+    def nbytes(self) -> int:
+        b = self.block
+        return b.base.nbytes + b.frac.nbytes + (0 if b.gy is None else b.gy.nbytes)
+
+    def to_csr(self) -> list[sp.csr_matrix]:
+        """One CSR matrix per control: row s holds the multilinear weights of f(x_s, u_j) (zero outside G)."""
+        b, fr, off = self.block.base.astype(np.int64), self.block.frac.astype(np.float64), self.offsets
+        S, M, d = fr.shape
+        mats = []
+        for j in range(M):
+            rows = np.nonzero(b[:, j] >= 0)[0]
+            cols, vals = [], []
+            for c in range(off.size):
+                w = np.ones(rows.size)
+                for i in range(d):
+                    w *= fr[rows, j, i] if (c >> i) & 1 else 1.0 - fr[rows, j, i]
+                cols.append(b[rows, j] + off[c])
+                vals.append(w)
+            r = np.tile(rows, off.size)
+            mats.append(sp.csr_matrix((np.concatenate(vals), (r, np.concatenate(cols))), shape=(S, S)))
+        return mats
+
+
+class MatrixFreeOperator:
+    """Successors recomputed block by block at every sweep, for grids whose operator does not fit in memory."""
+
+    kind = "matrix-free"
+
+    def __init__(self, problem: Problem, grid: Grid, t=None, chunk: int = 100_000, beyond_grid: str = "clamp"):
+        if grid.ndim != problem.n:
+            raise ValueError(f"the grid has {grid.ndim} axes but the problem's state has dimension {problem.n}")
+        _check_beyond(beyond_grid)
+        self.problem, self.grid, self.t, self.chunk = problem, grid, t, chunk
+        self.beyond_grid = beyond_grid
+        self.offsets = kernels.corner_offsets(grid.strides, grid.shape)
+        self.in_G = np.zeros(grid.size, dtype=np.bool_)
+        k0 = np.zeros(grid.size, dtype=np.bool_)
+        for start, blk in self.blocks(collect_in_g=True):
+            k0[start:start + len(blk)] = self.in_G[start:start + len(blk)] & np.all(blk.base < 0, axis=1)
+        self._k0 = k0
+
+    def blocks(self, collect_in_g: bool = False):
+        for start, pts in self.grid.point_chunks(self.chunk):
+            if collect_in_g:
+                self.in_G[start:start + len(pts)] = self.problem.in_G(pts)
+            ing = self.in_G[start:start + len(pts)]
+            yield start, _successor_block(self.problem, self.grid, pts, ing, self.t, self.offsets,
+                                          self.beyond_grid)
+
+    @property
+    def exits_all(self) -> np.ndarray:
+        return self._k0
+
+    nbytes = 0
+
+
+def _check_beyond(beyond_grid: str) -> None:
+    if beyond_grid not in ("clamp", "zero"):
+        raise ValueError(f"beyond_grid must be 'clamp' or 'zero', got {beyond_grid!r}")
+
+
+def build_operator(problem: Problem, grid: Grid, kind: str = "auto", t=None, memory_limit: int | None = None,
+                   beyond_grid: str = "clamp"):
+    """Pick the operator: the in-memory stencil when it fits in ``memory_limit`` bytes (default half the free
+    memory), else matrix-free. Returns (operator, message)."""
+    need = stencil_bytes(grid, len(problem.U), problem.constant_yield is not None)
+    limit = available_memory() // 2 if memory_limit is None else int(memory_limit)
+    if kind == "auto":
+        kind = "stencil" if need <= limit else "matrix-free"
+        if kind == "matrix-free":
+            msg = (f"the successor operator would need {need / 2**30:.2f} GiB, more than the limit "
+                   f"{limit / 2**30:.2f} GiB: successors are recomputed in every sweep (matrix-free)")
+        else:
+            msg = f"successor operator in memory ({need / 2**20:.1f} MiB)"
+    elif kind == "stencil":
+        msg = f"successor operator in memory ({need / 2**20:.1f} MiB)"
+    elif kind == "matrix-free":
+        msg = "successors recomputed in every sweep (matrix-free, as requested)"
+    else:
+        raise ValueError(f"operator must be 'auto', 'stencil' or 'matrix-free', got {kind!r}")
+    cls = StencilOperator if kind == "stencil" else MatrixFreeOperator
+    op = cls(problem, grid, t, beyond_grid=beyond_grid)
+    return op, msg

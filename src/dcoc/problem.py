@@ -1,0 +1,153 @@
+"""The deterministic DCOC problem (2.1)-(2.3): dynamics f, constraint set G, controls U, yield g.
+
+Maximize J(x0, pi) = sum_{t < tau} g(x_t, u_t), tau the first exit time from G (2.2).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from .sets import ConstraintSet, FiniteControls, as_constraint_set, as_controls
+
+__all__ = ["Problem"]
+
+
+class Problem:
+    """A DCOC problem with vectorized callables.
+
+    Parameters
+    ----------
+    dynamics : callable
+        ``f(x, u)`` (or ``f(x, u, t)`` if ``time_varying``) with x of shape (..., n), u of shape (..., p)
+        and t an integer array broadcastable to x.shape[:-1]; returns the successor states, shape (..., n).
+    G : Box, Polytope or Predicate
+        The set to stay in; the value is 0 outside it, (2.25).
+    U : FiniteControls or array (m, p)
+        The finite set of admissible controls.
+    yield_fn : callable, number or None
+        The yield ``g(x, u) >= 0`` (vectorized, returns shape x.shape[:-1]); None or 1 means g = 1
+        (maximize the exit time).
+    jit_dynamics : numba function, optional
+        ``step(x, u, t, out)`` on 1-D float64 arrays writing f(x, u[, t]) into ``out``; enables the compiled
+        closed-loop simulation. It must agree with ``dynamics`` (checked on probe points).
+    """
+
+    def __init__(self, dynamics: Callable, G: ConstraintSet, U, yield_fn=None, *, time_varying: bool = False,
+                 jit_dynamics=None, name: str = "problem", state_names=None, dt: float | None = None):
+        if not callable(dynamics):
+            raise TypeError(f"dynamics must be a callable f(x, u), got {type(dynamics).__name__}")
+        self.G = as_constraint_set(G)
+        self.U = as_controls(U)
+        self.n, self.p = self.G.ndim, self.U.ndim
+        self.dynamics = dynamics
+        self.time_varying = bool(time_varying)
+        self.name = str(name)
+        self.dt = dt
+        if state_names is not None:
+            state_names = [str(s) for s in state_names]
+            if len(state_names) != self.n:
+                raise ValueError(f"state_names must have {self.n} entries, got {len(state_names)}")
+        self.state_names = state_names or [f"x{i + 1}" for i in range(self.n)]
+
+        self.unit_yield = False
+        self.constant_yield: float | None = None
+        if yield_fn is None:
+            self.constant_yield, self.unit_yield = 1.0, True
+            self._yield = None
+        elif np.isscalar(yield_fn) and not callable(yield_fn):
+            c = float(yield_fn)
+            if not (np.isfinite(c) and c >= 0):
+                raise ValueError(f"yield_fn must be >= 0 and finite, got {yield_fn}")
+            self.constant_yield, self.unit_yield, self._yield = c, c == 1.0, None
+        elif callable(yield_fn):
+            self._yield = yield_fn
+        else:
+            raise TypeError(f"yield_fn must be a callable g(x, u), a number or None, got {type(yield_fn).__name__}")
+
+        self._probe = self._probe_points()
+        self._check_dynamics()
+        self.jit_dynamics = jit_dynamics
+        if jit_dynamics is not None:
+            self._check_jit_dynamics()
+
+    # -- evaluation -------------------------------------------------------------------------------
+    def step(self, x, u, t=None) -> np.ndarray:
+        """f(x, u[, t]) for arrays of states and controls with matching leading shapes."""
+        if self.time_varying:
+            if t is None:
+                raise ValueError(f"problem {self.name!r} is time-varying: step needs t")
+            return self.dynamics(x, u, t)
+        return self.dynamics(x, u)
+
+    def in_G(self, x) -> np.ndarray:
+        return self.G.contains(x)
+
+    def yield_value(self, x, u) -> np.ndarray:
+        """g(x, u), shape x.shape[:-1]."""
+        x = np.asarray(x, dtype=float)
+        if self._yield is None:
+            return np.full(x.shape[:-1], self.constant_yield)
+        return np.asarray(self._yield(x, u), dtype=float)
+
+    # -- validation -------------------------------------------------------------------------------
+    def _probe_points(self) -> np.ndarray:
+        lo, hi = self.G.bounds()
+        lo = np.where(np.isfinite(lo), lo, np.where(np.isfinite(hi), hi - 1.0, 0.0))
+        hi = np.where(np.isfinite(hi), hi, lo + 1.0)
+        return np.stack([lo + 0.25 * (hi - lo), lo + 0.75 * (hi - lo)])
+
+    def _probe_controls(self) -> np.ndarray:
+        pts = self.U.points
+        return pts[np.array([0, len(pts) - 1])]
+
+    def _check_dynamics(self) -> None:
+        x, u = self._probe, self._probe_controls()
+        t = np.zeros(2, dtype=np.int64)
+        try:
+            out = self.step(x, u, t)
+        except Exception as exc:  # report where the bad input comes from
+            raise TypeError(f"dynamics failed on probe states of shape {x.shape} and controls of shape {u.shape}"
+                            f" ({'f(x, u, t)' if self.time_varying else 'f(x, u)'}): {exc!r}") from exc
+        out = np.asarray(out)
+        if out.shape != x.shape:
+            raise ValueError(f"dynamics must return an array of shape (..., {self.n}) like x: for x of shape "
+                             f"{x.shape} and u of shape {u.shape} it returned shape {out.shape}")
+        if not np.issubdtype(out.dtype, np.number):
+            raise TypeError(f"dynamics must return numbers, got dtype {out.dtype}")
+        if self._yield is not None:
+            try:
+                gv = np.asarray(self._yield(x, u), dtype=float)
+            except Exception as exc:
+                raise TypeError(f"yield_fn failed on probe states: {exc!r}") from exc
+            if gv.shape != (2,):
+                raise ValueError(f"yield_fn must return shape x.shape[:-1] = (2,), got {gv.shape}")
+            if not np.all(np.isfinite(gv)) or np.any(gv < 0):
+                raise ValueError(f"yield_fn must be finite and >= 0, got {gv}")
+
+    def _check_jit_dynamics(self) -> None:
+        x, u = self._probe, self._probe_controls()
+        ref = np.asarray(self.step(x, u, np.zeros(2, dtype=np.int64)), dtype=float)
+        out = np.empty(self.n)
+        for i in range(2):
+            self.jit_dynamics(np.ascontiguousarray(x[i]), np.ascontiguousarray(u[i]), 0, out)
+            if not np.allclose(out, ref[i], rtol=1e-9, atol=1e-12):
+                raise ValueError(f"jit_dynamics disagrees with dynamics at probe state {x[i]}: {out} vs {ref[i]}")
+
+    def fingerprint(self) -> dict:
+        """What identifies this problem in a saved solution: sets, controls and f on probe points."""
+        x, u = self._probe, self._probe_controls()
+        fx = np.asarray(self.step(x, u, np.zeros(2, dtype=np.int64)), dtype=float)
+        return {
+            "name": self.name,
+            "n": self.n,
+            "p": self.p,
+            "time_varying": self.time_varying,
+            "G": self.G.describe(),
+            "U": self.U.points.tolist(),
+            "probe_successors": [float(f"{v:.10g}") for v in fx.ravel()],
+        }
+
+    def __repr__(self) -> str:
+        return f"Problem({self.name!r}, n={self.n}, p={self.p}, |U|={len(self.U)}, G={self.G!r})"

@@ -1,0 +1,163 @@
+"""Closed-loop simulation and the first exit time tau of (2.2).
+
+``simulate`` runs a controller from one or many initial states. A greedy policy of a problem with compiled
+dynamics (``Problem.jit_dynamics``), a Box or Polytope G and a constant yield runs the compiled step loop
+(millions of steps per second); everything else runs a loop over time that is vectorized over the initial
+states.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels
+from .interpolation import method_code
+from .policy import GreedyPolicy
+from .problem import Problem
+from .sets import Box, Polytope
+
+__all__ = ["Trajectory", "simulate", "exit_time", "delta_v_dis", "polytope_form"]
+
+
+@dataclass
+class Trajectory:
+    """A closed-loop run: recorded states x_t at times ``t`` (every ``record_every`` steps, and the last state),
+    the controls applied there (NaN at the last state), the exit time tau (2.2) and whether G was left
+    within ``max_steps`` (if not, ``exit_time`` is only a lower bound: the run was censored)."""
+
+    t: np.ndarray
+    states: np.ndarray
+    controls: np.ndarray
+    exit_time: int
+    exited: bool
+    total_yield: float
+    wall_time: float
+
+    @property
+    def censored(self) -> bool:
+        return not self.exited
+
+
+def polytope_form(G) -> tuple[np.ndarray, np.ndarray]:
+    """(C, b) with G = {x : C x <= b}; a Box keeps only its finite bounds."""
+    if isinstance(G, Polytope):
+        return G.C, G.b + G.atol
+    if isinstance(G, Box):
+        n = G.ndim
+        rows, rhs = [], []
+        for i in range(n):
+            if np.isfinite(G.upper[i]):
+                r = np.zeros(n)
+                r[i] = 1.0
+                rows.append(r)
+                rhs.append(G.upper[i] + G.atol)
+            if np.isfinite(G.lower[i]):
+                r = np.zeros(n)
+                r[i] = -1.0
+                rows.append(r)
+                rhs.append(-G.lower[i] + G.atol)
+        if not rows:
+            return np.zeros((1, n)), np.ones(1)
+        return np.array(rows), np.array(rhs)
+    raise TypeError(f"no polytope form for {type(G).__name__}")
+
+
+def _check_x0(problem: Problem, x0) -> np.ndarray:
+    x0 = np.asarray(x0, dtype=float)
+    if x0.ndim not in (1, 2) or x0.shape[-1] != problem.n:
+        raise ValueError(f"x0 must have shape ({problem.n},) or (N, {problem.n}), got {x0.shape}")
+    if not np.isfinite(x0).all():
+        raise ValueError("x0 contains NaN or inf")
+    return x0
+
+
+def simulate(problem: Problem, controller, x0, max_steps: int, *, t0: int = 0, record_every: int = 1,
+             compiled: bool | None = None):
+    """Run ``controller`` (a GreedyPolicy or any callable ``u = c(x, t)`` on arrays (N, n)) from ``x0``.
+
+    For one initial state (shape (n,)) returns a Trajectory; for N states (shape (N, n)) a list of them.
+    """
+    x0 = _check_x0(problem, x0)
+    if int(max_steps) != max_steps or max_steps < 0:
+        raise ValueError(f"max_steps must be an integer >= 0, got {max_steps}")
+    if int(record_every) != record_every or record_every < 1:
+        raise ValueError(f"record_every must be a positive integer, got {record_every}")
+    can_compile = isinstance(controller, GreedyPolicy) and controller.compiled
+    if compiled and not can_compile:
+        raise ValueError("compiled simulation needs a GreedyPolicy of a problem with jit_dynamics, a Box or "
+                         "Polytope G and a constant yield")
+    use_compiled = can_compile if compiled is None else compiled
+    if use_compiled:
+        runs = [_simulate_compiled(problem, controller, x, int(max_steps), t0, record_every)
+                for x in np.atleast_2d(x0)]
+    else:
+        runs = _simulate_vectorized(problem, controller, np.atleast_2d(x0), int(max_steps), t0, record_every)
+    return runs[0] if x0.ndim == 1 else runs
+
+
+def _simulate_compiled(problem, policy: GreedyPolicy, x0, max_steps, t0, record_every) -> Trajectory:
+    vf = policy.value_function
+    C, b = polytope_form(problem.G)
+    t_start = time.perf_counter()
+    tau, exited, X, T, J = kernels.simulate_greedy(
+        problem.jit_dynamics, x0, t0, problem.U.points, policy.order, problem.constant_yield, vf.values,
+        vf.arrays, method_code(vf.method), C, b, max_steps, record_every, policy.tie_tol)
+    U = np.full((len(J), problem.p), np.nan)
+    U[J >= 0] = problem.U.points[J[J >= 0]]
+    return Trajectory(T, X, U, int(tau), bool(exited), float(problem.constant_yield * tau),
+                      time.perf_counter() - t_start)
+
+
+def _simulate_vectorized(problem, controller, X0, max_steps, t0, record_every) -> list[Trajectory]:
+    t_start = time.perf_counter()
+    N, n = X0.shape
+    x = X0.copy()
+    alive = problem.in_G(x)
+    tau = np.zeros(N, dtype=np.int64)
+    total = np.zeros(N)
+    recs_t, recs_x, recs_u = [[] for _ in range(N)], [[] for _ in range(N)], [[] for _ in range(N)]
+    t = 0
+    while t < max_steps and alive.any():
+        idx = np.nonzero(alive)[0]
+        tt = np.full(idx.size, t0 + t, dtype=np.int64)
+        u = np.asarray(controller(x[idx], tt), dtype=float).reshape(idx.size, problem.p)
+        if t % record_every == 0:
+            for k, i in enumerate(idx):
+                recs_t[i].append(t)
+                recs_x[i].append(x[i].copy())
+                recs_u[i].append(u[k])
+        total[idx] += problem.yield_value(x[idx], u)
+        x[idx] = problem.step(x[idx], u, tt)
+        t += 1
+        tau[idx] = t
+        alive[idx] = problem.in_G(x[idx])
+    out = []
+    wall = time.perf_counter() - t_start
+    for i in range(N):
+        recs_t[i].append(int(tau[i]))
+        recs_x[i].append(x[i].copy())
+        recs_u[i].append(np.full(problem.p, np.nan))
+        out.append(Trajectory(np.array(recs_t[i]), np.array(recs_x[i]), np.array(recs_u[i]), int(tau[i]),
+                              bool(not alive[i]), float(total[i]), wall))
+    return out
+
+
+def exit_time(problem: Problem, controls, x0, t0: int = 0) -> int:
+    """Exit time (2.2) of an open-loop control sequence (its length if G is never left)."""
+    x = _check_x0(problem, x0)
+    U = np.asarray(controls, dtype=float).reshape(-1, problem.p)
+    for t, u in enumerate(U):
+        if not problem.in_G(x):
+            return t
+        x = np.asarray(problem.step(x[None], u[None], np.array([t0 + t])))[0]
+    return len(U)  # G left at step len(U), or not within the sequence (then a lower bound)
+
+
+def delta_v_dis(value_at_x0: float, tau: int) -> float:
+    """Delta V_dis(x) = F_dis(x) / tau(x, pi_dis), (2.74); close to 1 for a near-optimal solution."""
+    if tau <= 0:
+        return float("nan")
+    return float(value_at_x0) / float(tau)

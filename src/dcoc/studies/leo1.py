@@ -1,0 +1,157 @@
+"""Study ``leo1``: LEO satellite station keeping 1, Section 2.6.1: proportional feedback VI against k
+(Figure 2.2), adaptive VI over (k0, delta) (Figure 2.3), closed-loop lifetimes from 300 km and 275 km with cubic
+interpolation (Figures 2.4-2.5) beside the uncontrolled ones."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..dp import value_iteration
+from ..interpolation import ValueFunction
+from ..models.leo import ALT_MAX, ALT_MIN, DT, F_T, R_E, circular_orbit, leo_grid, leo_problem
+from ..operator import build_operator
+from ..policy import GreedyPolicy
+from ..problem import Problem
+from ..sets import FiniteControls
+from ..simulation import simulate
+from ._base import Study, StudyRun, register
+
+REFERENCE = {
+    "iterations_k1": 20524,
+    "iterations_k2.75": 8830,
+    "iterations_adaptive_k0_2_delta_0.013": 2882,
+    "lifetime_300km_days": 339,
+    "lifetime_275km_days": 268,
+    "uncontrolled_300km_days": 5.5,
+    "uncontrolled_275km_minutes": 14,
+}
+DAY = 86400.0
+
+
+def _key_k(k: float) -> str:
+    return f"{k:g}"
+
+
+def run(ctx: StudyRun) -> None:
+    quick = ctx.quick
+    problem = leo_problem()
+    grid = leo_grid((24, 10, 8, 6) if quick else (90, 30, 20, 10))
+    gains = (1.0, 2.75, 3.0) if quick else tuple(np.arange(0.5, 3.01, 0.25))
+    k0s = (2.0,) if quick else (0.5, 1.0, 1.5, 2.0)
+    deltas = (0.013,) if quick else tuple(np.round(np.arange(0.001, 0.0151, 0.001), 3))
+    max_iter = 60_000
+    max_days = 2.0 if quick else 400.0
+    op, op_msg = build_operator(problem, grid)
+    ctx.settings.update(grid=list(grid.shape), eps=1e-3, initial="exit-sets (V0 = 2 on H, V = 1 held on K0)",
+                        sweep="jacobi", gains=[float(k) for k in gains], adaptive_k0=list(k0s),
+                        adaptive_delta=list(deltas), max_iter=max_iter, simulation_interpolation="cubic",
+                        simulation_cap_days=max_days, operator=op_msg)
+
+    def solve(k, delta=0.0, sweep="jacobi"):
+        return value_iteration(problem, grid, gain=k, learning_rate=delta, initial="exit-sets", eps=1e-3,
+                               max_iter=max_iter, sweep=sweep, operator=op, progress=ctx.progress)
+
+    results = {}
+    for k in gains:
+        res = solve(float(k))
+        results[float(k)] = res
+        ctx.metric(f"iterations_k{_key_k(k)}", res.iterations if res.success else None)
+        ctx.metric(f"status_k{_key_k(k)}", res.status)
+        ctx.log(f"  k = {k:g}: {res.status} after {res.iterations} iterations ({res.wall_time:.0f} s)")
+    for k in (1.0, 2.75):
+        res = solve(k, sweep="inplace")
+        ctx.metric(f"iterations_k{_key_k(k)}_inplace", res.iterations if res.success else None)
+        ctx.metric(f"status_k{_key_k(k)}_inplace", res.status)
+        ctx.log(f"  k = {k:g} in place: {res.status} after {res.iterations} iterations")
+    adaptive = {}
+    for k0 in k0s:
+        for d in deltas:
+            res = solve(k0, float(d))
+            adaptive[(k0, float(d))] = res
+            ctx.metric(f"iterations_adaptive_k0_{_key_k(k0)}_delta_{d:g}", res.iterations if res.success else None)
+            ctx.log(f"  adaptive k0 = {k0:g}, delta = {d:g}: {res.status} after {res.iterations} iterations")
+    best = results[1.0]
+    ctx.metric("sweep_seconds_k1", round(best.wall_time / max(best.iterations, 1), 5))
+
+    # closed loop with cubic interpolation, Section 2.6.1.3
+    policy = GreedyPolicy(problem, ValueFunction(grid, best.values, problem.G, "cubic"))
+    zero = Problem(problem.dynamics, problem.G, FiniteControls([[0.0]]), jit_dynamics=problem.jit_dynamics,
+                   name="leo1-uncontrolled")
+    zero_policy = GreedyPolicy(zero, ValueFunction(grid, np.zeros(grid.size), problem.G))
+    cap = int(max_days * DAY / DT)
+    two_weeks = int(14 * DAY / DT)
+    runs = {}
+    for alt in (300, 275):
+        x0 = circular_orbit(alt * 1e3)
+        unc = simulate(zero, zero_policy, x0, cap, record_every=60)
+        life = simulate(problem, policy, x0, cap, record_every=3600)
+        first = simulate(problem, policy, x0, min(two_weeks, cap), record_every=1)
+        runs[alt] = first
+        ctx.metric(f"lifetime_{alt}km_days", round(life.exit_time * DT / DAY, 2))
+        ctx.metric(f"lifetime_{alt}km_censored", life.censored)
+        ctx.metric(f"fuel_used_{alt}km_kg", round(float(x0[3] - life.states[-1, 3]), 4))
+        if alt == 300:
+            ctx.metric("uncontrolled_300km_days", round(unc.exit_time * DT / DAY, 2))
+        else:
+            ctx.metric("uncontrolled_275km_minutes", round(unc.exit_time * DT / 60, 1))
+        ctx.log(f"  {alt} km: lifetime {life.exit_time * DT / DAY:.1f} days "
+                f"({'censored' if life.censored else 'exited'}), uncontrolled {unc.exit_time * DT / DAY:.3f} days")
+    if quick:
+        ctx.note(f"quick mode: coarse grid {grid.shape} and lifetimes capped at {max_days:g} days "
+                 "(censored values are lower bounds)")
+    _figures(ctx, gains, results, k0s, deltas, adaptive, runs)
+
+
+def _figures(ctx, gains, results, k0s, deltas, adaptive, runs):
+    from ._plot import plt
+
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 6))
+    a1.plot(gains, [results[float(k)].iterations if results[float(k)].success else np.nan for k in gains], "o-")
+    a1.set_xlabel("k")
+    a1.set_ylabel("iterations")
+    a1.set_title("Figure 2.2: proportional feedback VI")
+    for k in (0.5, 1.0, 2.75):
+        if k in results:
+            dv = results[k].delta_v[:400]
+            a2.plot(np.arange(1, dv.size + 1), dv, label=f"k = {k:g}")
+    a2.set_xlabel("n")
+    a2.set_ylabel("Delta V_n (2.68)")
+    a2.legend()
+    ctx.save_figure(fig, "figure_2_2")
+
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 6))
+    for k0 in k0s:
+        a1.plot(deltas, [adaptive[(k0, float(d))].iterations if adaptive[(k0, float(d))].success else np.nan
+                         for d in deltas], "o-", label=f"k0 = {k0:g}")
+    a1.set_xlabel("delta")
+    a1.set_ylabel("iterations")
+    a1.legend()
+    a1.set_title("Figure 2.3: adaptive proportional feedback VI")
+    for key in ((2.0, 0.013), (1.5, 0.005)):
+        if key in adaptive:
+            dv = adaptive[key].delta_v
+            a2.plot(np.arange(1, dv.size + 1), dv, label=f"k0 = {key[0]:g}, delta = {key[1]:g}")
+    dv = results[1.0].delta_v[:5000]
+    a2.plot(np.arange(1, dv.size + 1), dv, label="conventional VI")
+    a2.set_xlabel("n")
+    a2.set_ylabel("Delta V_n")
+    a2.legend(fontsize=8)
+    ctx.save_figure(fig, "figure_2_3")
+
+    for alt, name in ((300, "figure_2_4"), (275, "figure_2_5")):
+        tr = runs[alt]
+        fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 5), sharex=True)
+        days = tr.t * DT / DAY
+        step = max(1, tr.t.size // 20000)
+        a1.plot(days[::step], (tr.states[::step, 0] - R_E) / 1e3, lw=0.6)
+        a1.axhline(ALT_MIN / 1e3, color="b")
+        a1.axhline(ALT_MAX / 1e3, color="b")
+        a1.set_ylabel("altitude (km)")
+        a1.set_title(f"initial circular orbit at {alt} km")
+        a2.plot(days[:-1], np.nan_to_num(tr.controls[:-1, 0]) / F_T, lw=0.6)
+        a2.set_ylabel("u / F_t")
+        a2.set_xlabel("time (days)")
+        ctx.save_figure(fig, name)
+
+
+register(Study("leo1", "2.6.1", "LEO satellite station keeping 1", REFERENCE, run))

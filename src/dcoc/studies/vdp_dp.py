@@ -1,0 +1,90 @@
+"""Study ``vdp-dp``: van der Pol oscillator 1 by grid DP, Section 2.6.2.1: Table 2.1, Figure 2.6 (iterations
+against k), Figure 2.7 (trajectory); the printed model (mu = 2 in (2.71)) and the variant mu = 1, each beside a
+fine time-indexed DP of the same model."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..dp import backward_induction, value_iteration
+from ..models.vdp import X0, vdp_fine_grid, vdp_grid, vdp_problem, vdp_time_varying
+from ..simulation import simulate
+from ._base import Study, StudyRun, register
+
+Q0 = (10, 15, 20, 25, 30, 35)
+REFERENCE = {f"exit_time_q{q}": v for q, v in zip(Q0, (52, 58, 59, 59, 59, 59))}
+REFERENCE["iterations_k1.5_q25"] = 77
+REFERENCE.update({f"exit_time_q{q}_mu1": None for q in Q0})
+REFERENCE.update(optimum_fine_dp=None, optimum_fine_dp_mu1=None)
+
+
+def _solve(problem, q0, gain=1.0, max_iter=3000):
+    return value_iteration(problem, vdp_grid(q0), gain=gain, initial=1.0, eps=0.1, max_iter=max_iter)
+
+
+def run(ctx: StudyRun) -> None:
+    quick = ctx.quick
+    gains = (0.5, 1.0, 1.5, 1.9, 1.95) if quick else tuple(np.round(np.arange(0.2, 2.01, 0.05), 2))
+    fine_q = 100 if quick else 400
+    horizon = 120
+    ctx.settings.update(eps=0.1, initial=1.0, sweep="jacobi", interpolation="linear", x0=X0.tolist(),
+                        gains_q25=list(gains), fine_grid=[fine_q, fine_q], fine_horizon=horizon)
+    trajectories = {}
+    curves = {}
+    for mu, suffix in ((2.0, ""), (1.0, "_mu1")):
+        problem = vdp_problem(mu)
+        for q0 in Q0:
+            res = _solve(problem, q0)
+            traj = simulate(problem, res.policy(), X0, 2000)
+            ctx.metric(f"exit_time_q{q0}{suffix}", traj.exit_time)
+            ctx.metric(f"iterations_k1_q{q0}{suffix}", res.iterations)
+            ctx.metric(f"tcomp_s_q{q0}{suffix}", round(res.wall_time, 3))
+            if q0 == 25:
+                trajectories[mu] = traj
+        iters = []
+        for k in gains:
+            res = _solve(problem, 25, gain=k)
+            iters.append(res.iterations if res.success else None)
+        curves[mu] = iters
+        r15 = _solve(problem, 25, gain=1.5)
+        ctx.metric(f"iterations_k1.5_q25{suffix}", r15.iterations if r15.success else None)
+        ctx.metric(f"status_k1.5_q25{suffix}", r15.status)
+        ok = [(n, k) for n, k in zip(iters, gains) if n is not None]
+        ctx.metric(f"fastest_gain_q25{suffix}", min(ok)[1] if ok else None)
+        fail = [k for n, k in zip(iters, gains) if n is None and k > 1]
+        ctx.metric(f"first_nonconverging_gain_q25{suffix}", min(fail) if fail else None)
+        fine = backward_induction(vdp_time_varying(mu), vdp_fine_grid(fine_q), horizon, progress=ctx.progress)
+        ftraj = simulate(fine.problem, fine.policy(), X0[:2], horizon)
+        ctx.metric(f"optimum_fine_dp{suffix}", ftraj.exit_time)
+        ctx.metric(f"value_fine_dp{suffix}", float(fine.value_function(0)(X0[:2])))
+    ctx.note("the printed model (mu = 2) cannot reach Table 2.1: its fine time-indexed optimum is "
+             f"{ctx.metrics['optimum_fine_dp']} steps; with mu = 1 the optimum is {ctx.metrics['optimum_fine_dp_mu1']}")
+    _figures(ctx, gains, curves, trajectories)
+
+
+def _figures(ctx, gains, curves, trajectories):
+    from ._plot import plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for mu, it in curves.items():
+        ax.plot(gains, [np.nan if v is None else v for v in it], "o-", label=f"mu = {mu:g}")
+    ax.set_xlabel("gain k")
+    ax.set_ylabel("iterations to max|e| <= 0.1")
+    ax.set_title("Figure 2.6 (DP, q0 = 25)")
+    ax.legend()
+    ctx.save_figure(fig, "figure_2_6")
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(5, 6))
+    for mu, tr in trajectories.items():
+        a1.plot(tr.states[:, 0], tr.states[:, 1], ".-", label=f"mu = {mu:g}, tau = {tr.exit_time}")
+        a2.step(tr.t[:-1], tr.controls[:-1, 0], where="post", label=f"mu = {mu:g}")
+    a1.plot([1, 3, 3, 1, 1], [1, 1, 3, 3, 1], "r--")
+    a1.set_xlabel("r1")
+    a1.set_ylabel("r2")
+    a1.legend(fontsize=8)
+    a2.set_xlabel("t")
+    a2.set_ylabel("u")
+    a1.set_title("Figure 2.7 (DP, q0 = 25)")
+    ctx.save_figure(fig, "figure_2_7")
+
+
+register(Study("vdp-dp", "2.6.2.1", "van der Pol oscillator 1, grid DP", REFERENCE, run))
