@@ -69,6 +69,10 @@ def test_zero_outside_G_and_clamped_on_open_axes():
     vf = ValueFunction(g, vals, Box([0, -np.inf], [1, np.inf]))
     out = vf(np.array([[0.5, 0.5], [1.2, 0.5], [0.5, 7.0]]))
     np.testing.assert_allclose(out, [1.0, 0.0, 1.0])
+    vz = ValueFunction(g, vals, Box([0, -np.inf], [1, np.inf]), beyond_grid="zero")
+    np.testing.assert_allclose(vz(np.array([[0.5, 0.5], [1.2, 0.5], [0.5, 7.0]])), [1.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="beyond_grid"):
+        ValueFunction(g, vals, Box([0, 0], [1, 1]), beyond_grid="wrap")
 
 
 def test_nearest_returns_grid_values():

@@ -66,10 +66,12 @@ def test_delta_v_dis():
     assert np.isnan(delta_v_dis(1.0, 0))
 
 
-def test_compiled_and_vectorized_simulation_agree():
+@pytest.mark.parametrize("beyond_grid", ["clamp", "zero"])
+def test_compiled_and_vectorized_simulation_agree(beyond_grid):
     """The compiled step loop follows the same trajectory as the NumPy loop (LEO, coarse grid)."""
     P, g = leo_problem(), leo_grid((12, 6, 5, 4))
-    res = value_iteration(P, g, initial="exit-sets", eps=1e-3, max_iter=300)
+    res = value_iteration(P, g, initial="exit-sets", eps=1e-3, max_iter=300, beyond_grid=beyond_grid)
+    assert res.value_function().beyond_grid == beyond_grid
     x0 = circular_orbit(290e3)
     for method in ("linear", "cubic"):
         pol = res.policy(method)
@@ -79,6 +81,29 @@ def test_compiled_and_vectorized_simulation_agree():
         assert a.exit_time == b.exit_time
         np.testing.assert_allclose(a.states, b.states, rtol=1e-9)
         np.testing.assert_array_equal(a.controls[:-1], b.controls[:-1])
+
+
+def test_compiled_blocks_join_seamlessly():
+    """The compiled loop runs in blocks of about 2^20 steps: a long run recorded sparsely equals the dense run."""
+    from numba import njit
+
+    @njit
+    def step(x, u, t, out):
+        out[0] = x[0] + 4e-7 * (1.0 + u[0])
+
+    P = Problem(lambda x, u: x + 4e-7 * (1.0 + u), Box([0.0], [1.0]), FiniteControls([[0.0], [1.0]]),
+                jit_dynamics=step)
+    pol = GreedyPolicy(P, ValueFunction(Grid([[0.0, 1.0]]), np.array([2.0, 1.0]), P.G))  # prefers u = 0
+    dense = simulate(P, pol, [0.0], 5_000_000, record_every=1)
+    sparse = simulate(P, pol, [0.0], 5_000_000, record_every=7)
+    assert dense.exit_time == sparse.exit_time
+    assert abs(dense.exit_time - 2_500_000) <= 2  # 1 / 4e-7 steps, up to rounding of the sum
+    np.testing.assert_array_equal(sparse.t[:-1], np.arange(0, dense.exit_time, 7))
+    np.testing.assert_allclose(sparse.states[:-1], dense.states[sparse.t[:-1]])
+    np.testing.assert_allclose(sparse.states[-1], dense.states[-1])
+    assert np.all(dense.controls[:-1] == 0.0)
+    capped = simulate(P, pol, [0.0], 1_500_000, record_every=1000)
+    assert capped.censored and capped.exit_time == 1_500_000 and capped.t[-1] == 1_500_000
 
 
 def test_simulate_errors(drift):

@@ -199,3 +199,14 @@ def test_drift_exit_time_any_length(length, start, gain):
                           max_iter=100000)
     assert res.success
     assert res.value_function()(np.array([float(start)])) == pytest.approx(length - start + 1, abs=1e-6)
+
+
+def test_beyond_grid_zero_counts_leaving_the_grid_as_exit():
+    """x' = x + 1 on G = [0, inf) with the grid 0..5: 'zero' gives V = 6 - x, 'clamp' never exits (diverges
+    or hits max_iter)."""
+    P = Problem(lambda x, u: x + 1.0, Box([0.0], [np.inf]), FiniteControls([[0.0]]))
+    g = Grid([np.arange(0.0, 6.0)])
+    z = value_iteration(P, g, initial=0.0, eps=1e-9, max_iter=100, beyond_grid="zero")
+    np.testing.assert_allclose(z.value, 6.0 - g.axes[0])
+    c = value_iteration(P, g, initial=0.0, eps=1e-9, max_iter=100, beyond_grid="clamp")
+    assert not c.success

@@ -2,7 +2,9 @@
 convolution, used for closed-loop simulation in Section 2.6.1.3).
 
 Outside G the interpolant is 0, (2.56). Inside G but beyond the grid along an axis that G leaves open
-(the velocities of LEO 1, say), the point is clamped onto the grid: the value at the nearest grid face.
+(the velocities of LEO 1, say), ``beyond_grid`` decides: ``'clamp'`` (default) projects the point onto the grid
+(the value at the nearest grid face), ``'zero'`` gives 0, as an interpolant defined on the grid only does (MATLAB's
+interpn with a zero extrapolation value): the approximate problem is then posed on G intersected with the grid box.
 """
 
 from __future__ import annotations
@@ -78,7 +80,7 @@ def locate(grid: Grid, points: np.ndarray):
 class ValueFunction:
     """Grid values with their interpolant, F(x) = Interpolant[V](x) in G and 0 outside, (2.56) and (2.59)."""
 
-    def __init__(self, grid: Grid, values, G: ConstraintSet, method: str = "linear"):
+    def __init__(self, grid: Grid, values, G: ConstraintSet, method: str = "linear", beyond_grid: str = "clamp"):
         values = np.asarray(values, dtype=np.float64)
         if values.shape not in (grid.shape, (grid.size,)):
             raise ValueError(f"values must have the grid's shape {grid.shape} or ({grid.size},), "
@@ -89,6 +91,9 @@ class ValueFunction:
         self.values = np.ascontiguousarray(values.reshape(-1))
         self.method = method
         method_code(method)
+        if beyond_grid not in ("clamp", "zero"):
+            raise ValueError(f"beyond_grid must be 'clamp' or 'zero', got {beyond_grid!r}")
+        self.beyond_grid = beyond_grid
         self.arrays = GridArrays.from_grid(grid)
 
     def __call__(self, x, method: str | None = None) -> np.ndarray:
@@ -98,11 +103,18 @@ class ValueFunction:
         lead = x.shape[:-1]
         flat = x.reshape(-1, self.grid.ndim)
         out = np.zeros(flat.shape[0])
-        inside = self.G.contains(flat)
+        inside = self.domain_contains(flat)
         if inside.any():
             out[inside] = kernels.interpolate(self.values, self.arrays, flat[inside],
                                               method_code(method or self.method))
         return out.reshape(lead)
+
+    def domain_contains(self, x: np.ndarray) -> np.ndarray:
+        """Where the interpolant is used (elsewhere F = 0): G, intersected with the grid box for 'zero'."""
+        inside = self.G.contains(x)
+        if self.beyond_grid == "zero":
+            inside &= np.all((x >= self.grid.lower) & (x <= self.grid.upper), axis=-1)
+        return inside
 
     def on_grid(self) -> np.ndarray:
         return self.values.reshape(self.grid.shape)

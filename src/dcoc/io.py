@@ -68,5 +68,5 @@ def load_solution(path, problem: Problem | None = None, method: str = "linear"):
     from .policy import GreedyPolicy
 
     meta = header.get("meta", {})
-    return GreedyPolicy(problem, ValueFunction(grid, values, problem.G, meta.get("method", method)),
-                        tie_tol=meta.get("tie_tol", 1e-9))
+    vf = ValueFunction(grid, values, problem.G, meta.get("method", method), meta.get("beyond_grid", "clamp"))
+    return GreedyPolicy(problem, vf, tie_tol=meta.get("tie_tol", 1e-9))

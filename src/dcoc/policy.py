@@ -69,7 +69,8 @@ class GreedyPolicy:
         from .io import save_solution
 
         save_solution(path, self.problem, self.value_function.grid, self.value_function.values,
-                      meta={"method": self.value_function.method, "tie_tol": self.tie_tol})
+                      meta={"method": self.value_function.method, "tie_tol": self.tie_tol,
+                            "beyond_grid": self.value_function.beyond_grid})
 
 
 class TimeIndexedGreedyPolicy(GreedyPolicy):

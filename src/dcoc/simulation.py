@@ -75,10 +75,11 @@ def _check_x0(problem: Problem, x0) -> np.ndarray:
 
 
 def simulate(problem: Problem, controller, x0, max_steps: int, *, t0: int = 0, record_every: int = 1,
-             compiled: bool | None = None):
+             compiled: bool | None = None, progress: bool = False):
     """Run ``controller`` (a GreedyPolicy or any callable ``u = c(x, t)`` on arrays (N, n)) from ``x0``.
 
     For one initial state (shape (n,)) returns a Trajectory; for N states (shape (N, n)) a list of them.
+    ``progress`` shows a bar over the steps of the compiled loop (which runs in blocks of about a million steps).
     """
     x0 = _check_x0(problem, x0)
     if int(max_steps) != max_steps or max_steps < 0:
@@ -91,23 +92,51 @@ def simulate(problem: Problem, controller, x0, max_steps: int, *, t0: int = 0, r
                          "Polytope G and a constant yield")
     use_compiled = can_compile if compiled is None else compiled
     if use_compiled:
-        runs = [_simulate_compiled(problem, controller, x, int(max_steps), t0, record_every)
+        runs = [_simulate_compiled(problem, controller, x, int(max_steps), t0, record_every, progress)
                 for x in np.atleast_2d(x0)]
     else:
         runs = _simulate_vectorized(problem, controller, np.atleast_2d(x0), int(max_steps), t0, record_every)
     return runs[0] if x0.ndim == 1 else runs
 
 
-def _simulate_compiled(problem, policy: GreedyPolicy, x0, max_steps, t0, record_every) -> Trajectory:
+def _simulate_compiled(problem, policy: GreedyPolicy, x0, max_steps, t0, record_every, progress=False):
     vf = policy.value_function
     C, b = polytope_form(problem.G)
+    Cv, bv = C, b
+    if vf.beyond_grid == "zero":  # the interpolant's domain: G and the grid box
+        eye = np.eye(problem.n)
+        Cv, bv = np.vstack([C, eye, -eye]), np.concatenate([b, vf.grid.upper, -vf.grid.lower])
     t_start = time.perf_counter()
-    tau, exited, X, T, J = kernels.simulate_greedy(
-        problem.jit_dynamics, x0, t0, problem.U.points, policy.order, problem.constant_yield, vf.values,
-        vf.arrays, method_code(vf.method), C, b, max_steps, record_every, policy.tie_tol)
+    block = max(record_every, (1 << 20) // record_every * record_every)
+    bar = None
+    if progress:
+        from .progress import iteration_bar
+
+        bar = iteration_bar(max_steps, desc="simulation", unit="step")
+    parts_t, parts_x, parts_j = [], [], []
+    x, done, exited = np.asarray(x0, dtype=np.float64), 0, False
+    while True:
+        n = min(block, max_steps - done)
+        tau, exited, X, T, J = kernels.simulate_greedy(
+            problem.jit_dynamics, x, t0 + done, problem.U.points, policy.order, problem.constant_yield,
+            vf.values, vf.arrays, method_code(vf.method), C, b, Cv, bv, n, record_every, policy.tie_tol)
+        if bar is not None:
+            bar.update(int(tau))
+        last = exited or done + tau >= max_steps
+        keep = len(T) if last else len(T) - 1  # the block's final state opens the next block
+        parts_t.append(T[:keep] + done)
+        parts_x.append(X[:keep])
+        parts_j.append(J[:keep])
+        done += int(tau)
+        x = X[-1].copy()
+        if last:
+            break
+    if bar is not None:
+        bar.close()
+    T, X, J = np.concatenate(parts_t), np.concatenate(parts_x), np.concatenate(parts_j)
     U = np.full((len(J), problem.p), np.nan)
     U[J >= 0] = problem.U.points[J[J >= 0]]
-    return Trajectory(T, X, U, int(tau), bool(exited), float(problem.constant_yield * tau),
+    return Trajectory(T, X, U, done, bool(exited), float(problem.constant_yield * done),
                       time.perf_counter() - t_start)
 
 

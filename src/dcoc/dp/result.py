@@ -43,7 +43,8 @@ class VIResult:
         return self.values.reshape(self.grid.shape)
 
     def value_function(self, method: str = "linear") -> ValueFunction:
-        return ValueFunction(self.grid, self.values, self.problem.G, method)
+        return ValueFunction(self.grid, self.values, self.problem.G, method,
+                             self.settings.get("beyond_grid", "clamp"))
 
     def policy(self, method: str = "linear", tie_tol: float = 1e-9):
         """The greedy policy (2.7) for these values."""
@@ -56,7 +57,7 @@ class VIResult:
 
         save_solution(path, self.problem, self.grid, self.values, meta={
             "solver": "value_iteration", "status": self.status, "iterations": self.iterations,
-            "settings": self.settings})
+            "beyond_grid": self.settings.get("beyond_grid", "clamp"), "settings": self.settings})
 
     def __repr__(self) -> str:
         return (f"VIResult(status={self.status!r}, iterations={self.iterations}, "

@@ -105,7 +105,7 @@ def value_iteration(problem: Problem, grid: Grid, *, gain: float = 1.0, learning
                     divergence_factor: float = 1e8, checkpoint: str | os.PathLike | None = None,
                     checkpoint_every: float = 60.0, resume: bool = False, progress: bool = False,
                     callback: Callable[[int, float], None] | None = None, memory_limit: int | None = None,
-                    threads: int | None = None) -> VIResult:
+                    threads: int | None = None, beyond_grid: str = "clamp") -> VIResult:
     """Solve a DCOC problem on a grid by (adaptive) proportional feedback value iteration, (2.24)-(2.25), (2.37).
 
     Parameters
@@ -118,6 +118,8 @@ def value_iteration(problem: Problem, grid: Grid, *, gain: float = 1.0, learning
     sweep : 'jacobi' or 'inplace'.
     eps : stop when max |e_n| <= eps, (2.67).
     operator : 'auto', 'stencil', 'matrix-free', or a prebuilt operator of this problem and grid.
+    beyond_grid : 'clamp' or 'zero': the value of a successor in G but outside the grid box (see
+        :mod:`dcoc.interpolation`); a prebuilt operator brings its own.
     divergence_factor : report 'diverged' when max |e_n| exceeds this factor times max(1, max |e_0|).
         For k > 1 the errors can grow for a while and still converge (the iteration is non-normal), so the
         default is generous (1e8); ``np.inf`` leaves only the non-finite test.
@@ -156,11 +158,12 @@ def value_iteration(problem: Problem, grid: Grid, *, gain: float = 1.0, learning
 
     t_start = time.perf_counter()
     if isinstance(operator, str):
-        op, op_msg = build_operator(problem, grid, operator, memory_limit=memory_limit)
+        op, op_msg = build_operator(problem, grid, operator, memory_limit=memory_limit, beyond_grid=beyond_grid)
     else:
         op, op_msg = operator, f"prebuilt {operator.kind} operator"
         if op.grid is not grid and op.grid != grid:
             raise ValueError("the prebuilt operator was built on another grid")
+        beyond_grid = op.beyond_grid
     V, held = _initial_values(initial, grid, op, problem)
     if hold_k0 is None:
         hold_k0 = isinstance(initial, str)
@@ -170,7 +173,7 @@ def value_iteration(problem: Problem, grid: Grid, *, gain: float = 1.0, learning
     K = np.full(grid.size, gain)
     settings = {"gain": gain, "learning_rate": learning_rate, "gain_bounds": [kmin, kmax], "sweep": sweep,
                 "eps": eps, "initial": initial if isinstance(initial, (str, float, int)) else "array",
-                "hold_k0": bool(hold_k0), "operator": op.kind, "grid_shape": list(grid.shape),
+                "hold_k0": bool(hold_k0), "operator": op.kind, "beyond_grid": beyond_grid, "grid_shape": list(grid.shape),
                 "problem": problem.name, "max_iter": int(max_iter)}
     errs: list[float] = []
     dvs: list[float] = []

@@ -231,16 +231,6 @@ def _locate(x, axes, start, q, uni, h):
 
 
 @njit
-def _value_linear(V, x, axes, starts, lens, strides, uni, spacing, offsets, fr):
-    b = 0
-    for i in range(x.shape[0]):
-        c, f = _locate(x[i], axes, starts[i], lens[i], uni[i], spacing[i])
-        b += c * strides[i]
-        fr[i] = f
-    return _stencil_value(V, b, fr, offsets)
-
-
-@njit
 def _value_nearest(V, x, axes, starts, lens, strides, uni, spacing):
     b = 0
     for i in range(x.shape[0]):
@@ -262,12 +252,11 @@ def _keys_weights(t, w):
 
 
 @njit
-def _value_cubic(V, x, axes, starts, lens, strides, uni, spacing, idx, wts, cnt):
-    """Keys cubic convolution (a = -1/2), as MATLAB's interpn 'cubic' on uniform grids; the ghost nodes at the
-    ends follow Keys' boundary rule f(-1) = 3 f(0) - 3 f(1) + f(2). Axes of 2 points fall back to linear."""
-    d = x.shape[0]
-    w = np.empty(4)
-    for i in range(d):
+def _cubic_weights(x, axes, starts, lens, uni, spacing, idx, wts, cnt, w):
+    """Per-axis nodes and weights of Keys cubic convolution (a = -1/2), as MATLAB's interpn 'cubic' on uniform
+    grids; the ghost nodes at the ends follow Keys' rule f(-1) = 3 f(0) - 3 f(1) + f(2). Axes of fewer than 3
+    points fall back to linear."""
+    for i in range(x.shape[0]):
         q = lens[i]
         c, f = _locate(x[i], axes, starts[i], q, uni[i], spacing[i])
         if q < 3:
@@ -297,67 +286,137 @@ def _value_cubic(V, x, axes, starts, lens, strides, uni, spacing, idx, wts, cnt)
                 j = q - 1
             idx[i, k] = j
             wts[i, k] = w[k]
-    total = 0.0
-    ncomb = 1
+
+
+def _cubic_sum_source(d: int) -> str:
+    """Source of the tensor-product sum over the per-axis cubic nodes, nested loops for d axes."""
+    lines = ["def cubic_sum(V, idx, wts, cnt, strides):", "    total = 0.0"]
+    ind = "    "
     for i in range(d):
-        ncomb *= cnt[i]
-    for comb in range(ncomb):
-        r = comb
-        wprod = 1.0
-        flat = 0
-        for i in range(d - 1, -1, -1):
-            k = r % cnt[i]
-            r //= cnt[i]
-            wprod *= wts[i, k]
-            flat += idx[i, k] * strides[i]
-        if wprod != 0.0:
-            total += wprod * V[flat]
-    return total
+        prev_w = "1.0" if i == 0 else f"w{i - 1}"
+        prev_o = "0" if i == 0 else f"o{i - 1}"
+        lines += [f"{ind}for k{i} in range(cnt[{i}]):",
+                  f"{ind}    w{i} = {prev_w} * wts[{i}, k{i}]",
+                  f"{ind}    if w{i} == 0.0:", f"{ind}        continue",
+                  f"{ind}    o{i} = {prev_o} + idx[{i}, k{i}] * strides[{i}]"]
+        ind += "    "
+    lines += [f"{ind}total += w{d - 1} * V[o{d - 1}]", "    return total"]
+    return "\n".join(lines)
 
 
-@njit
-def _value_at(V, x, method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx, wts, cnt):
-    if method == 0:
-        return _value_linear(V, x, axes, starts, lens, strides, uni, spacing, offsets, fr)
-    if method == 1:
-        return _value_nearest(V, x, axes, starts, lens, strides, uni, spacing)
-    return _value_cubic(V, x, axes, starts, lens, strides, uni, spacing, idx, wts, cnt)
+def _generated(source: str, name: str):
+    ns: dict = {}
+    exec(source, ns)
+    return njit(inline="always")(ns[name])
 
 
-@njit(inline="always")
-def _interpolate_range(V, X, lo, hi, method, axes, starts, lens, strides, uni, spacing, offsets, out):
-    d = X.shape[1]
-    fr = np.empty(d)
-    idx = np.empty((d, 4), dtype=np.int64)
-    wts = np.empty((d, 4))
-    cnt = np.empty(d, dtype=np.int64)
-    for p in range(lo, hi):
-        out[p] = _value_at(V, X[p], method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx, wts, cnt)
+@functools.lru_cache(maxsize=None)
+def _point_kernels(d: int):
+    """Point evaluation, batch interpolation and the closed-loop step loop, specialized for d grid axes."""
+    stencil_value = _generated(_stencil_source(d), "stencil_value") if d <= 6 else _stencil_value
+    cubic_sum = _generated(_cubic_sum_source(d), "cubic_sum")
 
+    @njit(inline="always")
+    def value_at(V, x, method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx, wts, cnt, w):
+        if method == 1:
+            return _value_nearest(V, x, axes, starts, lens, strides, uni, spacing)
+        if method == 0:
+            b = 0
+            for i in range(d):
+                c, f = _locate(x[i], axes, starts[i], lens[i], uni[i], spacing[i])
+                b += c * strides[i]
+                fr[i] = f
+            return stencil_value(V, b, fr, offsets)
+        _cubic_weights(x, axes, starts, lens, uni, spacing, idx, wts, cnt, w)
+        return cubic_sum(V, idx, wts, cnt, strides)
 
-@njit(parallel=True, cache=True)
-def _interpolate_parallel(V, X, method, axes, starts, lens, strides, uni, spacing, offsets, out, nchunks):
-    N = X.shape[0]
-    size = (N + nchunks - 1) // nchunks
-    for ci in prange(nchunks):
-        _interpolate_range(V, X, ci * size, min(N, (ci + 1) * size), method, axes, starts, lens, strides, uni,
-                           spacing, offsets, out)
+    @njit(inline="always")
+    def interpolate_range(V, X, lo, hi, method, axes, starts, lens, strides, uni, spacing, offsets, out):
+        fr = np.empty(d)
+        idx = np.empty((d, 4), dtype=np.int64)
+        wts = np.empty((d, 4))
+        cnt = np.empty(d, dtype=np.int64)
+        w = np.empty(4)
+        for p in range(lo, hi):
+            out[p] = value_at(V, X[p], method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx, wts,
+                              cnt, w)
 
+    @njit(parallel=True)
+    def interpolate_parallel(V, X, method, axes, starts, lens, strides, uni, spacing, offsets, out, nchunks):
+        N = X.shape[0]
+        size = (N + nchunks - 1) // nchunks
+        for ci in prange(nchunks):
+            interpolate_range(V, X, ci * size, min(N, (ci + 1) * size), method, axes, starts, lens, strides, uni,
+                              spacing, offsets, out)
 
-@njit(cache=True)
-def _interpolate_serial(V, X, method, axes, starts, lens, strides, uni, spacing, offsets, out):
-    _interpolate_range(V, X, 0, X.shape[0], method, axes, starts, lens, strides, uni, spacing, offsets, out)
+    @njit
+    def interpolate_serial(V, X, method, axes, starts, lens, strides, uni, spacing, offsets, out):
+        interpolate_range(V, X, 0, X.shape[0], method, axes, starts, lens, strides, uni, spacing, offsets, out)
+
+    @njit
+    def simulate(step, x0, t0, U, order, gconst, V, method, axes, starts, lens, strides, uni, spacing, offsets,
+                 C, b, Cv, bv, max_steps, record_every, tie_tol):
+        n = x0.shape[0]
+        fr = np.empty(d)
+        idx = np.empty((d, 4), dtype=np.int64)
+        wts = np.empty((d, 4))
+        cnt = np.empty(d, dtype=np.int64)
+        w = np.empty(4)
+        x = x0.copy()
+        y = np.empty(n)
+        ybest = np.empty(n)
+        nrec = max_steps // record_every + 2
+        X = np.empty((nrec, n))
+        T = np.empty(nrec, dtype=np.int64)
+        J = np.empty(nrec, dtype=np.int64)
+        rec = 0
+        t = 0
+        exited = False
+        while t < max_steps:
+            if not _in_poly(x, C, b):
+                exited = True
+                break
+            best = -np.inf
+            jbest = -1
+            for jj in range(order.shape[0]):
+                j = order[jj]
+                step(x, U[j], t0 + t, y)
+                q = gconst
+                if _in_poly(y, Cv, bv):
+                    q += value_at(V, y, method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx, wts,
+                                  cnt, w)
+                if q > best + tie_tol:
+                    best = q
+                    jbest = j
+                    ybest[:] = y
+            if t % record_every == 0:
+                X[rec] = x
+                T[rec] = t
+                J[rec] = jbest
+                rec += 1
+            x[:] = ybest
+            t += 1
+        if not exited and not _in_poly(x, C, b):
+            exited = True
+        X[rec] = x
+        T[rec] = t
+        J[rec] = -1
+        rec += 1
+        return t, exited, X[:rec], T[:rec], J[:rec]
+
+    return interpolate_serial, interpolate_parallel, simulate
 
 
 def interpolate(values, ga, points, method: int) -> np.ndarray:
     """Evaluate the interpolant of flat grid ``values`` at ``points`` (N, d); ``ga`` from GridArrays."""
     X = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, ga.ndim)
     out = np.empty(X.shape[0])
+    serial, parallel, _ = _point_kernels(ga.ndim)
     args = (values, X, method, ga.axes, ga.starts, ga.lens, ga.strides, ga.uniform, ga.spacing, ga.offsets, out)
     if X.shape[0] < 20_000:
-        _interpolate_serial(*args)
+        serial(*args)
     else:
-        _interpolate_parallel(*args, 16)
+        parallel(*args, 16)
     return out
 
 
@@ -376,64 +435,15 @@ def _in_poly(x, C, b):
     return True
 
 
-@njit
-def _simulate_greedy(step, x0, t0, U, order, gconst, V, method, axes, starts, lens, strides, uni, spacing,
-                     offsets, C, b, max_steps, record_every, tie_tol):
-    n = x0.shape[0]
-    d = n
-    fr = np.empty(d)
-    idx = np.empty((d, 4), dtype=np.int64)
-    wts = np.empty((d, 4))
-    cnt = np.empty(d, dtype=np.int64)
-    x = x0.copy()
-    y = np.empty(n)
-    ybest = np.empty(n)
-    nrec = max_steps // record_every + 2
-    X = np.empty((nrec, n))
-    T = np.empty(nrec, dtype=np.int64)
-    J = np.empty(nrec, dtype=np.int64)
-    rec = 0
-    t = 0
-    exited = False
-    while t < max_steps:
-        if not _in_poly(x, C, b):
-            exited = True
-            break
-        best = -np.inf
-        jbest = -1
-        for jj in range(order.shape[0]):
-            j = order[jj]
-            step(x, U[j], t0 + t, y)
-            q = gconst
-            if _in_poly(y, C, b):
-                q += _value_at(V, y, method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx,
-                               wts, cnt)
-            if q > best + tie_tol:
-                best = q
-                jbest = j
-                ybest[:] = y
-        if t % record_every == 0:
-            X[rec] = x
-            T[rec] = t
-            J[rec] = jbest
-            rec += 1
-        x[:] = ybest
-        t += 1
-    if not exited and not _in_poly(x, C, b):
-        exited = True
-    X[rec] = x
-    T[rec] = t
-    J[rec] = -1
-    rec += 1
-    return t, exited, X[:rec], T[:rec], J[:rec]
-
-
-def simulate_greedy(step, x0, t0, U, order, gconst, values, ga, method, C, b, max_steps, record_every, tie_tol):
-    """Closed-loop run of the greedy policy (2.7) with compiled dynamics ``step(x, u, t, out)``.
+def simulate_greedy(step, x0, t0, U, order, gconst, values, ga, method, C, b, Cv, bv, max_steps, record_every,
+                    tie_tol):
+    """Closed-loop run of the greedy policy (2.7) with compiled dynamics ``step(x, u, t, out)``; the run ends
+    when C x <= b fails, the interpolant is used where Cv x <= bv (0 elsewhere).
 
     Returns (tau, exited, recorded states, their times, recorded control indices; -1 for the final state)."""
-    return _simulate_greedy(step, np.asarray(x0, np.float64), int(t0), np.ascontiguousarray(U, np.float64),
-                            np.asarray(order, np.int64), float(gconst), values, int(method), ga.axes, ga.starts,
-                            ga.lens, ga.strides, ga.uniform, ga.spacing, ga.offsets,
-                            np.ascontiguousarray(C, np.float64), np.ascontiguousarray(b, np.float64),
-                            int(max_steps), int(record_every), float(tie_tol))
+    sim = _point_kernels(ga.ndim)[2]
+    return sim(step, np.asarray(x0, np.float64), int(t0), np.ascontiguousarray(U, np.float64),
+               np.asarray(order, np.int64), float(gconst), values, int(method), ga.axes, ga.starts, ga.lens,
+               ga.strides, ga.uniform, ga.spacing, ga.offsets, np.ascontiguousarray(C, np.float64),
+               np.ascontiguousarray(b, np.float64), np.ascontiguousarray(Cv, np.float64),
+               np.ascontiguousarray(bv, np.float64), int(max_steps), int(record_every), float(tie_tol))

@@ -7,6 +7,9 @@ x = [r, v_r, v_theta, m] (theta_{t+1} = theta_t + Delta t v_theta can be integra
 Reading of a misprint: (2.65) prints the mass rate as -c|u_t|; with c = 2171.4 m/s that is kilograms per second of
 propellant per newton. The rocket equation gives dm/dt = -|u|/c (0.96 N burns 0.44 g/s, so the 350 g of fuel
 last 792 s of thrust), which is what is used here.
+
+G (2.66) bounds the altitude and the mass only; the velocity ranges of the grid of Section 2.6.1 are a property
+of the discretization (see ``beyond_grid`` in :mod:`dcoc.interpolation` and the study ``leo1``).
 """
 
 from __future__ import annotations

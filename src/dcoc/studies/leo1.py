@@ -26,6 +26,11 @@ REFERENCE = {
     "uncontrolled_275km_minutes": 14,
 }
 DAY = 86400.0
+# The velocities are not bounded by G (2.66), only by the grid. Reading chosen here: the interpolant lives on the
+# grid only and is 0 beyond it (MATLAB interpn's extrapolation). Clamping onto the grid instead lets the values grow
+# to about 27,700 and conventional VI needs more than 60,000 sweeps; with 'zero' it takes about 19,900, in line with
+# the dissertation's 20,524 and an independent implementation's 19,916.
+BEYOND_GRID = "zero"
 
 
 def _key_k(k: float) -> str:
@@ -41,11 +46,11 @@ def run(ctx: StudyRun) -> None:
     deltas = (0.013,) if quick else tuple(np.round(np.arange(0.001, 0.0151, 0.001), 3))
     max_iter = 60_000
     max_days = 2.0 if quick else 400.0
-    op, op_msg = build_operator(problem, grid)
+    op, op_msg = build_operator(problem, grid, beyond_grid=BEYOND_GRID)
     ctx.settings.update(grid=list(grid.shape), eps=1e-3, initial="exit-sets (V0 = 2 on H, V = 1 held on K0)",
                         sweep="jacobi", gains=[float(k) for k in gains], adaptive_k0=list(k0s),
                         adaptive_delta=list(deltas), max_iter=max_iter, simulation_interpolation="cubic",
-                        simulation_cap_days=max_days, operator=op_msg)
+                        simulation_cap_days=max_days, operator=op_msg, beyond_grid=BEYOND_GRID)
 
     def solve(k, delta=0.0, sweep="jacobi"):
         return value_iteration(problem, grid, gain=k, learning_rate=delta, initial="exit-sets", eps=1e-3,
@@ -74,7 +79,7 @@ def run(ctx: StudyRun) -> None:
     ctx.metric("sweep_seconds_k1", round(best.wall_time / max(best.iterations, 1), 5))
 
     # closed loop with cubic interpolation, Section 2.6.1.3
-    policy = GreedyPolicy(problem, ValueFunction(grid, best.values, problem.G, "cubic"))
+    policy = GreedyPolicy(problem, ValueFunction(grid, best.values, problem.G, "cubic", BEYOND_GRID))
     zero = Problem(problem.dynamics, problem.G, FiniteControls([[0.0]]), jit_dynamics=problem.jit_dynamics,
                    name="leo1-uncontrolled")
     zero_policy = GreedyPolicy(zero, ValueFunction(grid, np.zeros(grid.size), problem.G))
@@ -84,7 +89,7 @@ def run(ctx: StudyRun) -> None:
     for alt in (300, 275):
         x0 = circular_orbit(alt * 1e3)
         unc = simulate(zero, zero_policy, x0, cap, record_every=60)
-        life = simulate(problem, policy, x0, cap, record_every=3600)
+        life = simulate(problem, policy, x0, cap, record_every=3600, progress=ctx.progress)
         first = simulate(problem, policy, x0, min(two_weeks, cap), record_every=1)
         runs[alt] = first
         ctx.metric(f"lifetime_{alt}km_days", round(life.exit_time * DT / DAY, 2))
