@@ -90,18 +90,26 @@ def _successor_block(problem: Problem, grid: Grid, points: np.ndarray, in_g: np.
                         offsets)
 
 
-class StencilOperator:
+class _Operator:
+    """What every successor operator holds: the problem, the grid, the time layer t, ``in_G`` per grid state."""
+
+    def __init__(self, problem: Problem, grid: Grid, t, chunk: int, beyond_grid: str):
+        if grid.ndim != problem.n:
+            raise ValueError(f"the grid has {grid.ndim} axes but the problem's state has dimension {problem.n}")
+        if beyond_grid not in ("clamp", "zero"):
+            raise ValueError(f"beyond_grid must be 'clamp' or 'zero', got {beyond_grid!r}")
+        self.problem, self.grid, self.t, self.chunk, self.beyond_grid = problem, grid, t, chunk, beyond_grid
+        self.offsets = kernels.corner_offsets(grid.strides, grid.shape)
+        self.in_G = np.zeros(grid.size, dtype=np.bool_)
+
+
+class StencilOperator(_Operator):
     """The whole successor operator held in memory (time-invariant problems, or one time layer)."""
 
     kind = "stencil"
 
     def __init__(self, problem: Problem, grid: Grid, t=None, chunk: int = 200_000, beyond_grid: str = "clamp"):
-        if grid.ndim != problem.n:
-            raise ValueError(f"the grid has {grid.ndim} axes but the problem's state has dimension {problem.n}")
-        _check_beyond(beyond_grid)
-        self.problem, self.grid, self.t, self.beyond_grid = problem, grid, t, beyond_grid
-        self.offsets = kernels.corner_offsets(grid.strides, grid.shape)
-        self.in_G = np.zeros(grid.size, dtype=np.bool_)
+        super().__init__(problem, grid, t, chunk, beyond_grid)
         blocks = []
         for start, pts in grid.point_chunks(chunk):
             ing = problem.in_G(pts)
@@ -143,19 +151,13 @@ class StencilOperator:
         return mats
 
 
-class MatrixFreeOperator:
+class MatrixFreeOperator(_Operator):
     """Successors recomputed block by block at every sweep, for grids whose operator does not fit in memory."""
 
     kind = "matrix-free"
 
     def __init__(self, problem: Problem, grid: Grid, t=None, chunk: int = 100_000, beyond_grid: str = "clamp"):
-        if grid.ndim != problem.n:
-            raise ValueError(f"the grid has {grid.ndim} axes but the problem's state has dimension {problem.n}")
-        _check_beyond(beyond_grid)
-        self.problem, self.grid, self.t, self.chunk = problem, grid, t, chunk
-        self.beyond_grid = beyond_grid
-        self.offsets = kernels.corner_offsets(grid.strides, grid.shape)
-        self.in_G = np.zeros(grid.size, dtype=np.bool_)
+        super().__init__(problem, grid, t, chunk, beyond_grid)
         k0 = np.zeros(grid.size, dtype=np.bool_)
         for start, blk in self.blocks(collect_in_g=True):
             k0[start:start + len(blk)] = self.in_G[start:start + len(blk)] & np.all(blk.base < 0, axis=1)
@@ -174,11 +176,6 @@ class MatrixFreeOperator:
         return self._k0
 
     nbytes = 0
-
-
-def _check_beyond(beyond_grid: str) -> None:
-    if beyond_grid not in ("clamp", "zero"):
-        raise ValueError(f"beyond_grid must be 'clamp' or 'zero', got {beyond_grid!r}")
 
 
 def build_operator(problem: Problem, grid: Grid, kind: str = "auto", t=None, memory_limit: int | None = None,
