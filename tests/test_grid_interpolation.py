@@ -99,3 +99,11 @@ def test_value_function_shape_errors():
     vf = ValueFunction(g, np.zeros(3), Box([0], [1]))
     with pytest.raises(ValueError, match=r"shape \(\.\.\., 1\)"):
         vf(np.zeros((2, 2)))
+
+
+def test_cubic_refuses_nonuniform_axes():
+    g = Grid([np.array([0.0, 0.1, 0.5, 2.0])])
+    with pytest.raises(ValueError, match="uniform"):
+        ValueFunction(g, np.zeros(4), Box([0], [2]), method="cubic")
+    with pytest.raises(ValueError, match="uniform"):
+        ValueFunction(g, np.zeros(4), Box([0], [2]))(np.array([[0.3]]), "cubic")

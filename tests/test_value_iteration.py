@@ -210,3 +210,21 @@ def test_beyond_grid_zero_counts_leaving_the_grid_as_exit():
     np.testing.assert_allclose(z.value, 6.0 - g.axes[0])
     c = value_iteration(P, g, initial=0.0, eps=1e-9, max_iter=100, beyond_grid="clamp")
     assert not c.success
+
+
+def test_gain_limit_predicts_divergence():
+    """x' = x + 1/2 on the integer grid: A_pi = (I + S) / 2 has the eigenvalue 1/2, so Jacobi VI converges iff
+    k < 2 / (1 - 1/2) = 4 (the discrete effect of Section 2.3.2). Check the prediction and both sides of it."""
+    from dcoc.dp import jacobi_gain_limit
+
+    P = Problem(lambda x, u: x + 0.5, Box([0.0], [4.0]), FiniteControls([[0.0]]))
+    g = Grid([np.arange(0.0, 5.0)])  # a short chain: long ones add non-normal transients (see above)
+    ref = value_iteration(P, g, initial="exit-sets", eps=1e-10, max_iter=10000)
+    k_max, lam = jacobi_gain_limit(P, g, ref.values)
+    assert k_max == pytest.approx(4.0)
+    assert np.allclose(lam.real, 0.5)
+    ok = value_iteration(P, g, gain=3.6, initial="exit-sets", eps=1e-8, max_iter=100000)
+    assert ok.success
+    np.testing.assert_allclose(ok.values, ref.values, atol=1e-6)
+    bad = value_iteration(P, g, gain=4.4, initial="exit-sets", eps=1e-8, max_iter=5000)
+    assert bad.status == "diverged"

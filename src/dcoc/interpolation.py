@@ -90,11 +90,17 @@ class ValueFunction:
         self.grid, self.G = grid, G
         self.values = np.ascontiguousarray(values.reshape(-1))
         self.method = method
-        method_code(method)
+        self._check_method(method)
         if beyond_grid not in ("clamp", "zero"):
             raise ValueError(f"beyond_grid must be 'clamp' or 'zero', got {beyond_grid!r}")
         self.beyond_grid = beyond_grid
         self.arrays = GridArrays.from_grid(grid)
+
+    def _check_method(self, method: str) -> int:
+        code = method_code(method)
+        if method == "cubic" and not self.grid.uniform.all():
+            raise ValueError("cubic interpolation needs uniform grid axes; use method='linear' on this grid")
+        return code
 
     def __call__(self, x, method: str | None = None) -> np.ndarray:
         x = np.asarray(x, dtype=float)
@@ -106,7 +112,7 @@ class ValueFunction:
         inside = self.domain_contains(flat)
         if inside.any():
             out[inside] = kernels.interpolate(self.values, self.arrays, flat[inside],
-                                              method_code(method or self.method))
+                                              self._check_method(method or self.method))
         return out.reshape(lead)
 
     def domain_contains(self, x: np.ndarray) -> np.ndarray:

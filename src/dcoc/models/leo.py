@@ -76,3 +76,12 @@ def circular_orbit(altitude_m: float, mass: float = M_0) -> np.ndarray:
     """Initial state of a circular orbit: v_theta = sqrt(mu / r^3), v_r = 0."""
     r = R_E + altitude_m
     return np.array([r, 0.0, np.sqrt(MU / r**3), mass])
+
+
+def drag_compensation_days(altitude_m: float) -> float:
+    """How long the propellant can cancel the tangential drag of a circular orbit at this altitude:
+    (m_0 - m_dry) c / F_D,theta with F_D,theta = A_theta rho c_d,theta v^2 / 2 (a bound on the controlled
+    lifetime apart from the coasting before the first burn and after the last)."""
+    r = R_E + altitude_m
+    drag = A_T * RHO * CD_T * (MU / r) / 2.0
+    return (M_0 - M_DRY) * C_EX / drag / 86400.0

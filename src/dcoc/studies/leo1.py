@@ -6,14 +6,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dp import value_iteration
+from ..dp import jacobi_gain_limit, value_iteration
 from ..interpolation import ValueFunction
-from ..models.leo import ALT_MAX, ALT_MIN, DT, F_T, R_E, circular_orbit, leo_grid, leo_problem
+from ..models.leo import (ALT_MAX, ALT_MIN, DT, F_T, R_E, circular_orbit, drag_compensation_days, leo_grid,
+                          leo_problem)
 from ..operator import build_operator
 from ..policy import GreedyPolicy
 from ..problem import Problem
 from ..sets import FiniteControls
-from ..simulation import simulate
+from ..simulation import delta_v_dis, simulate
 from ._base import Study, StudyRun, register
 
 REFERENCE = {
@@ -77,6 +78,12 @@ def run(ctx: StudyRun) -> None:
             ctx.log(f"  adaptive k0 = {k0:g}, delta = {d:g}: {res.status} after {res.iterations} iterations")
     best = results[1.0]
     ctx.metric("sweep_seconds_k1", round(best.wall_time / max(best.iterations, 1), 5))
+    best.save(ctx.out / "value_k1.npz")
+    k_lim, lam = jacobi_gain_limit(problem, grid, best.values, BEYOND_GRID)
+    ctx.metric("jacobi_gain_limit_linearized", round(k_lim, 3))
+    ctx.metric("greedy_operator_min_eigenvalue", [round(float(lam[0].real), 5), round(float(lam[0].imag), 5)])
+    ctx.note(f"linearized Jacobi VI at the k = 1 solution converges only for k < {k_lim:.3f} (eigenvalue "
+             f"{lam[0]:.4f} of the greedy interpolation operator)")
 
     # closed loop with cubic interpolation, Section 2.6.1.3
     policy = GreedyPolicy(problem, ValueFunction(grid, best.values, problem.G, "cubic", BEYOND_GRID))
@@ -92,9 +99,19 @@ def run(ctx: StudyRun) -> None:
         life = simulate(problem, policy, x0, cap, record_every=3600, progress=ctx.progress)
         first = simulate(problem, policy, x0, min(two_weeks, cap), record_every=1)
         runs[alt] = first
+        if alt == 300 and not quick:  # Section 2.6.1.3 prints 4.4 % of the fuel in week 1 and 2.8 % in week 2
+            fuel = x0[3] - 4.0
+            week = int(7 * DAY / DT)
+            m = first.states[:, 3]
+            m1 = m[min(week, len(m) - 1)]
+            m2 = m[min(2 * week, len(m) - 1)]
+            ctx.metric("fuel_week1_percent", round(100 * (x0[3] - m1) / fuel, 2))
+            ctx.metric("fuel_week2_percent", round(100 * (m1 - m2) / fuel, 2))
         ctx.metric(f"lifetime_{alt}km_days", round(life.exit_time * DT / DAY, 2))
         ctx.metric(f"lifetime_{alt}km_censored", life.censored)
         ctx.metric(f"fuel_used_{alt}km_kg", round(float(x0[3] - life.states[-1, 3]), 4))
+        ctx.metric(f"drag_compensation_bound_{alt}km_days", round(drag_compensation_days(alt * 1e3), 1))
+        ctx.metric(f"delta_v_dis_{alt}km", delta_v_dis(float(policy.value_function(x0)), life.exit_time))
         if alt == 300:
             ctx.metric("uncontrolled_300km_days", round(unc.exit_time * DT / DAY, 2))
         else:

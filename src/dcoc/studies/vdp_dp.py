@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dp import backward_induction, value_iteration
+from ..dp import backward_induction, jacobi_gain_limit, value_iteration
 from ..models.vdp import X0, vdp_fine_grid, vdp_grid, vdp_problem, vdp_time_varying
-from ..simulation import simulate
+from ..simulation import delta_v_dis, simulate
 from ._base import Study, StudyRun, register
 
 Q0 = (10, 15, 20, 25, 30, 35)
@@ -41,6 +41,10 @@ def run(ctx: StudyRun) -> None:
             ctx.metric(f"tcomp_s_q{q0}{suffix}", round(res.wall_time, 3))
             if q0 == 25:
                 trajectories[mu] = traj
+                k_lim, _ = jacobi_gain_limit(problem, res.grid, res.values)
+                ctx.metric(f"jacobi_gain_limit_linearized_q25{suffix}", round(k_lim, 3))
+                ctx.metric(f"delta_v_dis_q25{suffix}",
+                           round(delta_v_dis(float(res.value_function()(X0)), traj.exit_time), 4))
         iters = []
         for k in gains:
             res = _solve(problem, 25, gain=k)
