@@ -11,10 +11,9 @@ import numpy as np
 
 from ._version import __version__
 from .grid import Grid
-from .interpolation import ValueFunction
 from .problem import Problem
 
-__all__ = ["save_solution", "load_solution", "FORMAT", "FORMAT_VERSION"]
+__all__ = ["save_solution", "read_solution", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "dcoc-value-function"
 FORMAT_VERSION = 1
@@ -34,11 +33,8 @@ def save_solution(path, problem: Problem, grid: Grid, values, meta: dict | None 
     os.replace(tmp, path)
 
 
-def load_solution(path, problem: Problem | None = None, method: str = "linear"):
-    """Read a saved solution.
-
-    With ``problem``: checks that the file was written for this problem and returns its GreedyPolicy.
-    Without: returns (ValueFunction-ready grid, values, header)."""
+def read_solution(path, problem: Problem | None = None):
+    """Read a saved solution: (grid, values, header). With ``problem``, refuse a file written for another one."""
     path = Path(path)
     try:
         z = np.load(path, allow_pickle=False)
@@ -57,16 +53,11 @@ def load_solution(path, problem: Problem | None = None, method: str = "linear"):
         naxes = sum(1 for k in z.files if k.startswith("axis"))
         grid = Grid([z[f"axis{i}"] for i in range(naxes)])
         values = z["values"].copy()
-    if problem is None:
-        return grid, values, header
-    mine = problem.fingerprint()
-    theirs = header["problem"]
-    diff = [k for k in mine if mine[k] != theirs.get(k)]
-    if diff:
-        raise ValueError(f"{path} was solved for a different problem ({theirs.get('name')!r}); "
-                         f"differences in: {', '.join(diff)}")
-    from .policy import GreedyPolicy
-
-    meta = header.get("meta", {})
-    vf = ValueFunction(grid, values, problem.G, meta.get("method", method), meta.get("beyond_grid", "clamp"))
-    return GreedyPolicy(problem, vf, tie_tol=meta.get("tie_tol", 1e-9))
+    if problem is not None:
+        mine = problem.fingerprint()
+        theirs = header["problem"]
+        diff = [k for k in mine if mine[k] != theirs.get(k)]
+        if diff:
+            raise ValueError(f"{path} was solved for a different problem ({theirs.get('name')!r}); "
+                             f"differences in: {', '.join(diff)}")
+    return grid, values, header

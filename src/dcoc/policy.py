@@ -6,9 +6,10 @@ from __future__ import annotations
 import numpy as np
 
 from .interpolation import ValueFunction
+from .io import read_solution, save_solution
 from .problem import Problem
 
-__all__ = ["GreedyPolicy", "TimeIndexedGreedyPolicy"]
+__all__ = ["GreedyPolicy", "TimeIndexedGreedyPolicy", "load_solution"]
 
 
 def _greedy_index(Q: np.ndarray, order: np.ndarray, tie_tol: float) -> np.ndarray:
@@ -66,11 +67,20 @@ class GreedyPolicy:
         return (p.jit_dynamics is not None and isinstance(p.G, (Box, Polytope)) and p.constant_yield is not None)
 
     def save(self, path) -> None:
-        from .io import save_solution
-
         save_solution(path, self.problem, self.value_function.grid, self.value_function.values,
                       meta={"method": self.value_function.method, "tie_tol": self.tie_tol,
                             "beyond_grid": self.value_function.beyond_grid})
+
+
+def load_solution(path, problem: Problem | None = None, method: str = "linear"):
+    """Load a saved solution. With ``problem``: check it was solved for this problem and return its greedy policy.
+    Without: return (grid, values, header)."""
+    grid, values, header = read_solution(path, problem)
+    if problem is None:
+        return grid, values, header
+    meta = header.get("meta", {})
+    vf = ValueFunction(grid, values, problem.G, meta.get("method", method), meta.get("beyond_grid", "clamp"))
+    return GreedyPolicy(problem, vf, tie_tol=meta.get("tie_tol", 1e-9))
 
 
 class TimeIndexedGreedyPolicy(GreedyPolicy):

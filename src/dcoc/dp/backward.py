@@ -16,6 +16,7 @@ from .. import kernels
 from ..grid import Grid
 from ..interpolation import ValueFunction
 from ..operator import StencilOperator
+from ..policy import TimeIndexedGreedyPolicy
 from ..problem import Problem
 
 __all__ = ["backward_induction", "TimeIndexedResult"]
@@ -36,8 +37,6 @@ class TimeIndexedResult:
 
     def policy(self, method: str = "linear", tie_tol: float = 1e-9):
         """Greedy time-varying policy: u_t = argmax_u g + F_{t+1}(f(x, u, t))."""
-        from ..policy import TimeIndexedGreedyPolicy
-
         return TimeIndexedGreedyPolicy(self, method=method, tie_tol=tie_tol)
 
 

@@ -8,6 +8,8 @@ import numpy as np
 
 from ..grid import Grid
 from ..interpolation import ValueFunction
+from ..io import save_solution
+from ..policy import GreedyPolicy
 from ..problem import Problem
 
 STATUSES = ("converged", "max_iter", "diverged", "interrupted")
@@ -18,8 +20,9 @@ class VIResult:
     """What a value-iteration solve returns.
 
     status: 'converged' (max |e_n| <= eps, (2.67)), 'max_iter', 'diverged' (non-finite or growing errors) or
-    'interrupted' (Ctrl-C; the last completed iterate is kept). ``max_error[n]`` is max |e_n| of (2.24) over the
-    grid and ``delta_v[n]`` the signed Delta V_n of (2.68)."""
+    'interrupted' (Ctrl-C; the last completed iterate is kept). ``iterations`` counts the sweeps performed,
+    the last one included (the one whose max |e_n| passed the test). ``max_error[i]`` is max |e| of (2.24) over the
+    grid in sweep i + 1 and ``delta_v[i]`` the signed Delta V of (2.68) that sweep made."""
 
     problem: Problem
     grid: Grid
@@ -48,13 +51,9 @@ class VIResult:
 
     def policy(self, method: str = "linear", tie_tol: float = 1e-9):
         """The greedy policy (2.7) for these values."""
-        from ..policy import GreedyPolicy
-
         return GreedyPolicy(self.problem, self.value_function(method), tie_tol=tie_tol)
 
     def save(self, path) -> None:
-        from ..io import save_solution
-
         save_solution(path, self.problem, self.grid, self.values, meta={
             "solver": "value_iteration", "status": self.status, "iterations": self.iterations,
             "beyond_grid": self.settings.get("beyond_grid", "clamp"), "settings": self.settings})

@@ -173,8 +173,8 @@ def value_iteration(problem: Problem, grid: Grid, *, gain: float = 1.0, learning
     K = np.full(grid.size, gain)
     settings = {"gain": gain, "learning_rate": learning_rate, "gain_bounds": [kmin, kmax], "sweep": sweep,
                 "eps": eps, "initial": initial if isinstance(initial, (str, float, int)) else "array",
-                "hold_k0": bool(hold_k0), "operator": op.kind, "beyond_grid": beyond_grid, "grid_shape": list(grid.shape),
-                "problem": problem.name, "max_iter": int(max_iter)}
+                "hold_k0": bool(hold_k0), "operator": op.kind, "beyond_grid": beyond_grid,
+                "grid_shape": list(grid.shape), "problem": problem.name, "max_iter": int(max_iter)}
     errs: list[float] = []
     dvs: list[float] = []
     n0 = 0
@@ -192,7 +192,7 @@ def value_iteration(problem: Problem, grid: Grid, *, gain: float = 1.0, learning
     status, message = "max_iter", f"max_iter={max_iter} reached before max |e_n| <= {eps:g}"
     n = n0
     last_ckpt = time.perf_counter()
-    scale = None
+    scale = max(1.0, errs[0]) if errs and np.isfinite(errs[0]) else None
     try:
         while n < max_iter:
             emax, dv = 0.0, 0.0
