@@ -45,16 +45,20 @@ def run(ctx: StudyRun) -> None:
                 ctx.metric(f"jacobi_gain_limit_linearized_q25{suffix}", round(k_lim, 3))
                 ctx.metric(f"delta_v_dis_q25{suffix}",
                            round(delta_v_dis(float(res.value_function()(X0)), traj.exit_time), 4))
-        iters = []
+        iters, statuses = [], []
         for k in gains:
             res = _solve(problem, 25, gain=k)
             iters.append(res.iterations if res.success else None)
+            statuses.append(res.status)
         curves[mu] = iters
+        ctx.metric(f"iterations_vs_gain_q25{suffix}", iters)
+        ctx.metric(f"status_vs_gain_q25{suffix}", statuses)
         r15 = _solve(problem, 25, gain=1.5)
         ctx.metric(f"iterations_k1.5_q25{suffix}", r15.iterations if r15.success else None)
         ctx.metric(f"status_k1.5_q25{suffix}", r15.status)
         ok = [(n, k) for n, k in zip(iters, gains) if n is not None]
         ctx.metric(f"fastest_gain_q25{suffix}", min(ok)[1] if ok else None)
+        ctx.metric(f"iterations_fastest_gain_q25{suffix}", min(ok)[0] if ok else None)
         fail = [k for n, k in zip(iters, gains) if n is None and k > 1]
         ctx.metric(f"first_nonconverging_gain_q25{suffix}", min(fail) if fail else None)
         fine = backward_induction(vdp_time_varying(mu), vdp_fine_grid(fine_q), horizon, progress=ctx.progress)
