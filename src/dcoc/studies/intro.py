@@ -34,7 +34,7 @@ def run(ctx: StudyRun) -> None:
             break
     pts = np.array(pts)
     ax.plot(pts[:, 0], pts[:, 1], "k.-", label="u = 0, ..., 0, 1, ..., 1")
-    ax.plot(traj.states[:, 0], traj.states[:, 1], "b.-", label="greedy DP policy")
+    ax.plot(traj.states[:, 0], traj.states[:, 1], "bo--", mfc="none", ms=7, label="greedy DP policy")
     ax.plot([-3, 3, 3, -3, -3], [0, 0, 1, 1, 0], "r--", label="G")
     ax.set_xlabel("r1")
     ax.set_ylabel("r2")
