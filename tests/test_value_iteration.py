@@ -30,11 +30,10 @@ def test_drift_closed_form(drift, drift_grid):
 def test_convergence_for_gains_in_0_2(drift, drift_grid, gain, sweep):
     """Theorem 2.8: k in (0, 2) converges to V from any V0 (here exact, the dynamics map grid onto grid).
 
-    For k > 1 the errors first grow (the iteration matrix (1 - k) I + k S is non-normal) before they decay, so
-    the growth test is switched off here. (At k = 1.9 the transient reaches 1e10 and the rounding left behind
-    keeps max |e| near 3e-3 in plain NumPy as well: a floating-point limit, not a solver property.)"""
-    res = value_iteration(drift, drift_grid, gain=gain, initial=5.0, eps=1e-6, max_iter=20000, sweep=sweep,
-                          divergence_factor=np.inf)
+    For k > 1 the errors first grow (the iteration matrix (1 - k) I + k S is non-normal) before they decay.
+    (At k = 1.9 the transient reaches 3e10, beyond what double precision resolves at eps = 1e-6: the rounding
+    left behind keeps max |e| near 3e-3 in plain NumPy as well, and the solver rightly calls it diverged.)"""
+    res = value_iteration(drift, drift_grid, gain=gain, initial=5.0, eps=1e-6, max_iter=20000, sweep=sweep)
     assert res.success, res.message
     np.testing.assert_allclose(res.value, 11.0 - drift_grid.axes[0], atol=1e-6)
 
@@ -45,6 +44,7 @@ def test_divergence_reported(drift, drift_grid):
     assert res.status == "diverged"
     assert res.iterations < 1000
     assert "grew" in res.message or "non-finite" in res.message
+    assert value_iteration(drift, drift_grid, gain=1.9, initial=5.0, eps=1e-6, max_iter=20000).status == "diverged"
 
 
 def test_holding_k0_keeps_exit_sets_exact(drift, drift_grid):

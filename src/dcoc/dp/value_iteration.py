@@ -102,7 +102,7 @@ def _read_checkpoint(path, size, settings):
 def value_iteration(problem: Problem, grid: Grid, *, gain: float = 1.0, learning_rate: float = 0.0,
                     gain_bounds: tuple[float, float] | None = None, initial="exit-sets", hold_k0: bool | None = None,
                     sweep: str = "jacobi", eps: float = 1e-3, max_iter: int = 100_000, operator="auto",
-                    divergence_factor: float = 1e8, checkpoint: str | os.PathLike | None = None,
+                    divergence_threshold: float | None = None, checkpoint: str | os.PathLike | None = None,
                     checkpoint_every: float = 60.0, resume: bool = False, progress: bool = False,
                     callback: Callable[[int, float], None] | None = None, memory_limit: int | None = None,
                     threads: int | None = None, beyond_grid: str = "clamp") -> VIResult:
@@ -120,9 +120,10 @@ def value_iteration(problem: Problem, grid: Grid, *, gain: float = 1.0, learning
     operator : 'auto', 'stencil', 'matrix-free', or a prebuilt operator of this problem and grid.
     beyond_grid : 'clamp' or 'zero': the value of a successor in G but outside the grid box (see
         :mod:`dcoc.interpolation`); a prebuilt operator brings its own.
-    divergence_factor : report 'diverged' when max |e_n| exceeds this factor times max(1, max |e_0|).
-        For k > 1 the errors can grow for a while and still converge (the iteration is non-normal), so the
-        default is generous (1e8); ``np.inf`` leaves only the non-finite test.
+    divergence_threshold : report 'diverged' when max |e_n| exceeds it (or is not finite). The default,
+        eps / machine epsilon (4.5e12 for eps = 1e-3), is where double precision can no longer resolve eps: no
+        later iterate could be certified. Below it, growing errors are allowed to turn: for k > 1 the iteration
+        is non-normal, and errors can grow by many orders of magnitude before they decay (LEO 1, k = 2.25).
     checkpoint, checkpoint_every, resume : write the iterate to ``checkpoint`` every ``checkpoint_every``
         seconds (atomically) and at the end; with ``resume`` start from it.
     """
@@ -137,7 +138,10 @@ def value_iteration(problem: Problem, grid: Grid, *, gain: float = 1.0, learning
     gain = _check_number(gain, "gain")
     learning_rate = _check_number(learning_rate, "learning_rate", low=0.0)
     eps = _check_number(eps, "eps", low=0.0, low_inclusive=False)
-    divergence_factor = _check_number(divergence_factor, "divergence_factor", low=1.0, allow_inf=True)
+    if divergence_threshold is None:
+        divergence_threshold = eps / np.finfo(float).eps
+    divergence_threshold = _check_number(divergence_threshold, "divergence_threshold", low=0.0,
+                                         low_inclusive=False, allow_inf=True)
     if int(max_iter) != max_iter or max_iter < 1:
         raise ValueError(f"max_iter must be a positive integer, got {max_iter}")
     if sweep not in ("jacobi", "inplace"):
@@ -192,7 +196,6 @@ def value_iteration(problem: Problem, grid: Grid, *, gain: float = 1.0, learning
     status, message = "max_iter", f"max_iter={max_iter} reached before max |e_n| <= {eps:g}"
     n = n0
     last_ckpt = time.perf_counter()
-    scale = max(1.0, errs[0]) if errs and np.isfinite(errs[0]) else None
     try:
         while n < max_iter:
             emax, dv = 0.0, 0.0
@@ -213,8 +216,6 @@ def value_iteration(problem: Problem, grid: Grid, *, gain: float = 1.0, learning
             n += 1
             errs.append(emax)
             dvs.append(dv)
-            if scale is None:
-                scale = max(1.0, emax if np.isfinite(emax) else 1.0)
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix_str(f"max|e|={emax:.3g}", refresh=False)
@@ -223,10 +224,10 @@ def value_iteration(problem: Problem, grid: Grid, *, gain: float = 1.0, learning
             if not np.isfinite(emax):
                 status, message = "diverged", f"non-finite values at iteration {n}"
                 break
-            if emax > divergence_factor * scale:
+            if emax > divergence_threshold:
                 status = "diverged"
-                message = (f"max |e_n| grew to {emax:.3g} at iteration {n}, more than {divergence_factor:g} "
-                           f"times its first value {scale:.3g}")
+                message = (f"max |e_n| grew to {emax:.3g} at iteration {n}, beyond {divergence_threshold:.3g} "
+                           f"where eps = {eps:g} can no longer be resolved")
                 break
             if emax <= eps:
                 status, message = "converged", f"max |e_n| = {emax:.3g} <= eps = {eps:g} after {n} iterations"
