@@ -93,12 +93,13 @@ def format_table(study: Study, metrics: dict) -> str:
     return "\n".join(lines)
 
 
-def _fmt(v) -> str:
+def _fmt(v, width: int = 36) -> str:
     if isinstance(v, bool) or v is None:
         return str(v)
     if isinstance(v, float):
         return f"{v:.6g}"
-    return str(v)
+    text = str(v)
+    return text if len(text) <= width else text[:width - 22] + "... (results.json)"
 
 
 def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None = None, progress: bool = True,
