@@ -11,7 +11,7 @@ import numpy as np
 
 from .sets import ConstraintSet, FiniteControls, as_constraint_set, as_controls
 
-__all__ = ["Problem"]
+__all__ = ["Problem", "StochasticProblem"]
 
 
 class Problem:
@@ -102,11 +102,14 @@ class Problem:
         pts = self.U.points
         return pts[np.array([0, len(pts) - 1])]
 
+    def _probe_step(self, x, u):
+        """f at the probe points (the base problem: t = 0)."""
+        return self.step(x, u, np.zeros(len(x), dtype=np.int64))
+
     def _check_dynamics(self) -> None:
         x, u = self._probe, self._probe_controls()
-        t = np.zeros(2, dtype=np.int64)
         try:
-            out = self.step(x, u, t)
+            out = self._probe_step(x, u)
         except Exception as exc:  # report where the bad input comes from
             raise TypeError(f"dynamics failed on probe states of shape {x.shape} and controls of shape {u.shape}"
                             f" ({'f(x, u, t)' if self.time_varying else 'f(x, u)'}): {exc!r}") from exc
@@ -138,7 +141,7 @@ class Problem:
     def fingerprint(self) -> dict:
         """What identifies this problem in a saved solution: sets, controls and f on probe points."""
         x, u = self._probe, self._probe_controls()
-        fx = np.asarray(self.step(x, u, np.zeros(2, dtype=np.int64)), dtype=float)
+        fx = np.asarray(self._probe_step(x, u), dtype=float)
         return {
             "name": self.name,
             "n": self.n,
@@ -151,3 +154,38 @@ class Problem:
 
     def __repr__(self) -> str:
         return f"Problem({self.name!r}, n={self.n}, p={self.p}, |U|={len(self.U)}, G={self.G!r})"
+
+
+class StochasticProblem(Problem):
+    """A stochastic DCOC problem (4.1): x_{t+1} = f(x_t, u_t, w_t) with w_t from a finite Markov chain (4.2)-(4.3).
+
+    ``dynamics(x, u, w)`` takes disturbance values w of shape (..., q) (the chain's value rows)."""
+
+    def __init__(self, dynamics, G, U, disturbance, yield_fn=None, *, name: str = "stochastic problem",
+                 state_names=None, dt: float | None = None):
+        from .disturbances import MarkovChain
+
+        if not isinstance(disturbance, MarkovChain):
+            raise TypeError(f"disturbance must be a dcoc.MarkovChain, got {type(disturbance).__name__}")
+        self.disturbance = disturbance
+        super().__init__(dynamics, G, U, yield_fn, name=name, state_names=state_names, dt=dt)
+
+    def step(self, x, u, w=None) -> np.ndarray:
+        if w is None:
+            raise ValueError(f"problem {self.name!r} is stochastic: step needs the disturbance values w")
+        return self.dynamics(x, u, w)
+
+    def _probe_step(self, x, u):
+        return self.step(x, u, np.broadcast_to(self.disturbance.values[0], (len(x), self.disturbance.values.shape[1])))
+
+    def with_disturbance(self, i: int) -> Problem:
+        """The deterministic problem with w fixed to the chain's i-th value."""
+        wi = self.disturbance.values[i]
+        f = self.dynamics
+        return Problem(lambda x, u: f(x, u, np.broadcast_to(wi, x.shape[:-1] + wi.shape)), self.G, self.U,
+                       self._yield if self._yield is not None else self.constant_yield, name=f"{self.name}[w{i}]")
+
+    def fingerprint(self) -> dict:
+        fp = super().fingerprint()
+        fp["disturbance"] = self.disturbance.describe()
+        return fp

@@ -16,13 +16,8 @@ STATUSES = ("converged", "max_iter", "diverged", "interrupted")
 
 
 @dataclass
-class VIResult:
-    """What a value-iteration solve returns.
-
-    status: 'converged' (max |e_n| <= eps, (2.67)), 'max_iter', 'diverged' (non-finite or growing errors) or
-    'interrupted' (Ctrl-C; the last completed iterate is kept). ``iterations`` counts the sweeps performed,
-    the last one included (the one whose max |e_n| passed the test). ``max_error[i]`` is max |e| of (2.24) over the
-    grid in sweep i + 1 and ``delta_v[i]`` the signed Delta V of (2.68) that sweep made."""
+class IterationRecord:
+    """What every iterative DP solve returns: the values, status and message, and the per-sweep history."""
 
     problem: Problem
     grid: Grid
@@ -33,12 +28,23 @@ class VIResult:
     max_error: np.ndarray
     delta_v: np.ndarray
     wall_time: float
-    gains: np.ndarray | None = None
-    settings: dict = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
         return self.status == "converged"
+
+
+@dataclass
+class VIResult(IterationRecord):
+    """What a value-iteration solve returns.
+
+    status: 'converged' (max |e_n| <= eps, (2.67)), 'max_iter', 'diverged' (non-finite or growing errors) or
+    'interrupted' (Ctrl-C; the last completed iterate is kept). ``iterations`` counts the sweeps performed,
+    the last one included (the one whose max |e_n| passed the test). ``max_error[i]`` is max |e| of (2.24) over the
+    grid in sweep i + 1 and ``delta_v[i]`` the signed Delta V of (2.68) that sweep made."""
+
+    gains: np.ndarray | None = None
+    settings: dict = field(default_factory=dict)
 
     @property
     def value(self) -> np.ndarray:

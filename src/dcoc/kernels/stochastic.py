@@ -1,0 +1,86 @@
+"""Numba kernel of one stochastic sweep, (4.34) with (4.35), (4.48) or (4.49), on a grid times W.
+
+The flat state index is s |W| + w (grid state s in C order, the disturbance index fastest). For each (s, w, u_j)
+the successor f(x_s, u_j, w) is stored as a lower-corner index and d fractions, as in the deterministic kernels;
+the expectation (4.18) sums P_W(w' | w) over the interpolated values V(., w').
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+MODE_CONSTANT, MODE_ADAPTIVE, MODE_DAMPED = 0, 1, 2
+
+
+@njit(inline="always")
+def _expected_q(V, s, w, base, frac, gy, use_gy, gconst, offsets, P):
+    nW = P.shape[0]
+    d = frac.shape[3]
+    best = -np.inf
+    for j in range(base.shape[2]):
+        q = gy[s, w, j] if use_gy else gconst
+        b = base[s, w, j]
+        if b >= 0:
+            acc = 0.0
+            for c in range(offsets.shape[0]):
+                wgt = 1.0
+                for i in range(d):
+                    f = frac[s, w, j, i]
+                    wgt *= f if (c >> i) & 1 else 1.0 - f
+                if wgt != 0.0:
+                    idx = (b + offsets[c]) * nW
+                    ev = 0.0
+                    for w2 in range(nW):
+                        ev += P[w, w2] * V[idx + w2]
+                    acc += wgt * ev
+            q += acc
+        if q > best:
+            best = q
+    return best
+
+
+@njit(cache=True)
+def stochastic_sweep(V_read, V_write, base, frac, gy, use_gy, gconst, offsets, P, active, K, mode, delta, zeta,
+                     e_prev, n):
+    """One sweep; in place (Gauss-Seidel, w fastest) when V_write is V_read. Returns (max |e|, signed Delta V).
+
+    mode 0: V += k e. mode 1 (4.48): V += k e, then k += delta e. mode 2 (4.49): k is first set to k + delta e where
+    e_prev e >= 0 (e_prev = 0 before the first sweep) and to zeta k where e_prev e < 0, then V += k e.
+
+    Reading of (4.49): its increment delta e_n is taken with the error of the sweep that makes the sign test,
+    k_{n+1} = k_n + delta e_{n+1}. With it the stochastic pendulum needs 489 in-place sweeps at delta = 0.00375,
+    zeta = 0.95 (the dissertation's 488 counts the sweep that passes the test out); the literal k_n + delta e_n,
+    applied before or after the update, takes 515 or 535."""
+    nW = P.shape[0]
+    emax = 0.0
+    dvabs = -1.0
+    dvs = 0.0
+    for s in range(base.shape[0]):
+        for w in range(nW):
+            sv = s * nW + w
+            if not active[sv]:
+                V_write[sv] = V_read[sv]
+                continue
+            best = _expected_q(V_read, s, w, base, frac, gy, use_gy, gconst, offsets, P)
+            v = V_read[sv]
+            e = best - v
+            k = K[sv]
+            if mode == 2:
+                if e_prev[sv] * e >= 0.0:
+                    k = k + delta * e
+                else:
+                    k = zeta * k
+                K[sv] = k
+            dv = k * e
+            V_write[sv] = v + dv
+            if mode == 1:
+                K[sv] = k + delta * e
+            e_prev[sv] = e
+            ae = abs(e)
+            if not ae <= emax:
+                emax = ae
+            if abs(dv) > dvabs:
+                dvabs = abs(dv)
+                dvs = dv
+    return emax, dvs
