@@ -106,7 +106,8 @@ def main():
 
     print(f"LEO 1 grid {grid.shape}: {S} states x {len(problem.U)} controls; operator built in {t_build:.2f} s "
           f"({op.nbytes / 2**20:.1f} MiB; CSR would be {csr_mb:.0f} MiB)")
-    print(f"{'method':<38}{'median ms/sweep':>16}{'speed-up':>10}{'peak MiB':>10}  (peak: NumPy allocations in one sweep)")
+    print("peak MiB: NumPy allocations in one sweep")
+    print(f"{'method':<38}{'median ms/sweep':>16}{'speed-up':>10}{'peak MiB':>10}")
     for name, tm, mem in [("reference RegularGridInterpolator", t_r, m_r), ("SciPy CSR SpMV per control", t_c, m_c),
                           ("dcoc stencil, Jacobi (all cores)", t_j, m_j), ("dcoc stencil, in place (1 core)", t_i,
                                                                             peak_mb(inplace))]:

@@ -15,7 +15,8 @@ from .sets import Box, BoxControls, FiniteControls, Polytope, Predicate, control
 from .simulation import delta_v_dis, exit_time, simulate
 
 __all__ = [
-    "__version__", "Problem", "StochasticProblem", "MarkovChain", "stochastic_value_iteration", "Box", "Polytope", "Predicate", "FiniteControls", "BoxControls", "control_product",
+    "__version__", "Problem", "StochasticProblem", "MarkovChain", "stochastic_value_iteration", "Box", "Polytope",
+    "Predicate", "FiniteControls", "BoxControls", "control_product",
     "Grid", "gd", "lhs", "ValueFunction", "value_iteration", "backward_induction", "GreedyPolicy", "simulate",
     "exit_time", "delta_v_dis", "save_solution", "read_solution", "load_solution",
 ]

@@ -22,6 +22,15 @@ __all__ = ["METHODS", "GridArrays", "locate", "ValueFunction"]
 METHODS = {"linear": kernels.METHOD_LINEAR, "nearest": kernels.METHOD_NEAREST, "cubic": kernels.METHOD_CUBIC}
 
 
+BEYOND_GRID = ("clamp", "zero")
+
+
+def check_beyond_grid(beyond_grid: str) -> str:
+    if beyond_grid not in BEYOND_GRID:
+        raise ValueError(f"beyond_grid must be 'clamp' or 'zero', got {beyond_grid!r}")
+    return beyond_grid
+
+
 def method_code(method: str) -> int:
     try:
         return METHODS[method]
@@ -91,9 +100,7 @@ class ValueFunction:
         self.values = np.ascontiguousarray(values.reshape(-1))
         self.method = method
         self._check_method(method)
-        if beyond_grid not in ("clamp", "zero"):
-            raise ValueError(f"beyond_grid must be 'clamp' or 'zero', got {beyond_grid!r}")
-        self.beyond_grid = beyond_grid
+        self.beyond_grid = check_beyond_grid(beyond_grid)
         self.arrays = GridArrays.from_grid(grid)
 
     def _check_method(self, method: str) -> int:

@@ -18,7 +18,7 @@ import scipy.sparse as sp
 
 from . import kernels
 from .grid import Grid
-from .interpolation import locate
+from .interpolation import check_beyond_grid, locate
 from .problem import Problem
 
 __all__ = ["StencilBlock", "StencilOperator", "MatrixFreeOperator", "build_operator", "stencil_bytes"]
@@ -96,8 +96,7 @@ class _Operator:
     def __init__(self, problem: Problem, grid: Grid, t, chunk: int, beyond_grid: str):
         if grid.ndim != problem.n:
             raise ValueError(f"the grid has {grid.ndim} axes but the problem's state has dimension {problem.n}")
-        if beyond_grid not in ("clamp", "zero"):
-            raise ValueError(f"beyond_grid must be 'clamp' or 'zero', got {beyond_grid!r}")
+        check_beyond_grid(beyond_grid)
         self.problem, self.grid, self.t, self.chunk, self.beyond_grid = problem, grid, t, chunk, beyond_grid
         self.offsets = kernels.corner_offsets(grid.strides, grid.shape)
         self.in_G = np.zeros(grid.size, dtype=np.bool_)

@@ -9,6 +9,7 @@ from typing import Callable
 
 import numpy as np
 
+from .disturbances import MarkovChain
 from .sets import ConstraintSet, FiniteControls, as_constraint_set, as_controls
 
 __all__ = ["Problem", "StochasticProblem"]
@@ -163,8 +164,6 @@ class StochasticProblem(Problem):
 
     def __init__(self, dynamics, G, U, disturbance, yield_fn=None, *, name: str = "stochastic problem",
                  state_names=None, dt: float | None = None):
-        from .disturbances import MarkovChain
-
         if not isinstance(disturbance, MarkovChain):
             raise TypeError(f"disturbance must be a dcoc.MarkovChain, got {type(disturbance).__name__}")
         self.disturbance = disturbance
@@ -176,7 +175,8 @@ class StochasticProblem(Problem):
         return self.dynamics(x, u, w)
 
     def _probe_step(self, x, u):
-        return self.step(x, u, np.broadcast_to(self.disturbance.values[0], (len(x), self.disturbance.values.shape[1])))
+        w0 = self.disturbance.values[0]
+        return self.step(x, u, np.broadcast_to(w0, (len(x), w0.size)))
 
     def with_disturbance(self, i: int) -> Problem:
         """The deterministic problem with w fixed to the chain's i-th value."""

@@ -13,6 +13,7 @@ from ..kernels.stochastic import MODE_ADAPTIVE, MODE_CONSTANT, MODE_DAMPED, stoc
 from ..operator import StencilOperator
 from ..problem import StochasticProblem
 from .result import IterationRecord
+from .value_iteration import iterate
 
 __all__ = ["stochastic_value_iteration", "StochasticVIResult"]
 
@@ -68,25 +69,20 @@ def stochastic_value_iteration(problem: StochasticProblem, grid: Grid, *, gain: 
         MODE_ADAPTIVE if damping is None else MODE_DAMPED)
     P = np.ascontiguousarray(chain.P)
     errs, dvs = [], []
-    status, message = "max_iter", f"max_iter={max_iter} reached before max |e_n| <= {eps:g}"
-    n = 0
-    try:
-        while n < max_iter:
-            emax, dv = stochastic_sweep(V, V_other, base, frac, gy, use_gy, gconst, ops[0].offsets, P, in_g, K,
-                                        mode, float(learning_rate), float(damping or 1.0), e_prev, n)
-            if sweep == "jacobi":
-                V, V_other = V_other, V
-            n += 1
-            errs.append(emax)
-            dvs.append(dv)
-            if not np.isfinite(emax) or emax > divergence_threshold:
-                status, message = "diverged", f"max |e_n| = {emax:.3g} at iteration {n}"
-                break
-            if emax <= eps:
-                status, message = "converged", f"max |e_n| = {emax:.3g} <= eps = {eps:g} after {n} iterations"
-                break
-    except KeyboardInterrupt:
-        status, message = "interrupted", f"interrupted after {n} iterations; the last completed iterate is kept"
+    it = {"V": V, "other": V_other, "n": 0}
+
+    def sweep_once():
+        V, V_other = it["V"], it["other"]
+        out = stochastic_sweep(V, V_other, base, frac, gy, use_gy, gconst, ops[0].offsets, P, in_g, K, mode,
+                               float(learning_rate), float(damping or 1.0), e_prev, it["n"])
+        if sweep == "jacobi":
+            it["V"], it["other"] = V_other, V
+        it["n"] += 1
+        return out
+
+    status, message, n = iterate(sweep_once, n0=0, max_iter=max_iter, eps=eps,
+                                 divergence_threshold=divergence_threshold, errs=errs, dvs=dvs)
+    V = it["V"]
     settings = {"gain": gain, "learning_rate": learning_rate, "damping": damping, "initial": initial,
                 "sweep": sweep, "eps": eps, "grid_shape": list(grid.shape), "n_disturbances": nW}
     return StochasticVIResult(problem, grid, V, status, message, n, np.asarray(errs), np.asarray(dvs),

@@ -193,58 +193,72 @@ def value_iteration(problem: Problem, grid: Grid, *, gain: float = 1.0, learning
         from ..progress import iteration_bar
 
         bar = iteration_bar(max_iter, initial=n0, desc=f"VI k={gain:g}" + (f" d={learning_rate:g}" if adapt else ""))
-    status, message = "max_iter", f"max_iter={max_iter} reached before max |e_n| <= {eps:g}"
-    n = n0
-    last_ckpt = time.perf_counter()
+    it = {"V": V, "other": V_other}
+    last_ckpt = [time.perf_counter()]
+
+    def sweep_once():
+        V, V_other = it["V"], it["other"]
+        emax, dv, dv_abs = 0.0, 0.0, -1.0
+        for s0, blk in op.blocks():
+            e, d = kernels.sweep(V, V_other, s0, blk, active, K, adapt=adapt, delta=learning_rate, kmin=kmin,
+                                 kmax=kmax, nchunks=nchunks)
+            if not e <= emax:
+                emax = e
+            if abs(d) > dv_abs:
+                dv_abs, dv = abs(d), d
+        if sweep == "jacobi":
+            it["V"], it["other"] = V_other, V
+        return emax, dv
+
+    def after(n, emax):
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str(f"max|e|={emax:.3g}", refresh=False)
+        if callback is not None:
+            callback(n, emax)
+        if checkpoint is not None and time.perf_counter() - last_ckpt[0] > checkpoint_every:
+            _write_checkpoint(checkpoint, it["V"], K, n, errs, dvs, settings)
+            last_ckpt[0] = time.perf_counter()
+
     try:
-        while n < max_iter:
-            emax, dv = 0.0, 0.0
-            dv_abs = -1.0
-            for s0, blk in op.blocks():
-                if sweep == "jacobi":
-                    e, d = kernels.sweep(V, V_other, s0, blk, active, K, adapt=adapt, delta=learning_rate,
-                                         kmin=kmin, kmax=kmax, nchunks=nchunks)
-                else:
-                    e, d = kernels.sweep(V, V, s0, blk, active, K, adapt=adapt, delta=learning_rate,
-                                         kmin=kmin, kmax=kmax)
-                if not e <= emax:
-                    emax = e
-                if abs(d) > dv_abs:
-                    dv_abs, dv = abs(d), d
-            if sweep == "jacobi":
-                V, V_other = V_other, V
-            n += 1
-            errs.append(emax)
-            dvs.append(dv)
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix_str(f"max|e|={emax:.3g}", refresh=False)
-            if callback is not None:
-                callback(n, emax)
-            if not np.isfinite(emax):
-                status, message = "diverged", f"non-finite values at iteration {n}"
-                break
-            if emax > divergence_threshold:
-                status = "diverged"
-                message = (f"max |e_n| grew to {emax:.3g} at iteration {n}, beyond {divergence_threshold:.3g} "
-                           f"where eps = {eps:g} can no longer be resolved")
-                break
-            if emax <= eps:
-                status, message = "converged", f"max |e_n| = {emax:.3g} <= eps = {eps:g} after {n} iterations"
-                break
-            if checkpoint is not None and time.perf_counter() - last_ckpt > checkpoint_every:
-                _write_checkpoint(checkpoint, V, K, n, errs, dvs, settings)
-                last_ckpt = time.perf_counter()
-    except KeyboardInterrupt:
-        status, message = "interrupted", f"interrupted after {n} iterations; the last completed iterate is kept"
+        status, message, n = iterate(sweep_once, n0=n0, max_iter=max_iter, eps=eps,
+                                     divergence_threshold=divergence_threshold, errs=errs, dvs=dvs, after=after)
     finally:
         if bar is not None:
             bar.close()
+    V = it["V"]
     if checkpoint is not None:
         _write_checkpoint(checkpoint, V, K, n, errs, dvs, settings)
     return VIResult(problem=problem, grid=grid, values=V, status=status, message=f"{message}; {op_msg}",
                     iterations=n, max_error=np.asarray(errs), delta_v=np.asarray(dvs),
                     wall_time=time.perf_counter() - t_start, gains=K.copy() if adapt else None, settings=settings)
+
+
+def iterate(sweep_once, *, n0: int, max_iter: int, eps: float, divergence_threshold: float, errs: list, dvs: list,
+            after=None):
+    """The iteration loop every VI solver shares: call ``sweep_once() -> (max |e|, signed Delta V)`` until the test
+    (2.67) passes, max_iter sweeps are done, the errors pass ``divergence_threshold`` (or are not finite), or Ctrl-C.
+    Appends to ``errs`` and ``dvs``; ``after(n, max |e|)`` runs after each sweep. Returns (status, message, n)."""
+    status, message = "max_iter", f"max_iter={max_iter} reached before max |e_n| <= {eps:g}"
+    n = n0
+    try:
+        while n < max_iter:
+            emax, dv = sweep_once()
+            n += 1
+            errs.append(emax)
+            dvs.append(dv)
+            if after is not None:
+                after(n, emax)
+            if not np.isfinite(emax):
+                return "diverged", f"non-finite values at iteration {n}", n
+            if emax > divergence_threshold:
+                return "diverged", (f"max |e_n| grew to {emax:.3g} at iteration {n}, beyond "
+                                    f"{divergence_threshold:.3g} where eps = {eps:g} can no longer be resolved"), n
+            if emax <= eps:
+                return "converged", f"max |e_n| = {emax:.3g} <= eps = {eps:g} after {n} iterations", n
+    except KeyboardInterrupt:
+        return "interrupted", f"interrupted after {n} iterations; the last completed iterate is kept", n
+    return status, message, n
 
 
 def _threads() -> int:
