@@ -14,6 +14,10 @@ KEYS = {
     + ["iterations_k1.5_q25", "optimum_fine_dp", "optimum_fine_dp_mu1"],
     "leo1": ["iterations_k1", "iterations_k2.75", "iterations_adaptive_k0_2_delta_0.013", "lifetime_300km_days",
              "lifetime_275km_days", "uncontrolled_300km_days", "uncontrolled_275km_minutes"],
+    "pendulum": ["iterations_vi", "iterations_delta_0.00375_zeta_0.95", "iterations_vi_jacobi",
+                 "iterations_delta_0.00375_zeta_0.95_jacobi"],
+    "glider": ["iterations_vi", "iterations_best_zeta_0.95", "iterations_best_zeta_0.93", "iterations_vi_inplace"],
+    "acc-dp": ["iterations_vi", "iterations_delta_0.019_zeta_0.95", "mean_exit_time_s"],
 }
 
 

@@ -73,12 +73,22 @@ class GreedyPolicy:
 
 
 def load_solution(path, problem: Problem | None = None, method: str = "linear"):
-    """Load a saved solution. With ``problem``: check it was solved for this problem and return its greedy policy.
+    """Load a saved solution. With ``problem``: check it was solved for this problem and return its greedy policy
+    (a :class:`dcoc.StochasticGreedyPolicy` for a stochastic problem).
     Without: return (grid, values, header)."""
-    grid, values, header = read_solution(path, problem)
+    from .problem import StochasticProblem
+
+    if isinstance(problem, StochasticProblem):
+        from .stochastic_policy import StochasticGreedyPolicy
+
+        return StochasticGreedyPolicy.load(path, problem)
+    grid, values, header = read_solution(path)
     if problem is None:
         return grid, values, header
     meta = header.get("meta", {})
+    if meta.get("kind") == "stochastic":
+        raise ValueError(f"{path} holds a stochastic value function V(x, w); pass its StochasticProblem")
+    grid, values, header = read_solution(path, problem)
     vf = ValueFunction(grid, values, problem.G, meta.get("method", method), meta.get("beyond_grid", "clamp"))
     return GreedyPolicy(problem, vf, tie_tol=meta.get("tie_tol", 1e-9))
 

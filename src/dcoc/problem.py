@@ -9,7 +9,7 @@ from typing import Callable
 
 import numpy as np
 
-from .disturbances import MarkovChain
+from .disturbances import MarkovChain, ModeModel, StateDependentChain
 from .sets import ConstraintSet, FiniteControls, as_constraint_set, as_controls
 
 __all__ = ["Problem", "StochasticProblem"]
@@ -158,34 +158,92 @@ class Problem:
 
 
 class StochasticProblem(Problem):
-    """A stochastic DCOC problem (4.1): x_{t+1} = f(x_t, u_t, w_t) with w_t from a finite Markov chain (4.2)-(4.3).
+    """A stochastic DCOC problem (4.1): x_{t+1} = f(x_t, u_t, w_t) with w_t from a finite chain (4.2)-(4.3),
+    or the hybrid problem (4.58): x_{t+1} = f(x_t, u_t, w_t, theta_t) with modes from a :class:`ModeModel`.
 
-    ``dynamics(x, u, w)`` takes disturbance values w of shape (..., q) (the chain's value rows)."""
+    ``dynamics(x, u, w)`` (or ``dynamics(x, u, w, theta)`` with ``modes``) takes disturbance values w of shape
+    (..., q) (rows of the chain's values) and integer modes theta of shape (...). ``disturbance`` is a
+    :class:`MarkovChain` or a :class:`StateDependentChain` (P_W(w' | w, x), Section 4.6.2)."""
 
-    def __init__(self, dynamics, G, U, disturbance, yield_fn=None, *, name: str = "stochastic problem",
-                 state_names=None, dt: float | None = None):
-        if not isinstance(disturbance, MarkovChain):
-            raise TypeError(f"disturbance must be a dcoc.MarkovChain, got {type(disturbance).__name__}")
-        self.disturbance = disturbance
+    def __init__(self, dynamics, G, U, disturbance, yield_fn=None, *, modes: ModeModel | None = None,
+                 name: str = "stochastic problem", state_names=None, dt: float | None = None):
+        if not isinstance(disturbance, (MarkovChain, StateDependentChain)):
+            raise TypeError(f"disturbance must be a dcoc.MarkovChain or dcoc.StateDependentChain, got "
+                            f"{type(disturbance).__name__}")
+        if modes is not None:
+            if not isinstance(modes, ModeModel):
+                raise TypeError(f"modes must be a dcoc.ModeModel or None, got {type(modes).__name__}")
+            modes.validate(len(disturbance))
+            if modes.transitions is not None and disturbance.state_dependent:
+                raise ValueError("mode-dependent transitions and a state-dependent chain cannot be combined: "
+                                 "give the modes no transitions, or a MarkovChain")
+        self.disturbance, self.modes = disturbance, modes
         super().__init__(dynamics, G, U, yield_fn, name=name, state_names=state_names, dt=dt)
 
-    def step(self, x, u, w=None) -> np.ndarray:
+    @property
+    def n_modes(self) -> int:
+        """Number of branches of the expectation (4.60): the modes, or 1 without a mode model."""
+        return 1 if self.modes is None else self.modes.n_modes
+
+    def step(self, x, u, w=None, theta=None) -> np.ndarray:
         if w is None:
             raise ValueError(f"problem {self.name!r} is stochastic: step needs the disturbance values w")
-        return self.dynamics(x, u, w)
+        if self.modes is None:
+            return self.dynamics(x, u, w)
+        if theta is None:
+            raise ValueError(f"problem {self.name!r} is hybrid: step needs the modes theta")
+        return self.dynamics(x, u, w, theta)
+
+    def successors(self, x, u, w_index, mode: int | np.ndarray = 0) -> np.ndarray:
+        """f(x, u, w, theta) for disturbance indices ``w_index`` (N,) (and modes)."""
+        wv = self.disturbance.values[np.asarray(w_index, dtype=np.int64)]
+        wv = np.broadcast_to(wv, x.shape[:-1] + wv.shape[-1:])
+        th = np.broadcast_to(np.asarray(mode, dtype=np.int64), x.shape[:-1])
+        return np.asarray(self.step(x, u, wv, th), dtype=float)
+
+    @property
+    def transition_table(self) -> np.ndarray:
+        """All transition rows P_W(. | w, x, p) stacked, shape (R, |W|); see :meth:`transition_rows`."""
+        if self.modes is not None and self.modes.transitions is not None:
+            return self.modes.transitions.reshape(-1, len(self.disturbance))
+        return self.disturbance.table
+
+    def transition_rows(self, x, w_index, mode: int | np.ndarray = 0) -> np.ndarray:
+        """Row of :attr:`transition_table` for each current (x, w, theta)."""
+        w_index = np.asarray(w_index, dtype=np.int64)
+        if self.modes is not None and self.modes.transitions is not None:
+            return np.asarray(mode, dtype=np.int64) * len(self.disturbance) + w_index
+        return np.broadcast_to(self.disturbance.rows(x, w_index), np.shape(x)[:-1])
+
+    def mode_probabilities(self, x, u, w_index) -> np.ndarray:
+        """P_theta(p | nn(x), nn(u), w) of (4.59), shape (N, n_modes); ones without a mode model."""
+        x = np.atleast_2d(x)
+        if self.modes is None:
+            return np.ones((x.shape[0], 1))
+        wv = self.disturbance.values[np.broadcast_to(np.asarray(w_index, dtype=np.int64), x.shape[:-1])]
+        return self.modes.probs(x, u, wv)
 
     def _probe_step(self, x, u):
-        w0 = self.disturbance.values[0]
-        return self.step(x, u, np.broadcast_to(w0, (len(x), w0.size)))
+        return self.successors(x, u, np.zeros(len(x), dtype=np.int64), 0)
 
-    def with_disturbance(self, i: int) -> Problem:
-        """The deterministic problem with w fixed to the chain's i-th value."""
-        wi = self.disturbance.values[i]
-        f = self.dynamics
-        return Problem(lambda x, u: f(x, u, np.broadcast_to(wi, x.shape[:-1] + wi.shape)), self.G, self.U,
-                       self._yield if self._yield is not None else self.constant_yield, name=f"{self.name}[w{i}]")
+    def _check_dynamics(self) -> None:
+        super()._check_dynamics()
+        x, u = self._probe, self._probe_controls()
+        zero = np.zeros(len(x), dtype=np.int64)
+        self.transition_rows(x, zero)
+        self.mode_probabilities(x, u, zero)
+
+    def with_disturbance(self, i: int, mode: int = 0) -> Problem:
+        """The deterministic problem with w fixed to the chain's i-th value (and theta to ``mode``)."""
+        def f(x, u):
+            return self.successors(x, u, np.full(x.shape[:-1], i, dtype=np.int64), mode)
+
+        return Problem(f, self.G, self.U, self._yield if self._yield is not None else self.constant_yield,
+                       name=f"{self.name}[w{i},p{mode}]")
 
     def fingerprint(self) -> dict:
         fp = super().fingerprint()
         fp["disturbance"] = self.disturbance.describe()
+        if self.modes is not None:
+            fp["modes"] = self.modes.describe()
         return fp

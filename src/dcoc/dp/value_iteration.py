@@ -92,7 +92,7 @@ def _read_checkpoint(path, size, settings):
             raise ValueError(f"checkpoint {path} has format {meta.get('format')}, expected {CHECKPOINT_FORMAT}")
         if z["V"].size != size:
             raise ValueError(f"checkpoint {path} holds {z['V'].size} states, the grid has {size}")
-        keys = ("gain", "learning_rate", "sweep", "grid_shape", "problem")
+        keys = ("gain", "learning_rate", "damping", "sweep", "grid_shape", "problem")
         mismatch = [k for k in keys if meta["settings"].get(k) != settings.get(k)]
         if mismatch:
             raise ValueError(f"checkpoint {path} was written with other settings: {mismatch}")
@@ -188,13 +188,9 @@ def value_iteration(problem: Problem, grid: Grid, *, gain: float = 1.0, learning
     adapt = learning_rate > 0
     V_other = V.copy() if sweep == "jacobi" else V
     nchunks = 4 * max(1, _threads())
-    bar = None
-    if progress:
-        from ..progress import iteration_bar
-
-        bar = iteration_bar(max_iter, initial=n0, desc=f"VI k={gain:g}" + (f" d={learning_rate:g}" if adapt else ""))
     it = {"V": V, "other": V_other}
-    last_ckpt = [time.perf_counter()]
+    monitor = Monitor(progress, max_iter, n0, f"VI k={gain:g}" + (f" d={learning_rate:g}" if adapt else ""),
+                      callback, checkpoint, checkpoint_every, lambda: (it["V"], K), errs, dvs, settings)
 
     def sweep_once():
         V, V_other = it["V"], it["other"]
@@ -210,28 +206,54 @@ def value_iteration(problem: Problem, grid: Grid, *, gain: float = 1.0, learning
             it["V"], it["other"] = V_other, V
         return emax, dv
 
-    def after(n, emax):
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix_str(f"max|e|={emax:.3g}", refresh=False)
-        if callback is not None:
-            callback(n, emax)
-        if checkpoint is not None and time.perf_counter() - last_ckpt[0] > checkpoint_every:
-            _write_checkpoint(checkpoint, it["V"], K, n, errs, dvs, settings)
-            last_ckpt[0] = time.perf_counter()
-
-    try:
+    with monitor:
         status, message, n = iterate(sweep_once, n0=n0, max_iter=max_iter, eps=eps,
-                                     divergence_threshold=divergence_threshold, errs=errs, dvs=dvs, after=after)
-    finally:
-        if bar is not None:
-            bar.close()
+                                     divergence_threshold=divergence_threshold, errs=errs, dvs=dvs,
+                                     after=monitor.after)
     V = it["V"]
-    if checkpoint is not None:
-        _write_checkpoint(checkpoint, V, K, n, errs, dvs, settings)
+    monitor.final(n)
     return VIResult(problem=problem, grid=grid, values=V, status=status, message=f"{message}; {op_msg}",
                     iterations=n, max_error=np.asarray(errs), delta_v=np.asarray(dvs),
                     wall_time=time.perf_counter() - t_start, gains=K.copy() if adapt else None, settings=settings)
+
+
+class Monitor:
+    """What runs after each sweep of any VI solver: the progress bar, the user's callback(n, max |e|) and the
+    periodic atomic checkpoint of ``state() -> (V, K)``."""
+
+    def __init__(self, progress, max_iter, n0, desc, callback, checkpoint, checkpoint_every, state, errs, dvs,
+                 settings):
+        self.bar = None
+        if progress:
+            from ..progress import iteration_bar
+
+            self.bar = iteration_bar(max_iter, initial=n0, desc=desc)
+        self.callback, self.checkpoint, self.every, self.state = callback, checkpoint, checkpoint_every, state
+        self.errs, self.dvs, self.settings = errs, dvs, settings
+        self.last = time.perf_counter()
+
+    def after(self, n, emax):
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix_str(f"max|e|={emax:.3g}", refresh=False)
+        if self.callback is not None:
+            self.callback(n, emax)
+        if self.checkpoint is not None and time.perf_counter() - self.last > self.every:
+            self.final(n)
+            self.last = time.perf_counter()
+
+    def final(self, n):
+        if self.checkpoint is not None:
+            V, K = self.state()
+            _write_checkpoint(self.checkpoint, V, K, n, self.errs, self.dvs, self.settings)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.close()
+        return False
 
 
 def iterate(sweep_once, *, n0: int, max_iter: int, eps: float, divergence_threshold: float, errs: list, dvs: list,

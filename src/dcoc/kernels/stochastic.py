@@ -1,8 +1,10 @@
 """Numba kernel of one stochastic sweep, (4.34) with (4.35), (4.48) or (4.49), on a grid times W.
 
 The flat state index is s |W| + w (grid state s in C order, the disturbance index fastest). For each (s, w, u_j)
-the successor f(x_s, u_j, w) is stored as a lower-corner index and d fractions, as in the deterministic kernels;
-the expectation (4.18) sums P_W(w' | w) over the interpolated values V(., w').
+and branch p (a hybrid mode, Section 4.5.2; one branch without modes) the successor f(x_s, u_j, w, p) is stored as
+a lower-corner index and d fractions, as in the deterministic kernels, with the branch probability
+P_theta(p | x_s, u_j, w) and a row of the transition table P_W(. | w, x_s, p). The expectation is (4.18), or
+(4.60) with modes.
 """
 
 from __future__ import annotations
@@ -14,35 +16,40 @@ MODE_CONSTANT, MODE_ADAPTIVE, MODE_DAMPED = 0, 1, 2
 
 
 @njit(inline="always")
-def _expected_q(V, s, w, base, frac, gy, use_gy, gconst, offsets, P):
-    nW = P.shape[0]
-    d = frac.shape[3]
+def _expected_q(V, s, w, base, frac, prob, rows, table, gy, use_gy, gconst, offsets):
+    nW = table.shape[1]
+    d = frac.shape[4]
+    nB = base.shape[3]
     best = -np.inf
     for j in range(base.shape[2]):
-        q = gy[s, w, j] if use_gy else gconst
-        b = base[s, w, j]
-        if b >= 0:
+        q = gy[s, j] if use_gy else gconst
+        for p in range(nB):
+            b = base[s, w, j, p]
+            pp = prob[s, w, j, p]
+            if b < 0 or pp == 0.0:
+                continue
+            r = rows[s, w, p]
             acc = 0.0
             for c in range(offsets.shape[0]):
                 wgt = 1.0
                 for i in range(d):
-                    f = frac[s, w, j, i]
+                    f = frac[s, w, j, p, i]
                     wgt *= f if (c >> i) & 1 else 1.0 - f
                 if wgt != 0.0:
                     idx = (b + offsets[c]) * nW
                     ev = 0.0
                     for w2 in range(nW):
-                        ev += P[w, w2] * V[idx + w2]
+                        ev += table[r, w2] * V[idx + w2]
                     acc += wgt * ev
-            q += acc
+            q += pp * acc
         if q > best:
             best = q
     return best
 
 
 @njit(cache=True)
-def stochastic_sweep(V_read, V_write, base, frac, gy, use_gy, gconst, offsets, P, active, K, mode, delta, zeta,
-                     e_prev, n):
+def stochastic_sweep(V_read, V_write, base, frac, prob, rows, table, gy, use_gy, gconst, offsets, active, K, mode,
+                     delta, zeta, e_prev):
     """One sweep; in place (Gauss-Seidel, w fastest) when V_write is V_read. Returns (max |e|, signed Delta V).
 
     mode 0: V += k e. mode 1 (4.48): V += k e, then k += delta e. mode 2 (4.49): k is first set to k + delta e where
@@ -52,7 +59,7 @@ def stochastic_sweep(V_read, V_write, base, frac, gy, use_gy, gconst, offsets, P
     k_{n+1} = k_n + delta e_{n+1}. With it the stochastic pendulum needs 489 in-place sweeps at delta = 0.00375,
     zeta = 0.95 (the dissertation's 488 counts the sweep that passes the test out); the literal k_n + delta e_n,
     applied before or after the update, takes 515 or 535."""
-    nW = P.shape[0]
+    nW = table.shape[1]
     emax = 0.0
     dvabs = -1.0
     dvs = 0.0
@@ -62,7 +69,7 @@ def stochastic_sweep(V_read, V_write, base, frac, gy, use_gy, gconst, offsets, P
             if not active[sv]:
                 V_write[sv] = V_read[sv]
                 continue
-            best = _expected_q(V_read, s, w, base, frac, gy, use_gy, gconst, offsets, P)
+            best = _expected_q(V_read, s, w, base, frac, prob, rows, table, gy, use_gy, gconst, offsets)
             v = V_read[sv]
             e = best - v
             k = K[sv]

@@ -1,0 +1,64 @@
+"""What the stochastic-DP studies share: iterations against the learning rate (Figures 4.6, 4.8, 4.9) and the
+Monte-Carlo summary written as metrics."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..dp.stochastic import stochastic_value_iteration
+
+
+def delta_curve(problem, grid, operator, deltas, damping, *, gain=1.0, sweep="inplace", eps=0.01, initial=1.0,
+                max_iter=20_000, progress=False):
+    """Iterations to convergence for each delta (None where it did not converge) and the statuses."""
+    from ..progress import iteration_bar
+
+    iters, statuses = [], []
+    bar = iteration_bar(len(deltas), desc=f"delta sweep zeta={damping}") if progress else None
+    for d in deltas:
+        r = stochastic_value_iteration(problem, grid, gain=gain, learning_rate=float(d), damping=damping,
+                                       sweep=sweep, eps=eps, initial=initial, max_iter=max_iter, operator=operator)
+        iters.append(r.iterations if r.success else None)
+        statuses.append(r.status)
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    return iters, statuses
+
+
+def first_failure(deltas, iters):
+    """The smallest delta that did not converge (None if all did)."""
+    bad = [float(d) for d, n in zip(deltas, iters) if n is None]
+    return min(bad) if bad else None
+
+
+def best(deltas, iters):
+    """(fewest iterations, its delta) over the converged runs, or (None, None)."""
+    ok = [(n, float(d)) for d, n in zip(deltas, iters) if n is not None]
+    return min(ok) if ok else (None, None)
+
+
+def plot_curves(ctx, deltas, curves: dict, title: str, name: str, ylabel="iterations to max|e| <= 0.01"):
+    from ._plot import plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    for (label, it), mk in zip(curves.items(), ("ko", "rx", "go", "bs")):
+        ax.plot(deltas, [np.nan if v is None else v for v in it], mk, mfc="none", label=label)
+    ax.set_xlabel("learning rate delta")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ctx.save_figure(fig, name)
+
+
+def mc_metrics(ctx, mc, prefix: str, dt: float | None = None, unit: str = "") -> None:
+    """mean, 95 % interval and the censored count of a Monte-Carlo result."""
+    s = mc.summary(dt)
+    ctx.metric(f"{prefix}{unit}", round(s["mean"], 2))
+    ctx.metric(f"{prefix}_ci95{unit}", [round(v, 2) for v in s["ci95"]])
+    ctx.metric(f"{prefix}_runs", s["runs"])
+    ctx.metric(f"{prefix}_censored", s["censored"])
+    if s["censored"]:
+        ctx.note(f"{prefix}: {s['censored']} of {s['runs']} runs were still in G at the cap of {s['max_steps']} "
+                 "steps (censored); the mean counts them at the cap and is a lower bound")
