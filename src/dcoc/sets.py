@@ -20,6 +20,7 @@ __all__ = [
     "BoxControls",
     "control_product",
     "as_constraint_set",
+    "polytope_form",
 ]
 
 
@@ -261,3 +262,27 @@ def as_controls(U) -> FiniteControls:
     if isinstance(U, Box):
         raise TypeError("a Box of controls must be discretized for DP: use BoxControls(lower, upper, num)")
     return FiniteControls(U)
+
+
+def polytope_form(G) -> tuple[np.ndarray, np.ndarray]:
+    """(C, b) with G = {x : C x <= b}; a Box keeps only its finite bounds."""
+    if isinstance(G, Polytope):
+        return G.C, G.b + G.atol
+    if isinstance(G, Box):
+        n = G.ndim
+        rows, rhs = [], []
+        for i in range(n):
+            if np.isfinite(G.upper[i]):
+                r = np.zeros(n)
+                r[i] = 1.0
+                rows.append(r)
+                rhs.append(G.upper[i] + G.atol)
+            if np.isfinite(G.lower[i]):
+                r = np.zeros(n)
+                r[i] = -1.0
+                rows.append(r)
+                rhs.append(-G.lower[i] + G.atol)
+        if not rows:
+            return np.zeros((1, n)), np.ones(1)
+        return np.array(rows), np.array(rhs)
+    raise TypeError(f"no polytope form for {type(G).__name__}")

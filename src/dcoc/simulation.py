@@ -17,9 +17,9 @@ from . import kernels
 from .interpolation import method_code
 from .policy import GreedyPolicy
 from .problem import Problem
-from .sets import Box, Polytope
+from .sets import Box, Polytope, polytope_form
 
-__all__ = ["Trajectory", "simulate", "exit_time", "delta_v_dis", "polytope_form"]
+__all__ = ["Trajectory", "simulate", "exit_time", "delta_v_dis"]
 
 
 @dataclass
@@ -39,30 +39,6 @@ class Trajectory:
     @property
     def censored(self) -> bool:
         return not self.exited
-
-
-def polytope_form(G) -> tuple[np.ndarray, np.ndarray]:
-    """(C, b) with G = {x : C x <= b}; a Box keeps only its finite bounds."""
-    if isinstance(G, Polytope):
-        return G.C, G.b + G.atol
-    if isinstance(G, Box):
-        n = G.ndim
-        rows, rhs = [], []
-        for i in range(n):
-            if np.isfinite(G.upper[i]):
-                r = np.zeros(n)
-                r[i] = 1.0
-                rows.append(r)
-                rhs.append(G.upper[i] + G.atol)
-            if np.isfinite(G.lower[i]):
-                r = np.zeros(n)
-                r[i] = -1.0
-                rows.append(r)
-                rhs.append(-G.lower[i] + G.atol)
-        if not rows:
-            return np.zeros((1, n)), np.ones(1)
-        return np.array(rows), np.array(rhs)
-    raise TypeError(f"no polytope form for {type(G).__name__}")
 
 
 def _check_x0(problem: Problem, x0) -> np.ndarray:

@@ -1,0 +1,143 @@
+"""Open-loop DCOC for linear systems, Section 3.2.1: the direct programs (MILP (3.14), LP (3.15)) with a fixed N
+and the iterative horizon procedures Algorithm 3.1 (LP-iter) and Algorithm 3.2 (MILP-iter).
+
+The exit time reported for a control sequence is always simulated from it on the model (with u = 0 after the
+sequence ends) and tested with the model's feasibility tolerance; the program's own estimate
+max{t <= N : e_t = 0} + 1 (Step 4 of the algorithms) is kept beside it as ``tau_program``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .linear_model import LinearDCOC
+from .programs import build_program
+from .solver import HighsSolver
+
+__all__ = ["OpenLoopResult", "solve_direct", "lp_iter", "milp_iter", "zero_control_exit_time"]
+
+E_ZERO = 1e-7  # e_t below this counts as 0 in Step 4 (normalized units)
+
+
+@dataclass
+class OpenLoopResult:
+    method: str
+    status: str
+    message: str
+    controls: np.ndarray
+    exit_time: int
+    tau_program: int
+    N: int
+    tau_lb: int
+    programs_solved: int
+    solve_time: float
+    wall_time: float
+    history: list = field(default_factory=list)
+
+    @property
+    def success(self) -> bool:
+        return self.status == "optimal"
+
+    def __repr__(self) -> str:
+        return (f"OpenLoopResult({self.method}: exit_time={self.exit_time}, status={self.status!r}, N={self.N}, "
+                f"tau_lb={self.tau_lb}, programs={self.programs_solved}, solve_time={self.solve_time:.3g}s)")
+
+
+def zero_control_exit_time(model: LinearDCOC, x0, t0: int = 0, max_steps: int = 1_000_000) -> int:
+    """tau(x0, {0}), Step 1 of Algorithm 3.1 (needs 0 in U)."""
+    if not model.zero_control_admissible:
+        raise ValueError("u = 0 is not in U: give tau_lb explicitly (the exit time of an admissible sequence)")
+    return model.exit_time(x0, np.zeros((0, model.p)), t0, max_steps=max_steps)
+
+
+def _tau(prog, sol) -> int:
+    e = prog.exit_indicator(sol)
+    zero = np.nonzero(e <= (0.5 if prog.kind == "milp" else E_ZERO))[0]
+    last = zero.max() + 1 if zero.size else 0  # t index: e[t - 1] is e_t
+    return int(max(last, prog.tau_lb - 1)) + 1
+
+
+def _solve_once(model, x0, N, tau_lb, kind, solver, t0, big_m, q, weight):
+    prog = build_program(model, x0, N, tau_lb, kind, t0=t0, big_m=big_m, q=q, weight=weight)
+    out = solver.solve(prog)
+    return prog, out
+
+
+def solve_direct(model: LinearDCOC, x0, N: int, kind: str = "milp", *, tau_lb: int | None = None, t0: int = 0,
+                 big_m: float = 100.0, q=None, weight: float = 0.0, time_limit: float | None = None) -> OpenLoopResult:
+    """MILP-direct / LP-direct: one program with horizon N and tau_lb (default tau(x0, {0}), capped at N)."""
+    t_start = time.perf_counter()
+    x0 = model.check_x0(x0, t0)
+    if kind not in ("milp", "lp"):
+        raise ValueError(f"kind must be 'milp' or 'lp', got {kind!r}")
+    if tau_lb is None:
+        tau_lb = min(zero_control_exit_time(model, x0, t0), N)
+    solver = HighsSolver(time_limit=time_limit)
+    prog, out = _solve_once(model, x0, N, tau_lb, kind, solver, t0, big_m, q, weight)
+    return _result(f"{kind}-direct", model, x0, t0, prog, out, 1, out.solve_time, t_start,
+                   [{"N": N, "tau_lb": tau_lb, "status": out.status, "solve_time": out.solve_time}])
+
+
+def _result(method, model, x0, t0, prog, out, count, solve_time, t_start, history):
+    if not out.has_solution:
+        return OpenLoopResult(method, out.status, out.message, np.zeros((0, model.p)), 0, 0, prog.N, prog.tau_lb,
+                              count, solve_time, time.perf_counter() - t_start, history)
+    U = prog.controls(out.x)
+    status = out.status if method.startswith("milp") else ("optimal" if out.optimal else out.status)
+    return OpenLoopResult(method, status, out.message, U, model.exit_time(x0, U, t0), _tau(prog, out.x), prog.N,
+                          prog.tau_lb, count, solve_time, time.perf_counter() - t_start, history)
+
+
+def _iterate(kind, model, x0, alpha, tau_lb, t0, big_m, q, weight, time_limit, max_programs, method):
+    """Steps 2-8 of Algorithms 3.1 / 3.2: N = tau_lb + alpha, solve, tau_lb = tau while e_N = 0."""
+    if int(alpha) != alpha or alpha < 1:
+        raise ValueError(f"alpha must be a positive integer, got {alpha}")
+    t_start = time.perf_counter()
+    solver = HighsSolver(time_limit=time_limit)
+    history, total = [], 0.0
+    for count in range(1, max_programs + 1):
+        N = tau_lb + alpha
+        prog, out = _solve_once(model, x0, N, tau_lb, kind, solver, t0, big_m, q, weight)
+        total += out.solve_time
+        rec = {"N": N, "tau_lb": tau_lb, "status": out.status, "solve_time": out.solve_time}
+        history.append(rec)
+        if not out.has_solution:
+            return _result(method, model, x0, t0, prog, out, count, total, t_start, history)
+        tau = _tau(prog, out.x)
+        rec["tau"] = tau
+        if tau <= N:  # e_N > 0: the solution exits within the horizon (Step 5 fails)
+            return _result(method, model, x0, t0, prog, out, count, total, t_start, history)
+        tau_lb = tau
+    res = _result(method, model, x0, t0, prog, out, max_programs, total, t_start, history)
+    res.status, res.message = "max_programs", f"still inside G after {max_programs} programs (N = {N})"
+    return res
+
+
+def lp_iter(model: LinearDCOC, x0, alpha_lp: int, *, tau_lb: int | None = None, t0: int = 0, q=None,
+            weight: float = 0.0, time_limit: float | None = None, max_programs: int = 10_000) -> OpenLoopResult:
+    """Algorithm 3.1: LP (3.15) over growing horizons N = tau_lb + alpha_LP."""
+    x0 = model.check_x0(x0, t0)
+    if tau_lb is None:
+        tau_lb = zero_control_exit_time(model, x0, t0)
+    return _iterate("lp", model, x0, alpha_lp, tau_lb, t0, 100.0, q, weight, time_limit, max_programs, "lp-iter")
+
+
+def milp_iter(model: LinearDCOC, x0, alpha_milp: int, *, alpha_lp: int = 25, t0: int = 0, big_m: float = 100.0,
+              weight: float = 0.0, time_limit: float | None = None, max_programs: int = 10_000) -> OpenLoopResult:
+    """Algorithm 3.2: tau_lb from Algorithm 3.1 (LP-iter with alpha_LP), then MILP (3.14) over N = tau_lb +
+    alpha_MILP. The exit time of the LP-iter solution is the lower bound (it is admissible)."""
+    t_start = time.perf_counter()
+    x0 = model.check_x0(x0, t0)
+    lp = lp_iter(model, x0, alpha_lp, t0=t0, weight=weight, time_limit=time_limit, max_programs=max_programs)
+    if lp.exit_time < 1:
+        raise RuntimeError(f"Algorithm 3.1 found no admissible sequence: {lp.message}")
+    res = _iterate("milp", model, x0, alpha_milp, lp.exit_time, t0, big_m, None, weight, time_limit, max_programs,
+                   "milp-iter")
+    res.history = [dict(h, program="lp") for h in lp.history] + [dict(h, program="milp") for h in res.history]
+    res.solve_time += lp.solve_time
+    res.programs_solved += lp.programs_solved
+    res.wall_time = time.perf_counter() - t_start
+    return res

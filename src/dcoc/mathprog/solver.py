@@ -1,0 +1,119 @@
+"""HiGHS (through highspy) for the LPs and MILPs of Chapters 3 and 5, with a time limit and an honest status:
+'optimal', 'time_limit' (with or without an incumbent: ``has_solution``), 'infeasible', 'unbounded' or 'error'."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import highspy
+import numpy as np
+
+from .programs import Program
+
+__all__ = ["SolveOutcome", "HighsSolver"]
+
+INF = highspy.kHighsInf
+_STATUS = {
+    highspy.HighsModelStatus.kOptimal: "optimal",
+    highspy.HighsModelStatus.kTimeLimit: "time_limit",
+    highspy.HighsModelStatus.kInfeasible: "infeasible",
+    highspy.HighsModelStatus.kUnbounded: "unbounded",
+    highspy.HighsModelStatus.kUnboundedOrInfeasible: "infeasible",
+    highspy.HighsModelStatus.kIterationLimit: "iteration_limit",
+    highspy.HighsModelStatus.kSolutionLimit: "time_limit",
+    highspy.HighsModelStatus.kInterrupt: "time_limit",
+}
+
+
+@dataclass
+class SolveOutcome:
+    status: str
+    has_solution: bool
+    x: np.ndarray | None
+    objective: float
+    solve_time: float
+    message: str
+    mip_gap: float | None = None
+
+    @property
+    def optimal(self) -> bool:
+        return self.status == "optimal"
+
+
+def _clip_inf(a):
+    a = np.asarray(a, dtype=np.float64).copy()
+    a[a == np.inf] = INF
+    a[a == -np.inf] = -INF
+    return a
+
+
+class HighsSolver:
+    """Solve :class:`Program` s with HiGHS. ``time_limit`` in seconds (None: none); ``primal_tol`` is HiGHS's
+    primal feasibility tolerance, kept well below the models' feasibility tolerance (see
+    :mod:`dcoc.mathprog.linear_model`)."""
+
+    def __init__(self, time_limit: float | None = None, mip_rel_gap: float = 1e-9, primal_tol: float = 1e-9,
+                 threads: int | None = None):
+        if time_limit is not None and not time_limit > 0:
+            raise ValueError(f"time_limit must be > 0 seconds or None, got {time_limit}")
+        self.time_limit, self.mip_rel_gap, self.primal_tol, self.threads = time_limit, mip_rel_gap, primal_tol, threads
+        self.h = None
+        self.prog = None
+
+    def _new(self):
+        h = highspy.Highs()
+        h.setOptionValue("output_flag", False)
+        h.setOptionValue("primal_feasibility_tolerance", self.primal_tol)
+        h.setOptionValue("mip_feasibility_tolerance", self.primal_tol)
+        h.setOptionValue("mip_rel_gap", self.mip_rel_gap)
+        if self.time_limit is not None:
+            h.setOptionValue("time_limit", float(self.time_limit))
+        if self.threads is not None:
+            h.setOptionValue("threads", int(self.threads))
+        return h
+
+    def load(self, prog: Program) -> None:
+        """Pass ``prog`` to a new HiGHS model (kept for :meth:`resolve`)."""
+        h = self._new()
+        A = prog.A.tocsc()
+        lp = highspy.HighsLp()
+        lp.num_col_, lp.num_row_ = prog.n_vars, A.shape[0]
+        lp.col_cost_ = np.asarray(prog.c, dtype=np.float64)
+        lp.col_lower_, lp.col_upper_ = _clip_inf(prog.col_lower), _clip_inf(prog.col_upper)
+        lp.row_lower_, lp.row_upper_ = _clip_inf(prog.row_lower), _clip_inf(prog.row_upper)
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = A.indptr.astype(np.int32)
+        lp.a_matrix_.index_ = A.indices.astype(np.int32)
+        lp.a_matrix_.value_ = A.data.astype(np.float64)
+        lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = prog.n_vars, A.shape[0]
+        if prog.integrality.any():
+            lp.integrality_ = [highspy.HighsVarType.kInteger if b else highspy.HighsVarType.kContinuous
+                               for b in prog.integrality]
+        h.passModel(lp)
+        self.h, self.prog = h, prog
+
+    def solve(self, prog: Program) -> SolveOutcome:
+        """Build a fresh model for ``prog`` and solve it."""
+        t0 = time.perf_counter()
+        self.load(prog)
+        return self._run(t0)
+
+    def resolve(self) -> SolveOutcome:
+        """Solve the loaded model again after bound/cost changes (HiGHS warm-starts from its last basis)."""
+        return self._run(time.perf_counter())
+
+    def _run(self, t0) -> SolveOutcome:
+        h = self.h
+        h.run()
+        ms = h.getModelStatus()
+        status = _STATUS.get(ms, "error")
+        info = h.getInfo()
+        has = info.primal_solution_status == highspy.SolutionStatus.kSolutionStatusFeasible
+        x = np.array(h.getSolution().col_value) if has else None
+        gap = float(info.mip_gap) if self.prog is not None and self.prog.integrality.any() and has else None
+        obj = float(info.objective_function_value) if has else float("nan")
+        msg = h.modelStatusToString(ms)
+        if status == "time_limit":
+            msg += " (incumbent kept)" if has else " (no feasible point found)"
+        return SolveOutcome(status, bool(has), x, obj, time.perf_counter() - t0, msg, gap)

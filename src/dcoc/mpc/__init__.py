@@ -1,0 +1,5 @@
+"""Model predictive control: the LP-based MPC of Algorithm 3.3."""
+
+from .lp_mpc import MPCResult, lp_mpc
+
+__all__ = ["lp_mpc", "MPCResult"]
