@@ -18,6 +18,8 @@ KEYS = {
                  "iterations_delta_0.00375_zeta_0.95_jacobi"],
     "glider": ["iterations_vi", "iterations_best_zeta_0.95", "iterations_best_zeta_0.93", "iterations_vi_inplace"],
     "acc-dp": ["iterations_vi", "iterations_delta_0.019_zeta_0.95", "mean_exit_time_s"],
+    "vdp-linear": ["zero_control_exit", "milp_direct_N45_exit", "milp_iter_exit", "lp_direct_N75_exit", "mpc_exit"],
+    "attitude-linear": ["zero_control_exit", "milp_iter_exit", "lp_direct_N225_exit", "mpc_exit"],
 }
 
 

@@ -125,87 +125,86 @@ def build_program(model: LinearDCOC, x0, N: int, tau_lb: int = 1, kind: str = "m
     if kind == "milp":
         col_lo[eo:eo + ne], col_hi[eo:eo + ne] = 0.0, 1.0
         integ[eo:eo + ne] = True
+        integ[uo:uo + nu] = model.integer_controls
     else:
         col_lo[eo:eo + ne] = 0.0
     if has_zeta:
         col_lo[zo:] = 0.0
-    rows, cols, vals = [], [], []
-    rlo, rhi = [], []
-    r = 0
+    steps = [model.step_data(t0 + t) for t in range(N + 1)]
     x0h = model.normalize(np.asarray(x0, dtype=float))
-    ident = np.arange(n)
-    dyn_rows = np.zeros((N, n), dtype=np.int64)
+    rows, cols, vals, rlo, rhi = [], [], [], [], []
+    r = 0
+
+    def add(rr, cc, vv):
+        rows.append(np.asarray(rr, dtype=np.int64).ravel())
+        cols.append(np.asarray(cc, dtype=np.int64).ravel())
+        vals.append(np.asarray(vv, dtype=float).ravel())
+
+    # dynamics, t-major: row r + t n + i:  x_{t+1} - A_t x_t - B_t u_t - B_abs,t zeta_t = d_t (+ A_0 x0 at t = 0)
+    T = np.arange(N)
+    As = np.stack([steps[t].A for t in range(N)])
+    Bs = np.stack([steps[t].B for t in range(N)])
+    dyn_rows = (r + T[:, None] * n + np.arange(n)[None, :]).astype(np.int64)
+    add(dyn_rows, xo + dyn_rows - r, np.ones((N, n)))
+    t, i, j = np.nonzero(As[1:])
+    add(r + (t + 1) * n + i, xo + t * n + j, -As[1:][t, i, j])
+    t, i, j = np.nonzero(Bs)
+    add(r + t * n + i, uo + t * p + j, -Bs[t, i, j])
+    if steps[0].B_abs is not None:
+        Bz = np.stack([steps[t].B_abs for t in range(N)])
+        t, i, j = np.nonzero(Bz)
+        add(r + t * n + i, zo + t * p + j, -Bz[t, i, j])
+    rhs = np.stack([steps[t].d for t in range(N)])
+    rhs[0] += steps[0].A @ x0h
+    rlo.append(rhs.ravel())
+    rhi.append(rhs.ravel())
+    r += N * n
+    # controls: bounds from single-variable rows, other rows of C_c u_t <= b_c,t
     for t in range(N):
-        s = model.step_data(t0 + t)
-        # x_{t+1} - A x_t - B u_t - B_abs zeta_t = d_t (+ A x0 at t = 0)
-        rr = r + ident
-        dyn_rows[t] = rr
-        rows.append(rr)
-        cols.append(xo + t * n + ident)
-        vals.append(np.ones(n))
-        if t > 0:
-            ii, jj = np.nonzero(s.A)
-            rows.append(r + ii)
-            cols.append(xo + (t - 1) * n + jj)
-            vals.append(-s.A[ii, jj])
-        ii, jj = np.nonzero(s.B)
-        rows.append(r + ii)
-        cols.append(uo + t * p + jj)
-        vals.append(-s.B[ii, jj])
-        if s.B_abs is not None:
-            ii, jj = np.nonzero(s.B_abs)
-            rows.append(r + ii)
-            cols.append(zo + t * p + jj)
-            vals.append(-s.B_abs[ii, jj])
-        rhs = s.d + (s.A @ x0h if t == 0 else 0.0)
-        rlo.append(rhs)
-        rhi.append(rhs)
-        r += n
-        # control bounds and rows
-        blo, bhi, rest = _bound_rows(s.Cc, s.bc)
+        st = steps[t]
+        blo, bhi, rest = _bound_rows(st.Cc, st.bc)
         col_lo[uo + t * p:uo + (t + 1) * p] = blo
         col_hi[uo + t * p:uo + (t + 1) * p] = bhi
         if rest.size:
-            Cr = s.Cc[rest]
-            ii, jj = np.nonzero(Cr)
-            rows.append(r + ii)
-            cols.append(uo + t * p + jj)
-            vals.append(Cr[ii, jj])
+            Cr = st.Cc[rest]
+            i, j = np.nonzero(Cr)
+            add(r + i, uo + t * p + j, Cr[i, j])
             rlo.append(np.full(rest.size, -np.inf))
-            rhi.append(s.bc[rest])
+            rhi.append(st.bc[rest])
             r += rest.size
-        if has_zeta:  # u - zeta <= 0, -u - zeta <= 0
-            for sign in (1.0, -1.0):
-                rows += [r + np.arange(p), r + np.arange(p)]
-                cols += [uo + t * p + np.arange(p), zo + t * p + np.arange(p)]
-                vals += [np.full(p, sign), np.full(p, -1.0)]
-                rlo.append(np.full(p, -np.inf))
-                rhi.append(np.zeros(p))
-                r += p
-    state_rows = np.zeros(N + 1, dtype=np.int64)
-    for t in range(1, N + 1):
-        state_rows[t - 1] = r
-        s = model.step_data(t0 + t)
-        m = s.Cs.shape[0]
-        ii, jj = np.nonzero(s.Cs)
-        rows.append(r + ii)
-        cols.append(xo + (t - 1) * n + jj)
-        vals.append(s.Cs[ii, jj])
-        if t >= tau_lb:
-            rows.append(r + np.arange(m))
-            cols.append(np.full(m, eo + t - tau_lb))
-            vals.append(np.full(m, -(big_m if kind == "milp" else 1.0)))
-        rlo.append(np.full(m, -np.inf))
-        rhi.append(s.bs)
-        r += m
-    state_rows[N] = r
+    if has_zeta:  # u - zeta <= 0 and -u - zeta <= 0, (3.34)
+        k = np.arange(nu)
+        for sign in (1.0, -1.0):
+            add(r + k, uo + k, np.full(nu, sign))
+            add(r + k, zo + k, np.full(nu, -1.0))
+            rlo.append(np.full(nu, -np.inf))
+            rhi.append(np.zeros(nu))
+            r += nu
+    # state constraints of t = 1..N
+    ms = np.array([steps[t].Cs.shape[0] for t in range(1, N + 1)])
+    state_rows = np.concatenate([[r], r + np.cumsum(ms)]).astype(np.int64)
+    if np.all(ms == ms[0]):
+        Cst = np.stack([steps[t].Cs for t in range(1, N + 1)])
+        t, i, j = np.nonzero(Cst)
+        add(state_rows[t] + i, xo + t * n + j, Cst[t, i, j])
+    else:
+        for t in range(1, N + 1):
+            i, j = np.nonzero(steps[t].Cs)
+            add(state_rows[t - 1] + i, xo + (t - 1) * n + j, steps[t].Cs[i, j])
+    rhi.append(np.concatenate([steps[t].bs for t in range(1, N + 1)]))
+    rlo.append(np.full(int(ms.sum()), -np.inf))
+    tt = np.arange(tau_lb, N + 1)
+    e_coef = -(big_m if kind == "milp" else 1.0)
+    for k, t in enumerate(tt):
+        m = ms[t - 1]
+        add(state_rows[t - 1] + np.arange(m), np.full(m, eo + k), np.full(m, e_coef))
+    r = int(state_rows[-1])
     mono_start = -1
     if kind != "recovery" and K > 1:  # e_{t-1} - e_t <= 0
         mono_start = r
         k = np.arange(K - 1)
-        rows += [r + k, r + k]
-        cols += [eo + k, eo + k + 1]
-        vals += [np.ones(K - 1), -np.ones(K - 1)]
+        add(r + k, eo + k, np.ones(K - 1))
+        add(r + k, eo + k + 1, -np.ones(K - 1))
         rlo.append(np.full(K - 1, -np.inf))
         rhi.append(np.zeros(K - 1))
         r += K - 1

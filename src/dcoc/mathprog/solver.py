@@ -54,10 +54,11 @@ class HighsSolver:
     :mod:`dcoc.mathprog.linear_model`)."""
 
     def __init__(self, time_limit: float | None = None, mip_rel_gap: float = 1e-9, primal_tol: float = 1e-9,
-                 threads: int | None = None):
+                 threads: int | None = None, mip_abs_gap: float | None = None):
         if time_limit is not None and not time_limit > 0:
             raise ValueError(f"time_limit must be > 0 seconds or None, got {time_limit}")
         self.time_limit, self.mip_rel_gap, self.primal_tol, self.threads = time_limit, mip_rel_gap, primal_tol, threads
+        self.mip_abs_gap = mip_abs_gap
         self.h = None
         self.prog = None
 
@@ -67,6 +68,8 @@ class HighsSolver:
         h.setOptionValue("primal_feasibility_tolerance", self.primal_tol)
         h.setOptionValue("mip_feasibility_tolerance", self.primal_tol)
         h.setOptionValue("mip_rel_gap", self.mip_rel_gap)
+        if self.mip_abs_gap is not None:
+            h.setOptionValue("mip_abs_gap", float(self.mip_abs_gap))
         if self.time_limit is not None:
             h.setOptionValue("time_limit", float(self.time_limit))
         if self.threads is not None:
@@ -94,9 +97,15 @@ class HighsSolver:
         self.h, self.prog = h, prog
 
     def solve(self, prog: Program) -> SolveOutcome:
-        """Build a fresh model for ``prog`` and solve it."""
+        """Build a fresh model for ``prog`` and solve it. A MILP whose objective takes integer values only (integer
+        costs on integer variables, none on continuous ones) stops once the incumbent is within 1 of the bound,
+        which proves it optimal (unless ``mip_abs_gap`` was given)."""
         t0 = time.perf_counter()
         self.load(prog)
+        if self.mip_abs_gap is None and prog.integrality.any():
+            c = prog.c
+            integral = np.all(c[~prog.integrality] == 0) and np.all(c == np.round(c))
+            self.h.setOptionValue("mip_abs_gap", 1.0 - 1e-6 if integral else 1e-6)
         return self._run(t0)
 
     def resolve(self) -> SolveOutcome:
@@ -109,7 +118,7 @@ class HighsSolver:
         ms = h.getModelStatus()
         status = _STATUS.get(ms, "error")
         info = h.getInfo()
-        has = info.primal_solution_status == highspy.SolutionStatus.kSolutionStatusFeasible
+        has = (status == "optimal" or info.primal_solution_status == highspy.SolutionStatus.kSolutionStatusFeasible)
         x = np.array(h.getSolution().col_value) if has else None
         gap = float(info.mip_gap) if self.prog is not None and self.prog.integrality.any() and has else None
         obj = float(info.objective_function_value) if has else float("nan")

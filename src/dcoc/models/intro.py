@@ -26,5 +26,13 @@ def intro_problem(n_controls: int = 11) -> Problem:
                    FiniteControls(gd(0.0, 1.0, n_controls)), name="intro", state_names=["r1", "r2"])
 
 
+def intro_linear_model():
+    """The same example as a linear DCOC problem (3.7) for the programs of Chapter 3 (u in [0, 1] continuous)."""
+    from ..mathprog.linear_model import LinearDCOC
+
+    return LinearDCOC(np.eye(2), np.array([[-1.0], [-0.1]]), Box([-3.0, 0.0], [3.0, 1.0]), Box([0.0], [1.0]),
+                      np.array([1.0, 0.0]), name="intro (linear)")
+
+
 def intro_grid() -> Grid:
     return Grid([gd(-3.0, 3.0, 61), gd(0.0, 1.0, 101)])

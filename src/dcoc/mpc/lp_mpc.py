@@ -35,6 +35,7 @@ class MPCResult:
     recovery_steps: int
     infeasible_recoveries: int
     reuse: bool
+    reuse_fallbacks: int = 0  # reused models that HiGHS could not solve, solved again from a fresh model
     history: list = field(default_factory=list)
 
     @property
@@ -142,7 +143,7 @@ def lp_mpc(model: LinearDCOC, x0, alpha_lp: int, *, G_tight=None, N_recover: int
     tau_lb0 = int(min(max(tau_lb0, 1), N_ub))
     reused = None
     states, controls, times, nlps, history = [x.copy()], [], [], [], []
-    recoveries = infeasible = 0
+    recoveries = infeasible = fallbacks = 0
     bar = None
     if progress:
         from ..progress import iteration_bar
@@ -168,8 +169,12 @@ def lp_mpc(model: LinearDCOC, x0, alpha_lp: int, *, G_tight=None, N_recover: int
                     N = int(tau_lb + alpha_lp)
                     if reuse:
                         if reused is None or N > reused.cap:
-                            reused = _ReusedLP(ctrl, x, t_sys, max(2 * N, 64), weight, time_limit)
+                            reused = _ReusedLP(ctrl, x, t_sys, N + 2 * int(alpha_lp), weight, time_limit)
                         out, U, info = reused.solve(x, t_sys, N, tau_lb)
+                        if U is None and out.status != "infeasible":  # numerical trouble: solve afresh
+                            fallbacks += 1
+                            reused = None
+                            out, U, info = _rebuilt_lp(ctrl, x, t_sys, N, tau_lb, weight, solver)
                     else:
                         out, U, info = _rebuilt_lp(ctrl, x, t_sys, N, tau_lb, weight, solver)
                     count += 1
@@ -204,4 +209,4 @@ def lp_mpc(model: LinearDCOC, x0, alpha_lp: int, *, G_tight=None, N_recover: int
         if bar is not None:
             bar.close()
     return MPCResult(t_sys, censored, np.array(states), np.array(controls).reshape(-1, model.p), np.array(times),
-                     np.array(nlps), recoveries, infeasible, reuse, history)
+                     np.array(nlps), recoveries, infeasible, reuse, fallbacks, history)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..dp import value_iteration
-from ..models.intro import X0, intro_grid, intro_problem
+from ..mathprog import milp_iter
+from ..models.intro import X0, intro_grid, intro_linear_model, intro_problem
 from ..simulation import exit_time, simulate
 from ._base import Study, StudyRun, register
 
@@ -21,6 +22,10 @@ def run(ctx: StudyRun) -> None:
     ctx.metric("exit_time_bang_sequence", exit_time(problem, bang[:, None], X0))
     ctx.settings.update(grid=list(grid.shape), controls=len(problem.U), solver=res.settings)
     ctx.note("grid DP is exact here: every successor of a grid point is a grid point")
+    milp = milp_iter(intro_linear_model(), X0, 5, alpha_lp=5)
+    ctx.metric("exit_time_milp", milp.exit_time)
+    ctx.metric("milp_status", milp.status)
+    ctx.settings.update(milp="Algorithm 3.2, alpha_MILP = alpha_LP = 5, u in [0, 1] continuous")
 
     from ._plot import plt
 
@@ -43,4 +48,4 @@ def run(ctx: StudyRun) -> None:
     ctx.save_figure(fig, "figure_1_1")
 
 
-register(Study("intro", "1.1", "example (1.1)", {"exit_time_optimal": 17}, run))
+register(Study("intro", "1.1", "example (1.1)", {"exit_time_optimal": 17, "exit_time_milp": 17}, run))

@@ -1,0 +1,99 @@
+"""One stochastic value-iteration sweep (4.60) of the ACC problem (Section 4.6.3: 15 x 10 grid, 21 lead speeds,
+5 controls, 2 modes) and of the same problem on a grid 10 times finer per axis (150 x 100, 100 times the states).
+
+Times, in the same process, the compiled kernel (dcoc.kernels.stochastic, Jacobi order) and a plain NumPy
+reference of the same sweep (gather the 2^d corners, weight them, multiply by the transition rows, sum over modes,
+max over controls), checks that both give the same iterate, and prints medians, the ratio and peak memory
+(tracemalloc, NumPy allocations).
+
+    python benchmarks/bench_stochastic_sweep.py [--repeats 15]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+import tracemalloc
+
+import numpy as np
+
+from dcoc.grid import Grid, gd
+from dcoc.kernels.stochastic import MODE_CONSTANT, stochastic_sweep
+from dcoc.models.acc import acc_problem
+from dcoc.stochastic_operator import StochasticOperator
+
+
+def median_time(fn, repeats):
+    fn()
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return statistics.median(ts)
+
+
+def peak_mb(fn):
+    tracemalloc.start()
+    fn()
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return peak / 2**20
+
+
+def numpy_sweep(op, V):
+    """The reference: one Jacobi sweep of (4.34)-(4.35) with k = 1, all in NumPy."""
+    S, nW, M, B = op.base.shape
+    V2 = V.reshape(S, nW)
+    d = op.frac.shape[-1]
+    Q = np.full((S, nW, M), op.gconst)
+    for p in range(B):
+        b = op.base[..., p].astype(np.int64)
+        ok = b >= 0
+        bb = np.where(ok, b, 0)
+        ev = np.zeros((S, nW, M))
+        T = op.table[op.rows[:, :, p]]  # (S, nW, nW')
+        for c, off in enumerate(op.offsets):
+            w = np.ones((S, nW, M))
+            for i in range(d):
+                f = op.frac[..., p, i].astype(np.float64)
+                w *= f if (c >> i) & 1 else 1.0 - f
+            ev += w * np.einsum("swmk,swk->swm", V2[bb + off], T)
+        Q += np.where(ok, op.prob[..., p] * ev, 0.0)
+    return np.where(np.repeat(op.in_G, nW), Q.max(axis=2).reshape(-1), 0.0)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=15)
+    args = ap.parse_args()
+    problem = acc_problem()
+    for label, grid in (("ACC grid 15 x 10", Grid([gd(10.0, 80.0, 15), gd(25.4, 30.0, 10)])),
+                        ("100x states 150 x 100", Grid([gd(10.0, 80.0, 150), gd(25.4, 30.0, 100)]))):
+        op = StochasticOperator(problem, grid)
+        nW = len(problem.disturbance)
+        rng = np.random.default_rng(0)
+        V = np.where(np.repeat(op.in_G, nW), rng.uniform(0, 100, grid.size * nW), 0.0)
+        active = np.repeat(op.in_G, nW)
+        out = np.empty_like(V)
+        K = np.ones(V.size)
+        ep = np.zeros(V.size)
+
+        def compiled():
+            stochastic_sweep(V, out, op.base, op.frac, op.prob, op.rows, op.table, np.zeros((1, 1)), False,
+                             op.gconst, op.offsets, active, K, MODE_CONSTANT, 0.0, 1.0, ep)
+
+        compiled()
+        ref = numpy_sweep(op, V)
+        err = float(np.max(np.abs(out - ref)))
+        tc = median_time(compiled, args.repeats)
+        tn = median_time(lambda: numpy_sweep(op, V), max(3, args.repeats // 3))
+        print(f"{label}: {grid.size * nW} states x {len(problem.U)} controls x {problem.n_modes} modes")
+        print(f"  compiled sweep   {1e3 * tc:9.3f} ms  (peak {peak_mb(compiled):7.2f} MB)")
+        print(f"  NumPy reference  {1e3 * tn:9.3f} ms  (peak {peak_mb(lambda: numpy_sweep(op, V)):7.2f} MB)")
+        print(f"  ratio {tn / tc:7.1f}x, max |difference| {err:.2e}, operator {op.nbytes / 2**20:.2f} MB")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,67 @@
+"""Study ``attitude-linear``: spacecraft attitude with two reaction wheels, Section 3.4.1.2, by MILP, LP and
+LP-based MPC: Table 3.2 and Figure 3.3, for the model linearized from the stated physics (unsuffixed keys) and for
+the printed matrices (``_printed``); see :mod:`dcoc.models.attitude` for the reading."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..models.attitude import DEG, X0, attitude_linear_model
+from ._base import Study, StudyRun, register
+from ._linear import mpc_runs, open_loop_table
+
+REFERENCE = {"zero_control_exit": 54, "milp_iter_exit": 172, "lp_direct_N225_exit": 77, "mpc_exit": 172,
+             "milp_direct_N175_exit": 172, "milp_direct_N200_exit": 172, "milp_direct_N225_exit": 172,
+             "milp_iter_alpha5_exit": 172, "milp_iter_alpha10_exit": 172, "milp_iter_alpha15_exit": 172,
+             "lp_direct_N175_exit": 172, "lp_direct_N200_exit": 172, "lp_iter_alpha25_exit": 172,
+             "lp_iter_alpha50_exit": 172, "lp_iter_alpha75_exit": 172, "mpc_mean_step_ms": 330,
+             "mpc_worst_step_ms": 1140, "milp_direct_N225_worst_ms": 6890, "milp_iter_alpha5_worst_ms": 1390}
+
+
+def run(ctx: StudyRun) -> None:
+    quick = ctx.quick
+    repeats = 1 if quick else 10
+    ctx.settings.update(x0=X0.tolist(), big_m=100, q=1, solver="HiGHS", repeats_for_times=repeats,
+                        mpc_alpha_lp=50, N_ub="inf", milp_time_limit_s=120,
+                        linearization="Jacobian at omega = 0, wheels (190, -100), Euler angles 0; Euler, dt = 2 s")
+    results = {}
+    for which, sfx in (("physical", ""), ("printed", "_printed")):
+        model = attitude_linear_model(which)
+        light = quick and which == "printed"  # its optimum of some 650 steps makes the MILPs slow
+        best = open_loop_table(ctx, model, X0, milp_N=() if light else (175, 200, 225), lp_N=(175, 200, 225),
+                               milp_alphas=(5,) if light else (5, 10, 15), alpha_lp_for_milp=50,
+                               lp_alphas=(50,) if light else (25, 50, 75), repeats=repeats, time_limit=120,
+                               suffix=sfx)
+        mpc = None
+        if which == "physical":  # the printed model's 650-step optimum makes every MPC LP four times longer
+            mpc = mpc_runs(ctx, model, X0, 50, runs=1 if quick else 3, suffix=sfx)
+        results[which] = (model, best, mpc)
+    ctx.note("printed B and d (Section 3.4.1.2) differ from the linearization of the stated physics by a dropped "
+             f"leading digit; with them the optimum is {ctx.metrics['milp_iter_exit_printed']} steps, with the "
+             f"linearization {ctx.metrics['milp_iter_exit']}")
+    _figure(ctx, results["physical"])
+
+
+def _figure(ctx, res):
+    from ._plot import plt
+
+    model, best, mpc = res
+    traj = model.trajectory(X0, best.controls[:best.exit_time])
+    fig, ax = plt.subplots(3, 1, figsize=(6, 7.5), sharex=True)
+    ax[0].plot(np.arange(len(traj)), traj[:, 1] / DEG, "b", label=f"MILP-iter (tau = {best.exit_time})")
+    ax[0].plot(np.arange(len(mpc.states)), mpc.states[:, 1] / DEG, "r--", label=f"MPC (tau = {mpc.exit_time})")
+    for v in (44.995, 45.005):
+        ax[0].axhline(v, color="k", ls="--")
+    ax[0].set_ylabel("theta [deg]")
+    ax[0].legend(fontsize=8)
+    for i, a in enumerate(ax[1:]):
+        a.step(np.arange(best.exit_time), best.controls[:best.exit_time, i], "b", where="post")
+        a.step(np.arange(len(mpc.controls)), mpc.controls[:, i], "r--", where="post")
+        a.set_ylabel(f"alpha_w{2 * i + 1} [rad/s^2]")
+    ax[2].set_xlabel("t (steps of 2 s)")
+    ax[0].set_title("Figure 3.3 (attitude, linearized model)")
+    ctx.save_figure(fig, "figure_3_3")
+
+
+register(Study("attitude-linear", "3.4.1.2", "spacecraft attitude, two wheels, linear model: MILP, LP, MPC",
+               REFERENCE, run))

@@ -1,0 +1,56 @@
+"""Study ``vdp-linear``: the linearized van der Pol oscillator of Section 3.4.1.1, (3.21)-(3.22), by MILP, LP and
+LP-based MPC: Table 3.1 and Figure 3.2."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..models.vdp_linear import X0, vdp_linear_model
+from ._base import Study, StudyRun, register
+from ._linear import mpc_runs, open_loop_table
+
+REFERENCE = {"zero_control_exit": 15, "milp_direct_N45_exit": 44, "milp_iter_exit": 44, "lp_direct_N75_exit": 41,
+             "mpc_exit": 44, "milp_direct_N55_exit": 44, "milp_direct_N75_exit": 44, "milp_iter_alpha5_exit": 44,
+             "milp_iter_alpha10_exit": 44, "milp_iter_alpha15_exit": 44, "lp_direct_N45_exit": 44,
+             "lp_direct_N55_exit": 44, "lp_iter_alpha5_exit": 44, "lp_iter_alpha15_exit": 44,
+             "lp_iter_alpha25_exit": 43, "mpc_mean_step_ms": 2, "mpc_worst_step_ms": 7}
+
+
+def run(ctx: StudyRun) -> None:
+    model = vdp_linear_model()
+    repeats = 3 if ctx.quick else 100
+    ctx.settings.update(x0=X0.tolist(), big_m=100, q=1, feasibility_tol=model.feasibility_tol, solver="HiGHS",
+                        repeats_for_times=repeats, mpc_alpha_lp=25, N_ub="inf",
+                        times="worst and median wall time of each whole procedure over the repeats")
+    best = open_loop_table(ctx, model, X0, milp_N=(45, 55, 75), lp_N=(45, 55, 75), milp_alphas=(5, 10, 15),
+                           alpha_lp_for_milp=25, lp_alphas=(5, 15, 25), repeats=repeats, time_limit=60)
+    mpc = mpc_runs(ctx, model, X0, 25, runs=3 if ctx.quick else 100, extra_alphas=(5, 15, 35))
+    if ctx.metrics["mpc_exit"] != 44:
+        ctx.note("LP (3.19) has many optimal solutions; which one HiGHS returns decides the MPC's exit time "
+                 f"({ctx.metrics['mpc_exit']} with alpha_LP = 25; see mpc_exit_alpha* for other alpha_LP)")
+    _figure(ctx, model, best, mpc)
+
+
+def _figure(ctx, model, best, mpc):
+    from ._plot import plt
+
+    traj = model.trajectory(X0, best.controls[:best.exit_time])
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(5.5, 6.5))
+    a1.plot(traj[:, 0], traj[:, 1], "b.-", label=f"MILP-iter (tau = {best.exit_time})")
+    a1.plot(mpc.states[:, 0], mpc.states[:, 1], "r.--", label=f"MPC (tau = {mpc.exit_time})")
+    a1.plot([1, 2, 2, 1, 1], [1, 1, 3, 3, 1], "k--")
+    a1.set_xlabel("r1")
+    a1.set_ylabel("r2")
+    a1.legend(fontsize=8)
+    a2.step(np.arange(best.exit_time), best.controls[:best.exit_time, 0], "b", where="post", label="MILP-iter")
+    a2.step(np.arange(len(mpc.controls)), mpc.controls[:, 0], "r--", where="post", label="MPC")
+    for v in (-12, 12):
+        a2.axhline(v, color="k", ls="--")
+    a2.set_xlabel("t")
+    a2.set_ylabel("u")
+    a2.legend(fontsize=8)
+    a1.set_title("Figure 3.2 (VDP, linear model)")
+    ctx.save_figure(fig, "figure_3_2")
+
+
+register(Study("vdp-linear", "3.4.1.1", "van der Pol, linear model: MILP, LP and LP-based MPC", REFERENCE, run))

@@ -1,0 +1,147 @@
+"""Open-loop MILP/LP and LP-based MPC (Chapter 3) against brute-force enumeration and each other."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from dcoc import Box
+from dcoc.mathprog import LinearDCOC, build_program, lp_iter, milp_iter, solve_direct, zero_control_exit_time
+from dcoc.mpc import lp_mpc
+
+
+def _random_instance(seed, integer=True):
+    """x' = A x + B u + d in 2-D on G = [-1, 1]^2: |(A - I) x| <= 0.1, |B u| <= 0.15 and d_1 >= 0.45 give r1 a net
+    drift of at least 0.2 per step, so every sequence leaves G within 8 steps from r1 = -0.5."""
+    rng = np.random.default_rng(seed)
+    A = np.eye(2) + rng.uniform(-0.05, 0.05, size=(2, 2))
+    B = rng.uniform(-0.15, 0.15, size=(2, 1))
+    d = np.array([0.5, 0.15]) + rng.uniform(-0.05, 0.05, size=2)
+    return LinearDCOC(A, B, Box([-1.0, -1.0], [1.0, 1.0]), Box([-1.0], [1.0]), d, integer_controls=integer)
+
+
+def _brute_force(model, x0, horizon):
+    """max over u_t in {-1, 0, 1} of the exit time, by depth-first enumeration (capped at horizon + 1)."""
+    best = 0
+
+    def dfs(x, t):
+        nonlocal best
+        for u in (-1.0, 0.0, 1.0):
+            y = model.step(x, [u], t)
+            if not model.in_G(y, t + 1):
+                best = max(best, t + 1)
+            elif t + 1 >= horizon:
+                best = max(best, horizon + 1)
+            else:
+                dfs(y, t + 1)
+
+    dfs(np.asarray(x0, dtype=float), 0)
+    return best
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_milp_optimum_equals_brute_force(seed):
+    model = _random_instance(seed)
+    x0 = np.array([-0.5, -0.5])
+    horizon = 11
+    exact = _brute_force(model, x0, horizon)
+    assert exact <= horizon, "instance drifts too slowly for the enumeration"
+    res = solve_direct(model, x0, horizon, "milp")
+    assert res.status == "optimal"
+    assert res.exit_time == exact
+    assert res.tau_program == res.exit_time  # the program's exit time is the simulated one
+    it = milp_iter(model, x0, 3, alpha_lp=3)
+    assert it.exit_time == exact
+    assert np.all(np.isin(it.controls, [-1.0, 0.0, 1.0]))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_lp_iter_never_beats_milp_iter(seed):
+    model = _random_instance(seed, integer=False)
+    x0 = np.array([-0.5, -0.5])
+    lp = lp_iter(model, x0, 5)
+    milp = milp_iter(model, x0, 5, alpha_lp=5)
+    assert 1 <= lp.exit_time <= milp.exit_time
+    assert milp.exit_time >= zero_control_exit_time(model, x0)
+    mpc = lp_mpc(model, x0, 5)
+    assert zero_control_exit_time(model, x0) <= mpc.exit_time <= milp.exit_time
+
+
+def test_vdp_table_3_1_and_mpc_reuse_agree():
+    from dcoc.models.vdp_linear import X0, vdp_linear_model
+
+    m = vdp_linear_model()
+    assert zero_control_exit_time(m, X0) == 15
+    assert milp_iter(m, X0, 5, alpha_lp=25).exit_time == 44
+    assert solve_direct(m, X0, 75, "lp").exit_time == 41
+    a, b = lp_mpc(m, X0, 15, reuse=True), lp_mpc(m, X0, 15, reuse=False)
+    assert a.reuse and not b.reuse
+    assert a.exit_time == b.exit_time
+    np.testing.assert_allclose(a.controls, b.controls, atol=1e-6)
+
+
+def test_normalization_is_invisible():
+    """The same problem posed with another normalization range gives the same optimum."""
+    from dcoc.models.vdp_linear import A, B, X0, vdp_linear_disturbance
+
+    G, U = Box([1.0, 1.0], [2.0, 3.0]), Box([-12.0], [12.0])
+    m1 = LinearDCOC(A, B, G, U, vdp_linear_disturbance)
+    m2 = LinearDCOC(A, B, G, U, vdp_linear_disturbance, scale=([-50.0, 7.0], [3.0, 9.0]))
+    assert milp_iter(m1, X0, 10).exit_time == milp_iter(m2, X0, 10).exit_time == 44
+
+
+def test_control_penalty_and_accumulated_delta_v():
+    """zeta >= |u| (3.32)-(3.34): with B_abs the accumulated |u| is a state, bounded by G; the penalty (3.35)
+    lowers the control effort without changing the exit time when effort is free to spend."""
+    # x = [position, accumulated |u|]; drift +0.1 per step, control pushes back; budget 1.0 of |u|
+    A = np.eye(2)
+    B = np.array([[-1.0], [0.0]])
+    B_abs = np.array([[0.0], [1.0]])
+    d = np.array([0.1, 0.0])
+    m = LinearDCOC(A, B, Box([-1.0, 0.0], [1.0, 0.5]), Box([-0.05], [0.05]), d, B_abs=B_abs)
+    res = milp_iter(m, [0.0, 0.0], 5, alpha_lp=5)
+    # closed form: x_t = 0.1 t - sum u <= 1 with sum |u| <= 0.5 gives t <= 15, exit at 16; u = 0 exits at 11
+    used = np.abs(res.controls[:res.exit_time - 1]).sum()
+    assert used <= 0.5 + 1e-6
+    assert zero_control_exit_time(m, [0.0, 0.0]) == 11 and res.exit_time == 16
+    pen = milp_iter(m, [0.0, 0.0], 5, alpha_lp=5, weight=1e-3)
+    assert pen.exit_time == res.exit_time
+
+
+def test_time_limit_reports_honestly():
+    from dcoc.models.attitude import X0, attitude_linear_model
+
+    m = attitude_linear_model()
+    res = solve_direct(m, X0, 225, "milp", time_limit=0.02)
+    assert res.status == "time_limit"
+    assert "time" in res.message.lower()
+
+
+def test_bad_inputs_name_the_argument():
+    G, U = Box([0.0, 0.0], [1.0, 1.0]), Box([-1.0], [1.0])
+    with pytest.raises(ValueError, match="A must be square"):
+        LinearDCOC(np.ones((2, 3)), np.ones((2, 1)), G, U)
+    with pytest.raises(ValueError, match=r"B must have shape \(n, p\) = \(2, p\)"):
+        LinearDCOC(np.eye(2), np.ones((3, 1)), G, U)
+    with pytest.raises(ValueError, match="G: C must have 2 columns"):
+        LinearDCOC(np.eye(2), np.ones((2, 1)), (np.ones((2, 3)), np.ones(2)), U)
+    with pytest.raises(ValueError, match="U is empty"):
+        LinearDCOC(np.eye(2), np.ones((2, 1)), G, ([[1.0], [-1.0]], [-1.0, -1.0]))
+    with pytest.raises(ValueError, match="d must have shape"):
+        LinearDCOC(np.eye(2), np.ones((2, 1)), G, U, d=np.ones(3))
+    m = LinearDCOC(np.eye(2), np.ones((2, 1)), G, U, d=[0.1, 0.1])
+    with pytest.raises(ValueError, match="not in G_0"):
+        milp_iter(m, [2.0, 0.5], 5)
+    with pytest.raises(ValueError, match="tau_lb must be an integer in 1 .. N"):
+        build_program(m, [0.5, 0.5], 5, tau_lb=7)
+    with pytest.raises(ValueError, match="alpha"):
+        lp_iter(m, [0.5, 0.5], 0)
+
+
+def test_intro_example_by_milp():
+    from dcoc.models.intro import X0
+
+    m = LinearDCOC(np.eye(2), np.array([[-1.0], [-0.1]]), Box([-3.0, 0.0], [3.0, 1.0]), Box([0.0], [1.0]),
+                   [1.0, 0.0])
+    assert zero_control_exit_time(m, X0) == 7
+    assert milp_iter(m, X0, 5).exit_time == 17
