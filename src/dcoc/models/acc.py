@@ -101,3 +101,16 @@ def acc_problem(cut_in: bool = True) -> StochasticProblem:
 def acc_x0() -> np.ndarray:
     """The initial state used here (not printed): both cars at 28.85 m/s, T_g = 1.5 s (the middle of G)."""
     return np.array([1.5 * CUT_IN_SPEED, CUT_IN_SPEED])
+
+
+def acc_linear_model():
+    """The SMPC's model (Section 5.5.2): (4.69) as x' = A x + B a + E v_l without the cut-in, a in
+    [-0.25, 0.25] m/s^2 (continuous), normalized on the DP grid's ranges."""
+    from ..mathprog.linear_model import LinearDCOC
+    from ..sets import Box
+
+    return LinearDCOC(np.array([[1.0, -DT], [0.0, 1.0]]), np.array([[0.0], [DT]]), acc_G(), Box([-0.25], [0.25]),
+                      scale=([10.0, 25.4], [80.0, 30.0]), name="acc (linear, no cut-in)")
+
+
+ACC_E = np.array([[DT], [0.0]])

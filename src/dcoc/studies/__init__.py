@@ -1,6 +1,8 @@
 """The case studies of the dissertation, each a model + solver settings + the dissertation's numbers."""
 
-from . import acc_dp, attitude_linear, glider, intro, leo1, pendulum, vdp_dp, vdp_linear  # noqa: F401  (registers the studies)
+# importing the modules registers the studies
+from . import (acc_dp, acc_smpc, attitude_linear, glider, intro, leo1, pendulum, smpc_tree,  # noqa: F401
+               vdp_dp, vdp_linear)
 from ._base import REGISTRY, Study, run_study
 
 __all__ = ["REGISTRY", "Study", "run_study"]

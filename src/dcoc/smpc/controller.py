@@ -1,0 +1,86 @@
+"""The SMPC loop of Algorithm 5.2 as a controller: for the current (x, w, t) the tree T_N(w) (cached per w,
+Section 5.5), MILP (5.27) under the time limit t_max, LP (5.41) when the limit is hit, and the root control
+u_eta0 applied (5.39). Every call records its wall time and which program answered."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..disturbances import MarkovChain
+from ..mathprog.linear_model import LinearDCOC
+from ..mathprog.solver import HighsSolver
+from .programs import build_tree_program
+from .tree import TreeCache
+
+__all__ = ["SMPCController", "StepRecord"]
+
+
+@dataclass
+class StepRecord:
+    wall_time: float
+    program: str  # "milp" or "lp" (the fallback of Step 13)
+    milp_status: str
+
+
+@dataclass
+class SMPCController:
+    """Callable as ``controller(x, w)`` on batches (x (k, n) of the plant, w (k,) indices).
+
+    model : the SMPC's linear model (A_t, B_t, G_t, U_t) of (5.1); ``E`` maps the disturbance values into it.
+    state_map : plant state -> (model state, t), default (x, 0) for time-invariant models.
+    """
+
+    model: LinearDCOC
+    chain: MarkovChain
+    N: int
+    t_max: float = 10.0
+    E: np.ndarray | None = None
+    beta: float = 0.0
+    normalize_leaves: bool = False
+    big_m: float = 100.0
+    state_map: object = None
+    records: list = field(default_factory=list)
+
+    def __post_init__(self):
+        if int(self.N) != self.N or self.N < 1:
+            raise ValueError(f"N must be a positive integer, got {self.N}")
+        if not self.t_max > 0:
+            raise ValueError(f"t_max must be > 0 seconds, got {self.t_max}")
+        self.trees = TreeCache(self.chain, self.N, self.normalize_leaves)
+        self.milp = HighsSolver(time_limit=self.t_max)
+        self.lp = HighsSolver()
+
+    def control(self, x, w: int, t: int = 0) -> np.ndarray:
+        t_start = time.perf_counter()
+        tree = self.trees(int(w))
+        args = dict(t0=int(t), E=self.E, big_m=self.big_m, beta=self.beta)
+        prog = build_tree_program(self.model, tree, x, self.chain.values, kind="milp", **args)
+        out = self.milp.solve(prog)
+        used = "milp"
+        if out.status == "time_limit" or not out.has_solution:  # Steps 7-9 and 13
+            prog = build_tree_program(self.model, tree, x, self.chain.values, kind="lp", **args)
+            lp = self.lp.solve(prog)
+            if not lp.has_solution:
+                raise RuntimeError(f"both MILP (5.27) ({out.message}) and LP (5.41) ({lp.message}) failed at t = {t}")
+            sol, used = lp.x, "lp"
+        else:
+            sol = out.x
+        self.records.append(StepRecord(time.perf_counter() - t_start, used, out.status))
+        return prog.root_control(sol).copy()
+
+    def __call__(self, X, W) -> np.ndarray:
+        X = np.atleast_2d(X)
+        out = np.empty((X.shape[0], self.model.p))
+        for i in range(X.shape[0]):
+            xm, t = (X[i], 0) if self.state_map is None else self.state_map(X[i])
+            out[i] = self.control(xm, int(W[i]), int(t))
+        return out
+
+    def timing(self) -> dict:
+        ts = np.array([r.wall_time for r in self.records])
+        lp = sum(r.program == "lp" for r in self.records)
+        return {"steps": int(ts.size), "mean_ms": float(1e3 * ts.mean()) if ts.size else None,
+                "worst_ms": float(1e3 * ts.max()) if ts.size else None, "lp_fallbacks": int(lp)}

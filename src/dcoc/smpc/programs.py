@@ -1,0 +1,152 @@
+"""The tree MILP (5.27) and its LP relaxation (5.41) for x_{t+1} = A_t x_t + B_t u_t + E w_t on a scenario tree,
+built sparse in the normalized coordinates of a :class:`dcoc.mathprog.LinearDCOC` (which holds A_t, B_t, G_t,
+U_t; E maps the disturbance values into the state, the identity of (5.1) by default).
+
+Variables: x_eta for the N non-root nodes (n each), u_eta for the non-leaf nodes (p each), delta_eta (binary in
+the MILP, epsilon_eta >= 0 in the LP) for the non-root nodes (x0 is in G, so delta_root = 0), and gamma_eta >= |u_eta|
+for the non-leaf nodes when the control penalty beta > 0 (Section 5.5.2). Objective (5.27a):
+sum_eta leaf_mass_eta delta_eta + beta sum_eta 1' gamma_eta.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..mathprog.linear_model import LinearDCOC
+from ..mathprog.programs import Program, _bound_rows
+from .tree import ScenarioTree
+
+__all__ = ["build_tree_program", "TreeProgram"]
+
+
+class TreeProgram(Program):
+    """A :class:`Program` with the tree's control layout: ``root_control(sol)`` is u_eta0."""
+
+    def root_control(self, sol) -> np.ndarray:
+        s = self.N * self.n
+        return sol[s:s + self.p]
+
+    def node_controls(self, sol) -> np.ndarray:
+        s = self.N * self.n
+        return sol[s:s + self.n_inner * self.p].reshape(-1, self.p)
+
+
+def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t0: int = 0, kind: str = "milp",
+                       E=None, big_m: float = 100.0, beta: float = 0.0) -> TreeProgram:
+    if kind not in ("milp", "lp"):
+        raise ValueError(f"kind must be 'milp' or 'lp', got {kind!r}")
+    if tree.N < 1:
+        raise ValueError("the tree needs at least one node besides the root")
+    if beta < 0:
+        raise ValueError(f"beta must be >= 0, got {beta}")
+    n, p, N = model.n, model.p, tree.N
+    Wv = np.asarray(w_values, dtype=float).reshape(-1, 1) if np.ndim(w_values) == 1 else np.asarray(w_values, float)
+    E = np.eye(n) if E is None else np.asarray(E, dtype=float).reshape(n, -1)
+    if E.shape[1] != Wv.shape[1]:
+        raise ValueError(f"E must have shape (n, q) = ({n}, {Wv.shape[1]}), got {E.shape}")
+    inner = np.nonzero(~tree.is_leaf)[0]  # nodes with controls; the root is inner (N >= 1)
+    slot = np.full(N + 1, -1, dtype=np.int64)
+    slot[inner] = np.arange(inner.size)
+    ni = inner.size
+    xo, uo = 0, N * n
+    do = uo + ni * p
+    go = do + N
+    has_g = beta > 0
+    nv = go + (ni * p if has_g else 0)
+    c = np.zeros(nv)
+    c[do:do + N] = tree.leaf_mass[1:]
+    if has_g:
+        c[go:] = beta
+    col_lo, col_hi = np.full(nv, -np.inf), np.full(nv, np.inf)
+    integ = np.zeros(nv, dtype=bool)
+    col_lo[do:do + N] = 0.0
+    if kind == "milp":
+        col_hi[do:do + N] = 1.0
+        integ[do:do + N] = True
+    if has_g:
+        col_lo[go:] = 0.0
+    x0h = model.normalize(np.asarray(x0, dtype=float))
+    O = model.O
+    rows, cols, vals, rlo, rhi = [], [], [], [], []
+
+    def add(rr, cc, vv):
+        rows.append(np.asarray(rr, dtype=np.int64).ravel())
+        cols.append(np.asarray(cc, dtype=np.int64).ravel())
+        vals.append(np.asarray(vv, dtype=float).ravel())
+
+    eta = np.arange(1, N + 1)
+    pre = tree.parent[1:]
+    t_pre = t0 + tree.depth[pre]
+    rhs = np.zeros((N, n))
+    r = 0
+    dyn = r + (eta - 1)[:, None] * n + np.arange(n)[None, :]
+    add(dyn, xo + dyn - r, np.ones((N, n)))
+    for t in np.unique(t_pre):
+        sel = np.nonzero(t_pre == t)[0]
+        s = model.step_data(int(t))
+        pr = pre[sel]
+        nonroot = pr > 0
+        if nonroot.any():
+            ii, jj = np.nonzero(s.A)
+            e_ = sel[nonroot]
+            add(dyn[e_][:, ii], xo + (pr[nonroot][:, None] - 1) * n + jj[None, :],
+                np.broadcast_to(-s.A[ii, jj], (e_.size, ii.size)))
+        ii, jj = np.nonzero(s.B)
+        add(dyn[sel][:, ii], uo + slot[pr][:, None] * p + jj[None, :], np.broadcast_to(-s.B[ii, jj], (sel.size, ii.size)))
+        rhs[sel] = s.d + (Wv[tree.w[pr]] @ E.T) * O
+        root = sel[~nonroot]
+        rhs[root] += s.A @ x0h
+    rlo.append(rhs.ravel())
+    rhi.append(rhs.ravel())
+    r += N * n
+    t_inner = t0 + tree.depth[inner]
+    for t in np.unique(t_inner):  # controls of the inner nodes at time t
+        s = model.step_data(int(t))
+        blo, bhi, rest = _bound_rows(s.Cc, s.bc)
+        sl = slot[inner[t_inner == t]]
+        idx = uo + sl[:, None] * p + np.arange(p)[None, :]
+        col_lo[idx] = blo
+        col_hi[idx] = bhi
+        for k in sl:
+            if rest.size:
+                Cr = s.Cc[rest]
+                ii, jj = np.nonzero(Cr)
+                add(r + ii, uo + k * p + jj, Cr[ii, jj])
+                rlo.append(np.full(rest.size, -np.inf))
+                rhi.append(s.bc[rest])
+                r += rest.size
+    if has_g:
+        k = np.arange(ni * p)
+        for sign in (1.0, -1.0):
+            add(r + k, uo + k, np.full(k.size, sign))
+            add(r + k, go + k, -np.ones(k.size))
+            rlo.append(np.full(k.size, -np.inf))
+            rhi.append(np.zeros(k.size))
+            r += k.size
+    t_node = t0 + tree.depth[eta]
+    coef = -(big_m if kind == "milp" else 1.0)
+    for t in np.unique(t_node):
+        s = model.step_data(int(t))
+        sel = eta[t_node == t]
+        m = s.Cs.shape[0]
+        ii, jj = np.nonzero(s.Cs)
+        rr = r + np.arange(sel.size)[:, None] * m
+        add(rr + ii[None, :], xo + (sel[:, None] - 1) * n + jj[None, :], np.broadcast_to(s.Cs[ii, jj], (sel.size, ii.size)))
+        add(rr + np.arange(m)[None, :], np.broadcast_to(do + sel[:, None] - 1, (sel.size, m)), np.full((sel.size, m), coef))
+        rlo.append(np.full(sel.size * m, -np.inf))
+        rhi.append(np.tile(s.bs, sel.size))
+        r += sel.size * m
+    nr = np.nonzero(pre > 0)[0]  # delta_pre - delta_eta <= 0
+    if nr.size:
+        k = np.arange(nr.size)
+        add(r + k, do + pre[nr] - 1, np.ones(nr.size))
+        add(r + k, do + eta[nr] - 1, -np.ones(nr.size))
+        rlo.append(np.full(nr.size, -np.inf))
+        rhi.append(np.zeros(nr.size))
+        r += nr.size
+    A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(r, nv))
+    prog = TreeProgram(kind, N, 1, c, A, np.concatenate(rlo), np.concatenate(rhi), col_lo, col_hi, integ, n, p,
+                       has_g, dyn.astype(np.int64), np.zeros(1, dtype=np.int64), -1)
+    prog.n_inner = ni
+    return prog

@@ -1,0 +1,110 @@
+"""Study ``smpc-tree``: the influence of the tree size N on tree-based SMPC, Section 5.5.1, system (5.43):
+mean exit time against N (Figure 5.3) beside a DP reference computed here (time-layered stochastic DP on a dense
+grid, 21 controls), and the per-step time against N (Figure 5.4); a sample run (Figure 5.2)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..dp.stochastic_backward import stochastic_backward_induction
+from ..models import smpc_example as S
+from ..montecarlo import monte_carlo
+from ..smpc import SMPCController
+from ._base import Study, StudyRun, register
+from ._stochastic import mc_metrics
+
+REFERENCE = {"dp_reference_mean_exit": 32.41, "smpc_mean_exit_N100": None, "smpc_mean_exit_N300": None,
+             "smpc_mean_exit_N500": None}
+
+
+def run(ctx: StudyRun) -> None:
+    quick = ctx.quick
+    q, horizon, dp_runs = (41, 120, 300) if quick else (301, 300, 1000)
+    plan = ({10: 5, 100: 3, 300: 2, 500: 2} if quick else {10: 200, 25: 200, 50: 200, 100: 200, 200: 60, 300: 40,
+                                                            500: 20})
+    t_max = 2.0 if quick else 10.0
+    x0 = np.r_[S.X0, 0.0]
+    ctx.settings.update(x0=S.X0.tolist(), w0=-1, dp_grid=[q, q], dp_controls=21, dp_horizon=horizon,
+                        smpc_runs_per_N={str(k): v for k, v in plan.items()}, t_max_s=t_max, big_m=100, seed=5,
+                        dp_reading="time-layered backward induction V_t = max_u 1 + E V_{t+1}, V_horizon = 0")
+    dp = stochastic_backward_induction(S.problem_at, S.dp_grid(q), horizon, progress=ctx.progress)
+    policies = {}
+
+    def dp_controller(X, W):
+        out = np.empty((len(X), 1))
+        for tv in np.unique(X[:, 2]):
+            m = X[:, 2] == tv
+            if tv not in policies:
+                policies[tv] = dp.policy(int(tv))
+            out[m] = policies[tv](X[m, :2], W[m])
+        return out
+
+    mc = monte_carlo(S.plant(), dp_controller, x0, S.W0, runs=dp_runs, seed=5, max_steps=horizon,
+                     progress=ctx.progress)
+    mc_metrics(ctx, mc, "dp_reference_mean_exit")
+    ctx.metric("dp_reference_value_at_x0", round(float(dp.value(0)[q // 2, q // 2, S.W0]), 3))
+    ctx.metric("dp_grid_points", q * q)
+    ctx.metric("dp_solve_s", round(dp.wall_time, 2))
+    Ns, means, lo, hi, tmean, tworst = [], [], [], [], [], []
+    sample = None
+    for N, runs in plan.items():
+        ctl = SMPCController(S.linear_model(), S.chain(), N, t_max=t_max, E=S.E, state_map=lambda x: (x[:2], x[2]))
+        res = monte_carlo(S.plant(), ctl, x0, S.W0, runs=runs, seed=5, max_steps=horizon, record=1)
+        mc_metrics(ctx, res, f"smpc_mean_exit_N{N}")
+        tm = ctl.timing()
+        ctx.metric(f"smpc_mean_step_ms_N{N}", round(tm["mean_ms"], 2))
+        ctx.metric(f"smpc_worst_step_ms_N{N}", round(tm["worst_ms"], 2))
+        ctx.metric(f"smpc_lp_fallbacks_N{N}", tm["lp_fallbacks"])
+        ctx.metric(f"tree_depth_N{N}", int(ctl.trees(S.W0).depth.max()))
+        Ns.append(N)
+        means.append(res.mean)
+        lo.append(res.ci95[0])
+        hi.append(res.ci95[1])
+        tmean.append(tm["mean_ms"])
+        tworst.append(tm["worst_ms"])
+        if N == 100:
+            sample = res.trajectories[0]
+    ctx.note("the SMPC means use fewer runs than the dissertation's 1000 (see smpc_mean_exit_N*_runs) to fit "
+             "the MILP solves into a run on this machine; the 95 % intervals say how far they can be trusted")
+    _figures(ctx, Ns, means, lo, hi, tmean, tworst, mc.mean, sample)
+
+
+def _figures(ctx, Ns, means, lo, hi, tmean, tworst, dp_mean, sample):
+    from ._plot import plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    ax.errorbar(Ns, means, yerr=[np.subtract(means, lo), np.subtract(hi, means)], fmt="ko", capsize=3,
+                label="SMPC (95 % interval)")
+    ax.axhline(dp_mean, color="b", ls="--", label=f"DP reference {dp_mean:.2f}")
+    ax.set_xlabel("N")
+    ax.set_ylabel("mean first exit time")
+    ax.legend(fontsize=8)
+    ax.set_title("Figure 5.3")
+    ctx.save_figure(fig, "figure_5_3")
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4))
+    a1.plot(Ns, tmean, "ko-")
+    a2.plot(Ns, tworst, "ro-")
+    a1.set_ylabel("mean time per step [ms]")
+    a2.set_ylabel("worst time per step [ms]")
+    for a in (a1, a2):
+        a.set_xlabel("N")
+        a.set_yscale("log")
+    fig.suptitle("Figure 5.4")
+    ctx.save_figure(fig, "figure_5_4")
+    if sample is not None:
+        fig, ax = plt.subplots(2, 2, figsize=(9, 5.5))
+        t = np.arange(sample.states.shape[0])
+        for a, i, name in ((ax[0, 0], 0, "r1"), (ax[0, 1], 1, "r2")):
+            a.plot(t, sample.states[:, i], "k.-")
+            a.axhline(2, color="r", ls="--")
+            a.axhline(-2, color="r", ls="--")
+            a.set_ylabel(name)
+        ax[1, 0].step(t[:-1], sample.controls[:, 0], where="post")
+        ax[1, 0].set_ylabel("u")
+        ax[1, 1].step(t, S.W_VALUES[sample.disturbances], where="post")
+        ax[1, 1].set_ylabel("w")
+        fig.suptitle(f"Figure 5.2 (SMPC, N = 100, exit at {sample.exit_time})")
+        ctx.save_figure(fig, "figure_5_2")
+
+
+register(Study("smpc-tree", "5.5.1", "tree-based SMPC, influence of the tree size", REFERENCE, run))

@@ -1,0 +1,94 @@
+"""Scenario trees and the tree MILP/LP (Chapter 5) against brute force and the algorithm's definitions."""
+
+import itertools
+import time
+
+import numpy as np
+import pytest
+
+from dcoc import Box, MarkovChain
+from dcoc.mathprog import HighsSolver, LinearDCOC
+from dcoc.smpc import SMPCController, build_tree, build_tree_program
+
+P3 = np.array([[0.0, 0.8, 0.2], [0.3, 0.5, 0.2], [0.35, 0.4, 0.25]])
+
+
+def test_tree_invariants():
+    chain = MarkovChain([-1.0, 0.0, 1.0], P3)
+    tree = build_tree(chain, 0, 60)
+    assert tree.N == 60 and tree.parent[0] == -1
+    k = np.arange(1, 61)
+    assert np.all(tree.parent[1:] < k)  # parents come first
+    np.testing.assert_array_equal(tree.depth[1:], tree.depth[tree.parent[1:]] + 1)
+    np.testing.assert_allclose(tree.rho[1:], tree.rho[tree.parent[1:]] * P3[tree.w[tree.parent[1:]], tree.w[1:]])
+    # most likely first: the added probabilities never increase, and no left-out candidate beats the last one
+    assert np.all(np.diff(tree.rho[1:]) <= 1e-15)
+    cands = [tree.rho[i] * P3[tree.w[i], j] for i in range(61) for j in range(3)
+             if not np.any((tree.parent == i) & (tree.w == j))]
+    assert max(cands) <= tree.rho[-1] + 1e-15
+    # leaves: no children; leaf_mass = sum of the leaves below; at the root it is the total leaf probability
+    has_child = np.isin(np.arange(61), tree.parent[1:])
+    np.testing.assert_array_equal(tree.is_leaf, ~has_child)
+    for xi in (0, 1, 5, 17):
+        below = [eta for eta in tree.leaves if xi in tree.path(eta)]
+        assert tree.leaf_mass[xi] == pytest.approx(tree.rho[below].sum())
+    assert tree.normalized().leaf_mass[0] == pytest.approx(1.0)
+    t = time.perf_counter()
+    build_tree(chain, 1, 1000)
+    assert time.perf_counter() - t < 0.5
+
+
+def _tiny():
+    """A 1-D walk x' = x + u + w on G = [-1.5, 1.5], u in {-1, 0, 1} (integer), w in {-1, 0, 1}."""
+    chain = MarkovChain([-1.0, 0.0, 1.0], [[0.5, 0.3, 0.2], [0.2, 0.6, 0.2], [0.1, 0.3, 0.6]])
+    model = LinearDCOC([[1.0]], [[1.0]], Box([-1.5], [1.5]), Box([-1.0], [1.0]), integer_controls=True)
+    return chain, model
+
+
+def _tree_value(tree, model, chain, x0, controls):
+    """sum over nodes of delta_eta leaf_mass_eta for node controls (dict inner node -> u), by simulation."""
+    n = tree.N + 1
+    x = np.zeros(n)
+    out = np.zeros(n, dtype=bool)
+    x[0] = x0
+    total = 0.0
+    for k in range(1, n):
+        pre = tree.parent[k]
+        x[k] = x[pre] + controls[pre] + chain.values[tree.w[pre], 0]
+        out[k] = out[pre] or not model.in_G([x[k]])
+        total += tree.leaf_mass[k] * out[k]
+    return total
+
+
+@pytest.mark.parametrize("N,w0,x0", [(4, 0, 0.5), (6, 1, -1.0), (7, 2, 1.2)])
+def test_tree_milp_equals_brute_force(N, w0, x0):
+    chain, model = _tiny()
+    tree = build_tree(chain, w0, N)
+    inner = np.nonzero(~tree.is_leaf)[0]
+    best = min(_tree_value(tree, model, chain, x0, dict(zip(inner, us)))
+               for us in itertools.product([-1.0, 0.0, 1.0], repeat=inner.size))
+    out = HighsSolver().solve(build_tree_program(model, tree, [x0], chain.values, kind="milp"))
+    assert out.optimal and out.objective == pytest.approx(best, abs=1e-9)
+    lp = HighsSolver().solve(build_tree_program(model, tree, [x0], chain.values, kind="lp"))
+    assert lp.optimal and lp.objective <= out.objective + 1e-9  # the relaxation never costs more
+
+
+def test_time_limit_falls_back_to_the_lp():
+    from dcoc.models import smpc_example as S
+
+    ctl = SMPCController(S.linear_model(), S.chain(), 500, t_max=1e-4, E=S.E)
+    u = ctl.control(S.X0, S.W0, 0)
+    assert ctl.records[-1].program == "lp" and ctl.records[-1].milp_status == "time_limit"
+    assert -1 - 1e-9 <= u[0] <= 1 + 1e-9
+
+
+def test_bad_inputs():
+    chain = MarkovChain([-1.0, 1.0], [[0.5, 0.5], [0.5, 0.5]])
+    with pytest.raises(ValueError, match="w0 must be a disturbance index"):
+        build_tree(chain, 2, 5)
+    with pytest.raises(ValueError, match="N must be an integer"):
+        build_tree(chain, 0, -1)
+    with pytest.raises(TypeError, match="MarkovChain"):
+        build_tree(np.eye(2), 0, 3)
+    with pytest.raises(ValueError, match="t_max"):
+        SMPCController(_tiny()[1], chain, 5, t_max=0)
