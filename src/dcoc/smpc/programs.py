@@ -93,7 +93,8 @@ def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t
             add(dyn[e_][:, ii], xo + (pr[nonroot][:, None] - 1) * n + jj[None, :],
                 np.broadcast_to(-s.A[ii, jj], (e_.size, ii.size)))
         ii, jj = np.nonzero(s.B)
-        add(dyn[sel][:, ii], uo + slot[pr][:, None] * p + jj[None, :], np.broadcast_to(-s.B[ii, jj], (sel.size, ii.size)))
+        add(dyn[sel][:, ii], uo + slot[pr][:, None] * p + jj[None, :],
+            np.broadcast_to(-s.B[ii, jj], (sel.size, ii.size)))
         rhs[sel] = s.d + (Wv[tree.w[pr]] @ E.T) * O
         root = sel[~nonroot]
         rhs[root] += s.A @ x0h
@@ -132,8 +133,10 @@ def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t
         m = s.Cs.shape[0]
         ii, jj = np.nonzero(s.Cs)
         rr = r + np.arange(sel.size)[:, None] * m
-        add(rr + ii[None, :], xo + (sel[:, None] - 1) * n + jj[None, :], np.broadcast_to(s.Cs[ii, jj], (sel.size, ii.size)))
-        add(rr + np.arange(m)[None, :], np.broadcast_to(do + sel[:, None] - 1, (sel.size, m)), np.full((sel.size, m), coef))
+        add(rr + ii[None, :], xo + (sel[:, None] - 1) * n + jj[None, :],
+            np.broadcast_to(s.Cs[ii, jj], (sel.size, ii.size)))
+        add(rr + np.arange(m)[None, :], np.broadcast_to(do + sel[:, None] - 1, (sel.size, m)),
+            np.full((sel.size, m), coef))
         rlo.append(np.full(sel.size * m, -np.inf))
         rhi.append(np.tile(s.bs, sel.size))
         r += sel.size * m
