@@ -20,6 +20,11 @@ KEYS = {
     "acc-dp": ["iterations_vi", "iterations_delta_0.019_zeta_0.95", "mean_exit_time_s"],
     "vdp-linear": ["zero_control_exit", "milp_direct_N45_exit", "milp_iter_exit", "lp_direct_N75_exit", "mpc_exit"],
     "attitude-linear": ["zero_control_exit", "milp_iter_exit", "lp_direct_N225_exit", "mpc_exit"],
+    "smpc-tree": ["dp_reference_mean_exit", "smpc_mean_exit_N100", "smpc_mean_exit_N300", "smpc_mean_exit_N500"],
+    "acc-smpc": ["smpc_mean_exit_s_N100", "dp_mean_exit_s", "smpc_mean_exit_s_beta_0.01",
+                 "smpc_mean_exit_s_beta_0.05", "smpc_mean_exit_s_beta_0.1"],
+    "vdp2": ["exit_bt_nominal_1u", "exit_vi_nominal_1u", "exit_bt_dense_1u", "exit_vi_dense_1u",
+             "exit_bt_nominal_2u", "exit_vi_nominal_2u"],
 }
 
 

@@ -2,7 +2,7 @@
 
 # importing the modules registers the studies
 from . import (acc_dp, acc_smpc, attitude_linear, glider, intro, leo1, pendulum, smpc_tree,  # noqa: F401
-               vdp_dp, vdp_linear)
+               vdp2, vdp_dp, vdp_linear)
 from ._base import REGISTRY, Study, run_study
 
 __all__ = ["REGISTRY", "Study", "run_study"]

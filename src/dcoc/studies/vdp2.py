@@ -1,0 +1,91 @@
+"""Study ``vdp2``: forced van der Pol oscillator 2, Section 2.6.3.1, (2.75)-(2.76): base-trajectory VI
+(Algorithms 2.2-2.3 with Remark 2.8) against conventional VI, one control (Table 2.5) and two controls (Table 2.6),
+the Delta V criterion (2.74) and Figures 2.10-2.11."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..dp import value_iteration
+from ..dp.base_trajectory import base_trajectory_vi
+from ..models.vdp2 import X0, vdp2_grid, vdp2_problem
+from ..simulation import delta_v_dis, simulate
+from ._base import Study, StudyRun, register
+
+REFERENCE = {"exit_bt_nominal_1u": 627, "exit_vi_nominal_1u": 625, "exit_bt_dense_1u": 632, "exit_vi_dense_1u": 632,
+             "exit_bt_nominal_2u": 885, "exit_vi_nominal_2u": 841, "delta_v_bt_nominal_1u": 0.926,
+             "delta_v_vi_nominal_1u": 0.844, "delta_v_bt_dense_1u": 1.007, "delta_v_vi_dense_1u": 1.014,
+             "tcomp_s_bt_nominal_1u": 0.5, "tcomp_s_vi_nominal_1u": 0.2, "tcomp_s_vi_dense_1u": 143}
+CASES = (("1u", "nominal-1u", "nominal_1u", 150), ("1u", "dense-1u", "dense_1u", 600),
+         ("2u", "nominal-2u", "nominal_2u", 100))
+
+
+def run(ctx: StudyRun) -> None:
+    quick = ctx.quick
+    ctx.settings.update(x0=X0.tolist(), eps=1e-3, vi_initial=0.0, interpolation="linear",
+                        omega_reading="5 rad/s in sin(omega t dt)", i_th={c[2]: c[3] for c in CASES})
+    curves = {}
+    for controls, grid_name, key, i_th in CASES:
+        problem = vdp2_problem(controls)
+        grid = vdp2_grid(grid_name)
+        if quick and grid_name != "nominal-1u":
+            grid = vdp2_grid("nominal-1u") if controls == "1u" else _coarse_2u()
+        base = [0.0, 5.0] if controls == "1u" else None
+        results = {}
+        try:
+            results["bt"] = base_trajectory_vi(problem, grid, base_control=base, i_th=i_th, eps=1e-3,
+                                               memory_limit=6e9)
+        except MemoryError as exc:
+            ctx.note(f"base-trajectory VI on the {grid_name} grid {list(grid.shape)} not run: {exc}")
+        results["vi"] = value_iteration(problem, grid, initial=0.0, eps=1e-3, max_iter=20_000,
+                                        progress=ctx.progress)
+        for name in ("bt", "vi"):
+            if name not in results:
+                for k in ("exit", "delta_v", "tcomp_s", "iterations"):
+                    ctx.metric(f"{k}_{name}_{key}", None)
+                continue
+            r = results[name]
+            tr = simulate(problem, r.policy(), X0, 5000)
+            v0 = float(r.value_function()(X0))
+            ctx.metric(f"exit_{name}_{key}", tr.exit_time)
+            ctx.metric(f"delta_v_{name}_{key}", round(delta_v_dis(v0, tr.exit_time), 3))
+            ctx.metric(f"tcomp_s_{name}_{key}", round(r.wall_time, 2))
+            ctx.metric(f"iterations_{name}_{key}", r.iterations)
+            ctx.metric(f"status_{name}_{key}", r.status)
+            vf = r.value_function()
+            curves[(key, name)] = (tr.states, vf(tr.states))
+    if quick:
+        ctx.note("quick mode: the dense and two-control grids are replaced by coarse ones (keys filled, numbers "
+                 "not comparable)")
+    _figures(ctx, curves)
+
+
+def _coarse_2u():
+    from ..grid import Grid, gd
+
+    return Grid([gd(1.0, 2.0, 6), gd(1.0, 2.0, 6), gd(0.0, 1000.0, 10)])
+
+
+def _figures(ctx, curves):
+    from ._plot import plt
+
+    for tag, fig_name in (("1u", "figure_2_10"), ("2u", "figure_2_11")):
+        fig, (a1, a2) = plt.subplots(2, 1, figsize=(5.5, 7))
+        for (key, name), (states, values) in curves.items():
+            if not key.endswith(tag):
+                continue
+            label = f"{'base-trajectory' if name == 'bt' else 'conventional'} VI, {key.split('_')[0]}"
+            a1.plot(states[:, 0], states[:, 1], lw=0.8, label=f"{label} (tau = {len(states) - 1})")
+            a2.plot(states[:, 2], values, lw=0.8, label=label)
+        a1.plot([1, 2, 2, 1, 1], [1, 1, 2, 2, 1], "k--")
+        a1.set_xlabel("r1")
+        a1.set_ylabel("r2")
+        a1.legend(fontsize=7)
+        a2.set_xlabel("t [steps]")
+        a2.set_ylabel("F_dis along the trajectory")
+        a1.set_title(f"{fig_name.replace('_', ' ').title()} (VDP 2, {tag})")
+        ctx.save_figure(fig, fig_name)
+
+
+register(Study("vdp2", "2.6.3.1", "van der Pol oscillator 2: base-trajectory VI against conventional VI",
+               REFERENCE, run))

@@ -1,0 +1,57 @@
+"""Base-trajectory VI (Section 2.5) against a closed form, conventional VI and Theorem 2.10."""
+
+import numpy as np
+import pytest
+
+from dcoc import Box, FiniteControls, Grid, Problem, value_iteration
+from dcoc.dp import base_trajectory_vi
+
+
+def _budget_problem():
+    """x = [a, b]: a' = a + 1 - u, b' = b - u, u in {0, 1}, G = [0, 5] x [0, 3]: holding a costs budget b.
+    Every successor of an integer point is an integer point, so grid DP is exact: V(a, b) = 6 - a + b."""
+    f = (lambda x, u: np.stack([x[..., 0] + 1 - u[..., 0], x[..., 1] - u[..., 0]], axis=-1))
+    return Problem(f, Box([0.0, 0.0], [5.0, 3.0]), FiniteControls([[0.0], [1.0]])), \
+        Grid([np.arange(6.0), np.arange(4.0)])
+
+
+def test_exact_where_both_are_exact():
+    p, g = _budget_problem()
+    bt = base_trajectory_vi(p, g, eps=0.5)
+    vi = value_iteration(p, g, initial=0.0, eps=1e-9)
+    a, b = np.meshgrid(np.arange(6.0), np.arange(4.0), indexing="ij")
+    np.testing.assert_allclose(bt.value, 6 - a + b)
+    np.testing.assert_allclose(vi.value, 6 - a + b)
+    assert bt.success and bt.settings["switch_controls"] == 1  # u = 0 left out (Remark 2.6)
+
+
+def test_iterates_are_monotone_and_start_at_the_base_exit_time():
+    """Theorem 2.10: V_0 = tau(x, pi_0) and V_n non-decreasing."""
+    p, g = _budget_problem()
+    a = np.arange(6.0)[:, None] * np.ones((1, 4))
+    prev = 6 - a  # tau along u = 0
+    for n in range(1, 6):
+        cur = base_trajectory_vi(p, g, eps=1e-12, max_iter=n).value
+        assert np.all(cur >= prev - 1e-12)
+        prev = cur
+
+
+def test_frozen_pairs_and_other_base_policy():
+    p, g = _budget_problem()
+    exact = base_trajectory_vi(p, g, eps=0.5).value
+    frozen = base_trajectory_vi(p, g, eps=0.5, i_th=2).value
+    np.testing.assert_allclose(frozen, exact)
+    # the base policy u = 1 (hold a while the budget lasts), all controls allowed for a callable base
+    other = base_trajectory_vi(p, g, eps=0.5, base_control=lambda x: np.where(x[:, 1:2] > 0, 1.0, 0.0))
+    np.testing.assert_allclose(other.value, exact)
+
+
+def test_bad_inputs():
+    p, g = _budget_problem()
+    with pytest.raises(ValueError, match="no zero control"):
+        base_trajectory_vi(Problem(p.dynamics, p.G, FiniteControls([[1.0], [2.0]])), g)
+    hold = Problem(lambda x, u: x + u, Box([0.0], [3.0]), FiniteControls([[0.0], [1.0]]))  # u = 0 holds forever
+    with pytest.raises(ValueError, match="still in G"):
+        base_trajectory_vi(hold, Grid([np.arange(4.0)]), max_steps=50)
+    with pytest.raises(ValueError, match="i_th"):
+        base_trajectory_vi(p, g, i_th=-1)
