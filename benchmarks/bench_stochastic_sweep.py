@@ -12,34 +12,14 @@ max over controls), checks that both give the same iterate, and prints medians, 
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
-import tracemalloc
 
 import numpy as np
+from _timing import median_time, peak_mb
 
 from dcoc.grid import Grid, gd
 from dcoc.kernels.stochastic import MODE_CONSTANT, stochastic_sweep
 from dcoc.models.acc import acc_problem
 from dcoc.stochastic_operator import StochasticOperator
-
-
-def median_time(fn, repeats):
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts)
-
-
-def peak_mb(fn):
-    tracemalloc.start()
-    fn()
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    return peak / 2**20
 
 
 def numpy_sweep(op, V):

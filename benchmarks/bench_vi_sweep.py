@@ -13,34 +13,15 @@ RegularGridInterpolator evaluated at every successor in every sweep. Prints medi
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
-import tracemalloc
 
 import numpy as np
+from _timing import median_time, peak_mb
 from scipy.interpolate import RegularGridInterpolator
 
 from dcoc import kernels, value_iteration
 from dcoc.models.leo import leo_grid, leo_problem
 from dcoc.operator import build_operator
-
-
-def median_time(fn, repeats):
-    fn()  # warm-up (compilation)
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts)
-
-
-def peak_mb(fn):
-    tracemalloc.start()
-    fn()
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    return peak / 2**20
 
 
 def main():

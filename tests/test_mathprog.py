@@ -1,6 +1,5 @@
 """Open-loop MILP/LP and LP-based MPC (Chapter 3) against brute-force enumeration and each other."""
 
-import itertools
 
 import numpy as np
 import pytest

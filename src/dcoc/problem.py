@@ -10,7 +10,7 @@ from typing import Callable
 import numpy as np
 
 from .disturbances import MarkovChain, ModeModel, StateDependentChain
-from .sets import ConstraintSet, FiniteControls, as_constraint_set, as_controls
+from .sets import ConstraintSet, as_constraint_set, as_controls
 
 __all__ = ["Problem", "StochasticProblem"]
 

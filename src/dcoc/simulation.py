@@ -17,7 +17,7 @@ from . import kernels
 from .interpolation import method_code
 from .policy import GreedyPolicy
 from .problem import Problem
-from .sets import Box, Polytope, polytope_form
+from .sets import polytope_form
 
 __all__ = ["Trajectory", "simulate", "exit_time", "delta_v_dis"]
 

@@ -11,19 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-
-@njit(inline="always")
-def _interp(V, b, frac_row, offsets):
-    d = frac_row.shape[0]
-    acc = 0.0
-    for c in range(offsets.shape[0]):
-        w = 1.0
-        for i in range(d):
-            f = frac_row[i]
-            w *= f if (c >> i) & 1 else 1.0 - f
-        if w != 0.0:
-            acc += w * V[b + offsets[c]]
-    return acc
+from .cpu import _stencil_value as _interp
 
 
 @njit(parallel=True, cache=True)

@@ -87,6 +87,50 @@ def _bound_rows(C, b):
     return lo, hi, np.array(rest, dtype=int)
 
 
+class RowBuilder:
+    """Triplets and row bounds of a sparse constraint matrix, assembled block by block; ``r`` is the next row."""
+
+    def __init__(self):
+        self.rows, self.cols, self.vals, self.lo, self.hi = [], [], [], [], []
+        self.r = 0
+
+    def add(self, rr, cc, vv) -> None:
+        self.rows.append(np.asarray(rr, dtype=np.int64).ravel())
+        self.cols.append(np.asarray(cc, dtype=np.int64).ravel())
+        self.vals.append(np.asarray(vv, dtype=float).ravel())
+
+    def bounds(self, lo, hi) -> None:
+        """Bounds of the next rows (advances ``r`` by their number)."""
+        hi = np.asarray(hi, dtype=float).ravel()
+        lo = np.asarray(lo, dtype=float)
+        self.lo.append(np.broadcast_to(lo.ravel() if lo.size == hi.size else lo, hi.shape).copy())
+        self.hi.append(hi)
+        self.r += hi.size
+
+    def controls(self, Cc, bc, first_col: int, col_lo, col_hi) -> None:
+        """u in {C_c u <= b_c} for the p columns from ``first_col``: single-variable rows become bounds."""
+        p = Cc.shape[1]
+        blo, bhi, rest = _bound_rows(Cc, bc)
+        col_lo[first_col:first_col + p] = blo
+        col_hi[first_col:first_col + p] = bhi
+        if rest.size:
+            i, j = np.nonzero(Cc[rest])
+            self.add(self.r + i, first_col + j, Cc[rest][i, j])
+            self.bounds(-np.inf, bc[rest])
+
+    def absolute(self, u_first: int, z_first: int, count: int) -> None:
+        """u - zeta <= 0 and -u - zeta <= 0 for ``count`` consecutive pairs of columns, (3.34)."""
+        k = np.arange(count)
+        for sign in (1.0, -1.0):
+            self.add(self.r + k, u_first + k, np.full(count, sign))
+            self.add(self.r + k, z_first + k, np.full(count, -1.0))
+            self.bounds(-np.inf, np.zeros(count))
+
+    def matrix(self, n_vars: int) -> sp.csr_matrix:
+        return sp.csr_matrix((np.concatenate(self.vals), (np.concatenate(self.rows), np.concatenate(self.cols))),
+                             shape=(self.r, n_vars))
+
+
 def build_program(model: LinearDCOC, x0, N: int, tau_lb: int = 1, kind: str = "milp", *, t0: int = 0,
                   big_m: float = 100.0, q=None, weight: float = 0.0) -> Program:
     """The program ``kind`` for horizon N from x0 at time t0 (x0 in the caller's units)."""
@@ -132,57 +176,32 @@ def build_program(model: LinearDCOC, x0, N: int, tau_lb: int = 1, kind: str = "m
         col_lo[zo:] = 0.0
     steps = [model.step_data(t0 + t) for t in range(N + 1)]
     x0h = model.normalize(np.asarray(x0, dtype=float))
-    rows, cols, vals, rlo, rhi = [], [], [], [], []
-    r = 0
-
-    def add(rr, cc, vv):
-        rows.append(np.asarray(rr, dtype=np.int64).ravel())
-        cols.append(np.asarray(cc, dtype=np.int64).ravel())
-        vals.append(np.asarray(vv, dtype=float).ravel())
-
-    # dynamics, t-major: row r + t n + i:  x_{t+1} - A_t x_t - B_t u_t - B_abs,t zeta_t = d_t (+ A_0 x0 at t = 0)
+    rb = RowBuilder()
+    add = rb.add
+    # dynamics, t-major: row t n + i:  x_{t+1} - A_t x_t - B_t u_t - B_abs,t zeta_t = d_t (+ A_0 x0 at t = 0)
     T = np.arange(N)
     As = np.stack([steps[t].A for t in range(N)])
     Bs = np.stack([steps[t].B for t in range(N)])
-    dyn_rows = (r + T[:, None] * n + np.arange(n)[None, :]).astype(np.int64)
-    add(dyn_rows, xo + dyn_rows - r, np.ones((N, n)))
+    dyn_rows = (T[:, None] * n + np.arange(n)[None, :]).astype(np.int64)
+    add(dyn_rows, xo + dyn_rows, np.ones((N, n)))
     t, i, j = np.nonzero(As[1:])
-    add(r + (t + 1) * n + i, xo + t * n + j, -As[1:][t, i, j])
+    add((t + 1) * n + i, xo + t * n + j, -As[1:][t, i, j])
     t, i, j = np.nonzero(Bs)
-    add(r + t * n + i, uo + t * p + j, -Bs[t, i, j])
+    add(t * n + i, uo + t * p + j, -Bs[t, i, j])
     if steps[0].B_abs is not None:
         Bz = np.stack([steps[t].B_abs for t in range(N)])
         t, i, j = np.nonzero(Bz)
-        add(r + t * n + i, zo + t * p + j, -Bz[t, i, j])
+        add(t * n + i, zo + t * p + j, -Bz[t, i, j])
     rhs = np.stack([steps[t].d for t in range(N)])
     rhs[0] += steps[0].A @ x0h
-    rlo.append(rhs.ravel())
-    rhi.append(rhs.ravel())
-    r += N * n
-    # controls: bounds from single-variable rows, other rows of C_c u_t <= b_c,t
+    rb.bounds(rhs, rhs)
     for t in range(N):
-        st = steps[t]
-        blo, bhi, rest = _bound_rows(st.Cc, st.bc)
-        col_lo[uo + t * p:uo + (t + 1) * p] = blo
-        col_hi[uo + t * p:uo + (t + 1) * p] = bhi
-        if rest.size:
-            Cr = st.Cc[rest]
-            i, j = np.nonzero(Cr)
-            add(r + i, uo + t * p + j, Cr[i, j])
-            rlo.append(np.full(rest.size, -np.inf))
-            rhi.append(st.bc[rest])
-            r += rest.size
-    if has_zeta:  # u - zeta <= 0 and -u - zeta <= 0, (3.34)
-        k = np.arange(nu)
-        for sign in (1.0, -1.0):
-            add(r + k, uo + k, np.full(nu, sign))
-            add(r + k, zo + k, np.full(nu, -1.0))
-            rlo.append(np.full(nu, -np.inf))
-            rhi.append(np.zeros(nu))
-            r += nu
+        rb.controls(steps[t].Cc, steps[t].bc, uo + t * p, col_lo, col_hi)
+    if has_zeta:
+        rb.absolute(uo, zo, nu)
     # state constraints of t = 1..N
     ms = np.array([steps[t].Cs.shape[0] for t in range(1, N + 1)])
-    state_rows = np.concatenate([[r], r + np.cumsum(ms)]).astype(np.int64)
+    state_rows = np.concatenate([[rb.r], rb.r + np.cumsum(ms)]).astype(np.int64)
     if np.all(ms == ms[0]):
         Cst = np.stack([steps[t].Cs for t in range(1, N + 1)])
         t, i, j = np.nonzero(Cst)
@@ -191,23 +210,19 @@ def build_program(model: LinearDCOC, x0, N: int, tau_lb: int = 1, kind: str = "m
         for t in range(1, N + 1):
             i, j = np.nonzero(steps[t].Cs)
             add(state_rows[t - 1] + i, xo + (t - 1) * n + j, steps[t].Cs[i, j])
-    rhi.append(np.concatenate([steps[t].bs for t in range(1, N + 1)]))
-    rlo.append(np.full(int(ms.sum()), -np.inf))
-    tt = np.arange(tau_lb, N + 1)
     e_coef = -(big_m if kind == "milp" else 1.0)
-    for k, t in enumerate(tt):
+    for k, t in enumerate(range(tau_lb, N + 1)):
         m = ms[t - 1]
         add(state_rows[t - 1] + np.arange(m), np.full(m, eo + k), np.full(m, e_coef))
-    r = int(state_rows[-1])
+    rb.bounds(-np.inf, np.concatenate([steps[t].bs for t in range(1, N + 1)]))
     mono_start = -1
     if kind != "recovery" and K > 1:  # e_{t-1} - e_t <= 0
-        mono_start = r
+        mono_start = rb.r
         k = np.arange(K - 1)
-        add(r + k, eo + k, np.ones(K - 1))
-        add(r + k, eo + k + 1, -np.ones(K - 1))
-        rlo.append(np.full(K - 1, -np.inf))
-        rhi.append(np.zeros(K - 1))
-        r += K - 1
-    A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(r, nv))
-    return Program(kind, int(N), int(tau_lb), c, A, np.concatenate(rlo), np.concatenate(rhi), col_lo, col_hi, integ,
-                   n, p, has_zeta, dyn_rows, state_rows, mono_start)
+        add(rb.r + k, eo + k, np.ones(K - 1))
+        add(rb.r + k, eo + k + 1, -np.ones(K - 1))
+        rb.bounds(-np.inf, np.zeros(K - 1))
+    A = rb.matrix(nv)
+    rlo, rhi = np.concatenate(rb.lo), np.concatenate(rb.hi)
+    return Program(kind, int(N), int(tau_lb), c, A, rlo, rhi, col_lo, col_hi, integ, n, p, has_zeta, dyn_rows,
+                   state_rows, mono_start)

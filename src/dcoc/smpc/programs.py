@@ -11,10 +11,9 @@ sum_eta leaf_mass_eta delta_eta + beta sum_eta 1' gamma_eta.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..mathprog.linear_model import LinearDCOC
-from ..mathprog.programs import Program, _bound_rows
+from ..mathprog.programs import Program, RowBuilder
 from .tree import ScenarioTree
 
 __all__ = ["build_tree_program", "TreeProgram"]
@@ -68,20 +67,14 @@ def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t
         col_lo[go:] = 0.0
     x0h = model.normalize(np.asarray(x0, dtype=float))
     O = model.O
-    rows, cols, vals, rlo, rhi = [], [], [], [], []
-
-    def add(rr, cc, vv):
-        rows.append(np.asarray(rr, dtype=np.int64).ravel())
-        cols.append(np.asarray(cc, dtype=np.int64).ravel())
-        vals.append(np.asarray(vv, dtype=float).ravel())
-
+    rb = RowBuilder()
+    add = rb.add
     eta = np.arange(1, N + 1)
     pre = tree.parent[1:]
     t_pre = t0 + tree.depth[pre]
     rhs = np.zeros((N, n))
-    r = 0
-    dyn = r + (eta - 1)[:, None] * n + np.arange(n)[None, :]
-    add(dyn, xo + dyn - r, np.ones((N, n)))
+    dyn = (eta - 1)[:, None] * n + np.arange(n)[None, :]
+    add(dyn, xo + dyn, np.ones((N, n)))
     for t in np.unique(t_pre):
         sel = np.nonzero(t_pre == t)[0]
         s = model.step_data(int(t))
@@ -96,35 +89,13 @@ def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t
         add(dyn[sel][:, ii], uo + slot[pr][:, None] * p + jj[None, :],
             np.broadcast_to(-s.B[ii, jj], (sel.size, ii.size)))
         rhs[sel] = s.d + (Wv[tree.w[pr]] @ E.T) * O
-        root = sel[~nonroot]
-        rhs[root] += s.A @ x0h
-    rlo.append(rhs.ravel())
-    rhi.append(rhs.ravel())
-    r += N * n
-    t_inner = t0 + tree.depth[inner]
-    for t in np.unique(t_inner):  # controls of the inner nodes at time t
-        s = model.step_data(int(t))
-        blo, bhi, rest = _bound_rows(s.Cc, s.bc)
-        sl = slot[inner[t_inner == t]]
-        idx = uo + sl[:, None] * p + np.arange(p)[None, :]
-        col_lo[idx] = blo
-        col_hi[idx] = bhi
-        for k in sl:
-            if rest.size:
-                Cr = s.Cc[rest]
-                ii, jj = np.nonzero(Cr)
-                add(r + ii, uo + k * p + jj, Cr[ii, jj])
-                rlo.append(np.full(rest.size, -np.inf))
-                rhi.append(s.bc[rest])
-                r += rest.size
+        rhs[sel[~nonroot]] += s.A @ x0h
+    rb.bounds(rhs, rhs)
+    for k in range(ni):  # controls of the inner nodes
+        s = model.step_data(int(t0 + tree.depth[inner[k]]))
+        rb.controls(s.Cc, s.bc, uo + k * p, col_lo, col_hi)
     if has_g:
-        k = np.arange(ni * p)
-        for sign in (1.0, -1.0):
-            add(r + k, uo + k, np.full(k.size, sign))
-            add(r + k, go + k, -np.ones(k.size))
-            rlo.append(np.full(k.size, -np.inf))
-            rhi.append(np.zeros(k.size))
-            r += k.size
+        rb.absolute(uo, go, ni * p)
     t_node = t0 + tree.depth[eta]
     coef = -(big_m if kind == "milp" else 1.0)
     for t in np.unique(t_node):
@@ -132,24 +103,20 @@ def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t
         sel = eta[t_node == t]
         m = s.Cs.shape[0]
         ii, jj = np.nonzero(s.Cs)
-        rr = r + np.arange(sel.size)[:, None] * m
+        rr = rb.r + np.arange(sel.size)[:, None] * m
         add(rr + ii[None, :], xo + (sel[:, None] - 1) * n + jj[None, :],
             np.broadcast_to(s.Cs[ii, jj], (sel.size, ii.size)))
         add(rr + np.arange(m)[None, :], np.broadcast_to(do + sel[:, None] - 1, (sel.size, m)),
             np.full((sel.size, m), coef))
-        rlo.append(np.full(sel.size * m, -np.inf))
-        rhi.append(np.tile(s.bs, sel.size))
-        r += sel.size * m
+        rb.bounds(-np.inf, np.tile(s.bs, sel.size))
     nr = np.nonzero(pre > 0)[0]  # delta_pre - delta_eta <= 0
     if nr.size:
         k = np.arange(nr.size)
-        add(r + k, do + pre[nr] - 1, np.ones(nr.size))
-        add(r + k, do + eta[nr] - 1, -np.ones(nr.size))
-        rlo.append(np.full(nr.size, -np.inf))
-        rhi.append(np.zeros(nr.size))
-        r += nr.size
-    A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(r, nv))
-    prog = TreeProgram(kind, N, 1, c, A, np.concatenate(rlo), np.concatenate(rhi), col_lo, col_hi, integ, n, p,
+        add(rb.r + k, do + pre[nr] - 1, np.ones(nr.size))
+        add(rb.r + k, do + eta[nr] - 1, -np.ones(nr.size))
+        rb.bounds(-np.inf, np.zeros(nr.size))
+    A = rb.matrix(nv)
+    prog = TreeProgram(kind, N, 1, c, A, np.concatenate(rb.lo), np.concatenate(rb.hi), col_lo, col_hi, integ, n, p,
                        has_g, dyn.astype(np.int64), np.zeros(1, dtype=np.int64), -1)
     prog.n_inner = ni
     return prog

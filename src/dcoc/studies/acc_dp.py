@@ -11,6 +11,7 @@ from ..dp.stochastic import stochastic_value_iteration
 from ..models import acc
 from ..montecarlo import monte_carlo
 from ..stochastic_operator import StochasticOperator
+from ._acc import acc_sample_figure
 from ._base import Study, StudyRun, register
 from ._stochastic import best, delta_curve, first_failure, mc_metrics, plot_curves
 
@@ -65,29 +66,7 @@ def run(ctx: StudyRun) -> None:
     ctx.metric("cut_ins_in_sample", int(mc.trajectories[0].modes.sum()))
     ctx.settings.update(mc_runs=runs, mc_seed=4, x0=x0.tolist(), w0=float(acc.LEAD_SPEEDS[W0]),
                         x0_reading="not printed: v_f = v_l = 28.85 m/s, T_g = 1.5 s")
-    _figure_4_10(ctx, mc.trajectories[0], problem.dt)
-
-
-def _figure_4_10(ctx, tr, dt):
-    from ._plot import plt
-
-    t = np.arange(tr.states.shape[0]) * dt
-    fig, ax = plt.subplots(2, 2, figsize=(9, 6))
-    ax[0, 0].plot(t, tr.states[:, 0] / tr.states[:, 1], lw=0.6)
-    for v in (0.5, 2.5):
-        ax[0, 0].axhline(v, color="r", ls=":")
-    ax[0, 0].set_ylabel("T_g [s]")
-    ax[0, 1].plot(t, tr.states[:, 1], lw=0.6)
-    ax[0, 1].axhline(30, color="r", ls=":")
-    ax[0, 1].set_ylabel("v_f [m/s]")
-    ax[1, 0].step(t[:-1], tr.controls[:, 0], where="post", lw=0.4)
-    ax[1, 0].set_ylabel("a [m/s^2]")
-    ax[1, 1].plot(t, acc.LEAD_SPEEDS[tr.disturbances], lw=0.6)
-    ax[1, 1].set_ylabel("v_l [m/s]")
-    for a in ax[1]:
-        a.set_xlabel("t [s]")
-    fig.suptitle(f"Figure 4.10 (ACC by DP, sample run: exit at {tr.exit_time * dt:.0f} s)")
-    ctx.save_figure(fig, "figure_4_10")
+    acc_sample_figure(ctx, mc.trajectories[0], "Figure 4.10 (ACC by DP, sample run)", "figure_4_10")
 
 
 register(Study("acc-dp", "4.6.3", "adaptive cruise control, stochastic hybrid DP", REFERENCE, run))

@@ -11,6 +11,7 @@ from ..dp.stochastic import stochastic_value_iteration
 from ..models import acc
 from ..montecarlo import monte_carlo
 from ..smpc import SMPCController
+from ._acc import acc_sample_figure
 from ._base import Study, StudyRun, register
 from ._stochastic import mc_metrics
 
@@ -64,29 +65,7 @@ def run(ctx: StudyRun) -> None:
         ctx.note(f"quick mode uses N = {N}; the N = 100 keys are filled by the full run")
     ctx.note(f"SMPC means over {runs} runs per beta (the dissertation: 1000), to fit the MILP solves into a run "
              "here; the lead-vehicle chain is reconstructed, so the numbers are not comparable one for one")
-    _figure(ctx, samples[0.01])
-
-
-def _figure(ctx, tr):
-    from ._plot import plt
-
-    t = np.arange(tr.states.shape[0]) * acc.DT
-    fig, ax = plt.subplots(2, 2, figsize=(9, 6))
-    ax[0, 0].plot(t, tr.states[:, 0] / tr.states[:, 1], lw=0.6)
-    for v in (0.5, 2.5):
-        ax[0, 0].axhline(v, color="r", ls=":")
-    ax[0, 0].set_ylabel("T_g [s]")
-    ax[0, 1].plot(t, tr.states[:, 1], lw=0.6)
-    ax[0, 1].axhline(30, color="r", ls=":")
-    ax[0, 1].set_ylabel("v_f [m/s]")
-    ax[1, 0].step(t[:-1], tr.controls[:, 0], where="post", lw=0.5)
-    ax[1, 0].set_ylabel("a [m/s^2]")
-    ax[1, 1].plot(t, acc.LEAD_SPEEDS[tr.disturbances], lw=0.6)
-    ax[1, 1].set_ylabel("v_l [m/s]")
-    for a in ax[1]:
-        a.set_xlabel("t [s]")
-    fig.suptitle(f"Figure 5.5 (SMPC, beta_a = 0.01: exit at {tr.exit_time * acc.DT:.0f} s)")
-    ctx.save_figure(fig, "figure_5_5")
+    acc_sample_figure(ctx, samples[0.01], "Figure 5.5 (SMPC, beta_a = 0.01)", "figure_5_5")
 
 
 register(Study("acc-smpc", "5.5.2", "adaptive cruise control by tree-based SMPC", REFERENCE, run))

@@ -4,8 +4,6 @@ the Delta V criterion (2.74) and Figures 2.10-2.11."""
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..dp import value_iteration
 from ..dp.base_trajectory import base_trajectory_vi
 from ..models.vdp2 import X0, vdp2_grid, vdp2_problem

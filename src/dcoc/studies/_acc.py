@@ -1,0 +1,30 @@
+"""The ACC sample figure shared by the DP and SMPC studies (Figures 4.10 and 5.5)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..models import acc
+
+
+def acc_sample_figure(ctx, tr, title: str, name: str) -> None:
+    """Time gap, follower speed, acceleration and lead speed of one recorded run."""
+    from ._plot import plt
+
+    t = np.arange(tr.states.shape[0]) * acc.DT
+    fig, ax = plt.subplots(2, 2, figsize=(9, 6))
+    ax[0, 0].plot(t, tr.states[:, 0] / tr.states[:, 1], lw=0.6)
+    for v in (0.5, 2.5):
+        ax[0, 0].axhline(v, color="r", ls=":")
+    ax[0, 0].set_ylabel("T_g [s]")
+    ax[0, 1].plot(t, tr.states[:, 1], lw=0.6)
+    ax[0, 1].axhline(30, color="r", ls=":")
+    ax[0, 1].set_ylabel("v_f [m/s]")
+    ax[1, 0].step(t[:-1], tr.controls[:, 0], where="post", lw=0.5)
+    ax[1, 0].set_ylabel("a [m/s^2]")
+    ax[1, 1].plot(t, acc.LEAD_SPEEDS[tr.disturbances], lw=0.6)
+    ax[1, 1].set_ylabel("v_l [m/s]")
+    for a in ax[1]:
+        a.set_xlabel("t [s]")
+    fig.suptitle(f"{title}: exit at {tr.exit_time * acc.DT:.0f} s")
+    ctx.save_figure(fig, name)
