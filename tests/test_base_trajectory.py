@@ -55,3 +55,21 @@ def test_bad_inputs():
         base_trajectory_vi(hold, Grid([np.arange(4.0)]), max_steps=50)
     with pytest.raises(ValueError, match="i_th"):
         base_trajectory_vi(p, g, i_th=-1)
+
+
+def test_layered_pass_equals_global_sweeps():
+    """x = [a, t]: a' = a + 1 - u, t' = t + 1, u in {0, 1}, G = [0, 4] x [0, 20]: holding a is free, so the exit
+    comes from the time bound, V(a, t) = 21 - t on the integer grid; both solver paths reach it."""
+    from dcoc.dp.layered import layered_value_iteration
+
+    f = (lambda x, u: np.stack([x[..., 0] + 1 - u[..., 0], x[..., 1] + 1], axis=-1))
+    p = Problem(f, Box([0.0, 0.0], [4.0, 20.0]), FiniteControls([[0.0], [1.0]]))
+    g = Grid([np.arange(5.0), np.arange(21.0)])
+    lay = layered_value_iteration(p, g, 1, eps=1e-9)
+    glob = value_iteration(p, g, initial=0.0, eps=1e-9)
+    t = np.broadcast_to(np.arange(21.0), (5, 21))
+    np.testing.assert_allclose(lay.value, 21 - t)
+    np.testing.assert_allclose(glob.value, 21 - t)
+    assert lay.settings["sweeps_per_layer"] == [2] * 21  # one sweep per layer and one to confirm it
+    with pytest.raises(ValueError, match="time component"):
+        layered_value_iteration(p, g, 0)

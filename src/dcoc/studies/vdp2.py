@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from ..dp import value_iteration
 from ..dp.base_trajectory import base_trajectory_vi
+from ..dp.layered import layered_value_iteration
 from ..models.vdp2 import X0, vdp2_grid, vdp2_problem
 from ..simulation import delta_v_dis, simulate
 from ._base import Study, StudyRun, register
@@ -52,10 +53,34 @@ def run(ctx: StudyRun) -> None:
             ctx.metric(f"status_{name}_{key}", r.status)
             vf = r.value_function()
             curves[(key, name)] = (tr.states, vf(tr.states))
+    _layered_against_global(ctx, quick)
     if quick:
         ctx.note("quick mode: the dense and two-control grids are replaced by coarse ones (keys filled, numbers "
                  "not comparable)")
     _figures(ctx, curves)
+
+
+def _layered_against_global(ctx, quick):
+    """Both solver paths for the time-augmented problem: on the nominal grid and on a grid of one time step per
+    layer (where the backward layer pass needs about one sweep per layer)."""
+    import numpy as np
+
+    from ..grid import Grid, gd
+
+    problem = vdp2_problem("1u")
+    fine_t = Grid([gd(1.0, 2.0, 11 if quick else 21), gd(1.0, 2.0, 11 if quick else 21),
+                   np.arange(0.0, 301.0 if quick else 1001.0)])
+    for label, grid in (("nominal_1u", vdp2_grid("nominal-1u")), ("steps_1u", fine_t)):
+        lay = layered_value_iteration(problem, grid, 2, eps=1e-3)
+        glob = value_iteration(problem, grid, initial=0.0, eps=1e-3, max_iter=20_000, sweep="inplace")
+        ctx.metric(f"layered_equivalent_sweeps_{label}", lay.settings["equivalent_global_sweeps"])
+        ctx.metric(f"global_inplace_sweeps_{label}", glob.iterations)
+        ctx.metric(f"layered_s_{label}", round(lay.wall_time, 2))
+        ctx.metric(f"global_inplace_s_{label}", round(glob.wall_time, 2))
+        ctx.metric(f"layered_global_max_abs_diff_{label}", round(float(np.max(np.abs(lay.values - glob.values))), 4))
+        ctx.metric(f"exit_layered_{label}", simulate(problem, lay.policy(), X0, 5000).exit_time)
+        ctx.metric(f"exit_global_{label}", simulate(problem, glob.policy(), X0, 5000).exit_time)
+    ctx.settings.update(layer_grid=list(fine_t.shape))
 
 
 def _coarse_2u():

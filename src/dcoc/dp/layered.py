@@ -1,0 +1,108 @@
+"""Value iteration for problems with the time step in the state (Sections 2.6.3 and 2.6.4), using that t only
+increases: the values of a time layer depend only on that layer and later ones. One backward pass over the layers
+of the grid's time axis replaces the global sweeps: each layer is iterated (in place) until max |e| <= eps with
+the later layers already final, and it needs iterating at all only where a successor falls inside the layer's own
+cell (a time grid coarser than the step); on a time grid of one step per layer each layer takes one sweep.
+
+Internally the state is permuted so that time is the first (slowest) grid axis, which makes every layer one
+contiguous block of the successor operator; values are returned in the caller's grid order.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .. import kernels
+from ..grid import Grid
+from ..operator import StencilBlock, StencilOperator
+from ..problem import Problem
+from .result import VIResult
+
+__all__ = ["layered_value_iteration"]
+
+
+def _permuted_set(G, perm, inv):
+    """G in the permuted coordinates x_p = x[perm]."""
+    from ..sets import Box, Polytope, Predicate
+
+    if isinstance(G, Box):
+        return Box(G.lower[perm], G.upper[perm], atol=G.atol)
+    if isinstance(G, Polytope):
+        return Polytope(G.C[:, perm], G.b, atol=G.atol)
+    return Predicate(lambda x: G.contains(x[..., inv]), G.ndim)
+
+
+def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, *, eps: float = 1e-3,
+                            max_sweeps_per_layer: int = 100_000, initial: float = 0.0,
+                            beyond_grid: str = "clamp") -> VIResult:
+    """Conventional VI (k = 1) layer by layer from the last time layer back to the first.
+
+    ``time_axis`` is the state component (and grid axis) holding the time; the dynamics must increase it.
+    ``iterations`` is the total number of layer sweeps; ``settings['equivalent_global_sweeps']`` weights them by
+    the layer size, for comparison with :func:`dcoc.value_iteration`."""
+    if not isinstance(problem, Problem) or problem.time_varying:
+        raise TypeError("problem must be a time-invariant dcoc.Problem with the time in the state")
+    n = problem.n
+    if int(time_axis) != time_axis or not 0 <= time_axis < n:
+        raise ValueError(f"time_axis must be a state index in 0 .. {n - 1}, got {time_axis}")
+    if grid.ndim != n:
+        raise ValueError(f"grid has {grid.ndim} axes but the problem's state has dimension {n}")
+    if not eps > 0:
+        raise ValueError(f"eps must be > 0, got {eps}")
+    t_start = time.perf_counter()
+    perm = [time_axis] + [i for i in range(n) if i != time_axis]
+    inv = np.argsort(perm)
+    f = problem.dynamics
+
+    def fp(x, u):
+        return f(x[..., inv], u)[..., perm]
+
+    pgrid = Grid([grid.axes[i] for i in perm])
+    Gp = _permuted_set(problem.G, perm, inv)
+    pproblem = Problem(fp, Gp, problem.U, problem._yield if problem._yield is not None else problem.constant_yield,
+                       name=f"{problem.name} (time first)")
+    probe = pgrid.points()[:: max(1, pgrid.size // 1000)]
+    rises = [np.asarray(fp(probe, np.broadcast_to(u, (len(probe), problem.p))))[:, 0] > probe[:, 0]
+             for u in problem.U.points]
+    if not np.all(rises):
+        raise ValueError("the dynamics do not increase the time component: use value_iteration instead")
+    op = StencilOperator(pproblem, pgrid, beyond_grid=beyond_grid)
+    blk = op.block
+    L = pgrid.shape[0]
+    size = pgrid.size // L
+    V = np.where(op.in_G, float(initial), 0.0)
+    K = np.ones(pgrid.size)
+    active = op.in_G.copy()
+    errs, dvs, per_layer = [], [], []
+    status, message = "converged", ""
+    for k in range(L - 1, -1, -1):
+        s0, s1 = k * size, (k + 1) * size
+        sub = StencilBlock(blk.base[s0:s1], blk.frac[s0:s1], None if blk.gy is None else blk.gy[s0:s1],
+                           blk.gconst, blk.offsets)
+        for m in range(1, max_sweeps_per_layer + 1):
+            e, dv = kernels.sweep(V, V, s0, sub, active, K)
+            errs.append(e)
+            dvs.append(dv)
+            if not np.isfinite(e):
+                status, message = "diverged", f"non-finite values in layer {k}"
+                break
+            if e <= eps:
+                break
+        else:
+            status = "max_iter"
+            message = f"layer {k} did not reach max |e| <= {eps:g} in {max_sweeps_per_layer} sweeps"
+        per_layer.append(m)
+        if status == "diverged":
+            break
+    per_layer = per_layer[::-1]
+    if status == "converged":
+        message = f"every layer reached max |e| <= {eps:g}; {sum(per_layer)} layer sweeps"
+    values = V.reshape(pgrid.shape).transpose(inv).reshape(-1)
+    settings = {"solver": "layered_value_iteration", "eps": eps, "time_axis": int(time_axis),
+                "sweeps_per_layer": per_layer, "equivalent_global_sweeps": round(sum(per_layer) / L, 2),
+                "grid_shape": list(grid.shape), "beyond_grid": beyond_grid, "problem": problem.name}
+    return VIResult(problem=problem, grid=grid, values=values, status=status, message=message,
+                    iterations=int(sum(per_layer)), max_error=np.asarray(errs), delta_v=np.asarray(dvs),
+                    wall_time=time.perf_counter() - t_start, settings=settings)
