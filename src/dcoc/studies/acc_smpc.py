@@ -23,8 +23,8 @@ W0 = int(np.argmin(np.abs(acc.LEAD_SPEEDS - acc.CUT_IN_SPEED)))
 
 def run(ctx: StudyRun) -> None:
     quick = ctx.quick
-    N = 20 if quick else 100
-    runs, cap, dp_runs = (3, 300, 100) if quick else (10, 6000, 1000)
+    N = 100
+    runs, cap, dp_runs = (2, 300, 100) if quick else (10, 6000, 1000)
     plant, x0 = acc.acc_problem(), acc.acc_x0()
     ctx.settings.update(N=N, smpc_runs_per_beta=runs, max_steps=cap, dp_runs=dp_runs, seed=6, t_max_s=10.0,
                         normalized_leaf_probabilities=True, x0=x0.tolist(), w0=float(acc.LEAD_SPEEDS[W0]),
@@ -59,10 +59,6 @@ def run(ctx: StudyRun) -> None:
             ctx.note(f"{key}: {s['censored']} of {s['runs']} runs still in G at {cap} s (censored); the mean "
                      "counts them at the cap and is a lower bound")
         samples[beta] = res.trajectories[0]
-    if N != 100:
-        for k in ("smpc_mean_exit_s_N100", "smpc_mean_step_ms_N100", "smpc_worst_step_ms_N100"):
-            ctx.metric(k, None)
-        ctx.note(f"quick mode uses N = {N}; the N = 100 keys are filled by the full run")
     ctx.note(f"SMPC means over {runs} runs per beta (the dissertation: 1000), to fit the MILP solves into a run "
              "here; the lead-vehicle chain is reconstructed, so the numbers are not comparable one for one")
     acc_sample_figure(ctx, samples[0.01], "Figure 5.5 (SMPC, beta_a = 0.01)", "figure_5_5")
