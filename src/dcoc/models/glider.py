@@ -69,11 +69,24 @@ def glider_chain() -> StateDependentChain:
     return StateDependentChain(values, mats, glider_region, region_names=["s<=2", "2<s<=3", "s>3"])
 
 
-def glider_problem(printed: bool = False) -> StochasticProblem:
-    return StochasticProblem(glider_dynamics(printed), Box([1000.0, 0.0, -1.0], [3000.0, 5.0, 1.0]),
-                             control_product([0.0, 1.0], [0.0, 1.0], SPEEDS), glider_chain(),
-                             name="glider" + ("-printed" if printed else ""), state_names=["h", "s", "d"], dt=DT)
+def glider_problem(printed: bool = False, d_first: bool = False) -> StochasticProblem:
+    """``d_first``: the same problem with the state ordered [d, h, s] (the order only matters to in-place
+    sweeps, which visit the grid lexicographically)."""
+    f, region = glider_dynamics(printed), glider_region
+    lo, hi, names = [1000.0, 0.0, -1.0], [3000.0, 5.0, 1.0], ["h", "s", "d"]
+    if d_first:
+        perm, inv = [2, 0, 1], [1, 2, 0]
+        f0 = f
+        f = (lambda x, u, w: f0(x[..., inv], u, w)[..., perm])
+        region = (lambda x: glider_region(x[..., inv]))
+        lo, hi, names = [lo[i] for i in perm], [hi[i] for i in perm], [names[i] for i in perm]
+    chain = glider_chain()
+    chain = StateDependentChain(chain.values, chain.matrices, region, region_names=chain.region_names)
+    return StochasticProblem(f, Box(lo, hi), control_product([0.0, 1.0], [0.0, 1.0], SPEEDS), chain,
+                             name="glider" + ("-printed" if printed else "") + ("-dhs" if d_first else ""),
+                             state_names=names, dt=DT)
 
 
-def glider_grid(q: int = 15) -> Grid:
-    return Grid([gd(1000.0, 3000.0, q), gd(0.0, 5.0, q), np.array([-1.0, 1.0])])
+def glider_grid(q: int = 15, d_first: bool = False) -> Grid:
+    axes = [gd(1000.0, 3000.0, q), gd(0.0, 5.0, q), np.array([-1.0, 1.0])]
+    return Grid([axes[2], axes[0], axes[1]] if d_first else axes)

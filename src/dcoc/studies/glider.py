@@ -48,6 +48,10 @@ def run(ctx: StudyRun) -> None:
                     f"figure_4_8_iterations{sfx}")
         if sweep == "jacobi":
             solution = conv
+    dhs = stochastic_value_iteration(glider_problem(d_first=True), glider_grid(d_first=True), sweep="inplace")
+    ctx.metric("iterations_vi_inplace_order_d_h_s", dhs.iterations if dhs.success else None)
+    ctx.note("in-place sweeps depend on the state order: (h, s, d, w) takes "
+             f"{ctx.metrics['iterations_vi_inplace']}, (d, h, s, w) {dhs.iterations} sweeps")
     printed = stochastic_value_iteration(glider_problem(printed=True), grid, sweep="jacobi",
                                          max_iter=200 if quick else 2000)
     ctx.metric("printed_reading_status", printed.status)
