@@ -116,6 +116,9 @@ class LinearDCOC:
         self._Babs = None if B_abs is None else _as_fn(B_abs, "B_abs", check((n, p)))
         self._G = _halfspaces(G, n, "G")
         self._U = _halfspaces(U, p, "U")
+        # A, B, B_abs, G and U the same at every t (d_t may still vary): what a kept solver model needs
+        self.constant_structure = not any(callable(v) and not isinstance(v, (Box, Polytope))
+                                          for v in (A, B, B_abs, G, U))
         Cc, bc = self._U(0)
         if not _nonempty(Cc, bc):
             raise ValueError("U is empty: no control satisfies C_c u <= b_c")
@@ -185,6 +188,7 @@ class LinearDCOC:
         other = object.__new__(LinearDCOC)
         other.__dict__.update(self.__dict__)
         other._G = _halfspaces(G, self.n, "G")
+        other.constant_structure = self.constant_structure and not (callable(G) and not isinstance(G, (Box, Polytope)))
         other._cache = {}
         other.name = name or f"{self.name} (G~)"
         return other

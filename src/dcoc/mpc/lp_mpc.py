@@ -51,16 +51,6 @@ class MPCResult:
                 f"{1e3 * self.mean_step_time:.2f} ms, worst {1e3 * self.max_step_time:.2f} ms, reuse={self.reuse})")
 
 
-def _constant(model: LinearDCOC) -> bool:
-    return all(getattr(model, k) is None or not _is_user_callable(getattr(model, k)) for k in ("_A", "_B", "_Babs")) \
-        and not _is_user_callable(model._G) and not _is_user_callable(model._U)
-
-
-def _is_user_callable(fn) -> bool:
-    """True unless ``fn`` is one of the constant wrappers made by LinearDCOC (their defaults hold the array)."""
-    return not (getattr(fn, "__defaults__", None) and fn.__name__ == "<lambda>")
-
-
 class _ReusedLP:
     """LP (3.19) for horizons up to a cap, kept in one HiGHS model."""
 
@@ -136,7 +126,7 @@ def lp_mpc(model: LinearDCOC, x0, alpha_lp: int, *, G_tight=None, N_recover: int
     ctrl = model if G_tight is None else model.with_G(G_tight)
     plant = plant or (lambda x, u, t: model.step(x, u, t))
     plant_in_G = plant_in_G or (lambda x, t: model.in_G(x, t))
-    reuse = bool(reuse) and _constant(ctrl)
+    reuse = bool(reuse) and ctrl.constant_structure
     solver = HighsSolver(time_limit=time_limit)
     if tau_lb0 is None:
         tau_lb0 = zero_control_exit_time(ctrl, x) if ctrl.in_G(x) else 1
