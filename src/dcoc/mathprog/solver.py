@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import os
+import sys
 import time
 from dataclasses import dataclass
 
@@ -41,6 +43,31 @@ class SolveOutcome:
         return self.status == "optimal"
 
 
+_banner_done = False
+
+
+def _new_highs():
+    """A HiGHS instance. HiGHS 1.16 writes its version banner to the C-level stdout when the first instance of a
+    process is made, before any option can be set; with output_flag off for every solve here, that one write is
+    sent to /dev/null too."""
+    global _banner_done
+    if _banner_done:
+        return highspy.Highs()
+    _banner_done = True
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):  # no usable fd 1 (embedded interpreters)
+        return highspy.Highs()
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            return highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def _clip_inf(a):
     a = np.asarray(a, dtype=np.float64).copy()
     a[a == np.inf] = INF
@@ -63,7 +90,7 @@ class HighsSolver:
         self.prog = None
 
     def _new(self):
-        h = highspy.Highs()
+        h = _new_highs()
         h.setOptionValue("output_flag", False)
         h.setOptionValue("primal_feasibility_tolerance", self.primal_tol)
         h.setOptionValue("mip_feasibility_tolerance", self.primal_tol)
