@@ -53,11 +53,15 @@ def zero_control_exit_time(model: LinearDCOC, x0, t0: int = 0, max_steps: int = 
     return model.exit_time(x0, np.zeros((0, model.p)), t0, max_steps=max_steps)
 
 
+def step4_tau(e, tau_lb: int, zero_tol: float = E_ZERO) -> int:
+    """Step 4 of Algorithms 3.1-3.3: max{t <= N : e_t = 0} + 1 for e = (e_1, .., e_N), e_t = 0 for t < tau_lb."""
+    t = np.arange(1, len(e) + 1)
+    zero = t[(np.asarray(e) <= zero_tol) | (t < tau_lb)]
+    return int(zero.max()) + 1 if zero.size else 1
+
+
 def _tau(prog, sol) -> int:
-    e = prog.exit_indicator(sol)
-    zero = np.nonzero(e <= (0.5 if prog.kind == "milp" else E_ZERO))[0]
-    last = zero.max() + 1 if zero.size else 0  # t index: e[t - 1] is e_t
-    return int(max(last, prog.tau_lb - 1)) + 1
+    return step4_tau(prog.exit_indicator(sol), prog.tau_lb, 0.5 if prog.kind == "milp" else E_ZERO)
 
 
 def _solve_once(model, x0, N, tau_lb, kind, solver, t0, big_m, q, weight):

@@ -12,12 +12,12 @@ when N outgrows it. It needs A_t, B_t, G and U constant in t (d_t may vary); oth
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..mathprog.linear_model import LinearDCOC
-from ..mathprog.open_loop import E_ZERO, zero_control_exit_time
+from ..mathprog.open_loop import E_ZERO, step4_tau, zero_control_exit_time
 from ..mathprog.programs import build_program
 from ..mathprog.solver import INF, HighsSolver
 
@@ -36,7 +36,6 @@ class MPCResult:
     infeasible_recoveries: int
     reuse: bool
     reuse_fallbacks: int = 0  # reused models that HiGHS could not solve, solved again from a fresh model
-    history: list = field(default_factory=list)
 
     @property
     def mean_step_time(self) -> float:
@@ -91,9 +90,7 @@ class _ReusedLP:
         if not out.has_solution:
             return out, None, None
         e = out.x[self.e0:self.e0 + self.cap][:N]
-        zero = np.nonzero((e <= E_ZERO) | (np.arange(1, N + 1) < tau_lb))[0]
-        tau = int(zero.max() + 2) if zero.size else 1
-        return out, p.controls(out.x)[:N], (tau, e[N - 1])
+        return out, p.controls(out.x)[:N], (step4_tau(e, tau_lb), e[N - 1])
 
 
 def _rebuilt_lp(model, x0, t0, N, tau_lb, weight, solver):
@@ -102,9 +99,7 @@ def _rebuilt_lp(model, x0, t0, N, tau_lb, weight, solver):
     if not out.has_solution:
         return out, None, None
     e = prog.exit_indicator(out.x)
-    zero = np.nonzero((e <= E_ZERO) | (np.arange(1, N + 1) < tau_lb))[0]
-    tau = int(zero.max() + 2) if zero.size else 1
-    return out, prog.controls(out.x), (tau, e[N - 1])
+    return out, prog.controls(out.x), (step4_tau(e, tau_lb), e[N - 1])
 
 
 def lp_mpc(model: LinearDCOC, x0, alpha_lp: int, *, G_tight=None, N_recover: int = 10, N_ub: float = np.inf,
@@ -132,7 +127,7 @@ def lp_mpc(model: LinearDCOC, x0, alpha_lp: int, *, G_tight=None, N_recover: int
         tau_lb0 = zero_control_exit_time(ctrl, x) if ctrl.in_G(x) else 1
     tau_lb0 = int(min(max(tau_lb0, 1), N_ub))
     reused = None
-    states, controls, times, nlps, history = [x.copy()], [], [], [], []
+    states, controls, times, nlps = [x.copy()], [], [], []
     recoveries = infeasible = fallbacks = 0
     bar = None
     if progress:
@@ -199,4 +194,4 @@ def lp_mpc(model: LinearDCOC, x0, alpha_lp: int, *, G_tight=None, N_recover: int
         if bar is not None:
             bar.close()
     return MPCResult(t_sys, censored, np.array(states), np.array(controls).reshape(-1, model.p), np.array(times),
-                     np.array(nlps), recoveries, infeasible, reuse, fallbacks, history)
+                     np.array(nlps), recoveries, infeasible, reuse, fallbacks)
