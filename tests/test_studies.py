@@ -25,6 +25,7 @@ KEYS = {
                  "smpc_mean_exit_s_beta_0.05", "smpc_mean_exit_s_beta_0.1"],
     "vdp2": ["exit_bt_nominal_1u", "exit_vi_nominal_1u", "exit_bt_dense_1u", "exit_vi_dense_1u",
              "exit_bt_nominal_2u", "exit_vi_nominal_2u"],
+    "geo-ns": ["exit_bt_nominal_steps", "exit_vi_nominal_steps", "exit_bt_nominal_days", "exit_vi_nominal_days"],
 }
 
 

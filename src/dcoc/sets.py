@@ -152,9 +152,13 @@ class Polytope(ConstraintSet):
 
 
 class Predicate(ConstraintSet):
-    """G given by a vectorized predicate ``fn(x) -> bool array of shape x.shape[:-1]``."""
+    """G given by a vectorized predicate ``fn(x) -> bool array of shape x.shape[:-1]``.
 
-    def __init__(self, fn: Callable[[np.ndarray], np.ndarray], ndim: int, bounds=None, name: str | None = None):
+    ``jit_fn``, optional: the same test compiled with numba for one state (1-D array -> bool); it lets compiled
+    kernels use this set, and it is checked against ``fn`` on probe points."""
+
+    def __init__(self, fn: Callable[[np.ndarray], np.ndarray], ndim: int, bounds=None, name: str | None = None,
+                 jit_fn=None):
         if not callable(fn):
             raise TypeError(f"fn must be callable, got {type(fn).__name__}")
         if not (isinstance(ndim, (int, np.integer)) and ndim >= 1):
@@ -170,6 +174,16 @@ class Predicate(ConstraintSet):
         if out.shape != (2,):
             raise ValueError(f"fn must return one boolean per point: for x of shape (2, {self.ndim}) "
                              f"it returned shape {out.shape}")
+        self.jit_fn = jit_fn
+        if jit_fn is not None:
+            pts = np.random.default_rng(0).normal(size=(16, self.ndim))
+            if self._bounds is not None:
+                lo, hi = np.nan_to_num(self._bounds.lower, neginf=-1.0), np.nan_to_num(self._bounds.upper, posinf=1.0)
+                pts = lo + (hi - lo) * np.random.default_rng(0).random((16, self.ndim))
+            ref = np.asarray(fn(pts), dtype=bool)
+            got = np.array([bool(jit_fn(np.ascontiguousarray(p))) for p in pts])
+            if not np.array_equal(ref, got):
+                raise ValueError("jit_fn disagrees with fn on probe points")
 
     def contains(self, x) -> np.ndarray:
         x = _check_points(x, self.ndim)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from .cpu import _in_poly, _locate
 from .cpu import _stencil_value as _interp
 
 
@@ -44,3 +45,79 @@ def base_trajectory_sweep(V_read, V_write, ptr, tsteps, base, frac, offsets, act
         err[s] = abs(v - V_read[s])
         V_write[s] = v
     return err.max() if S > 0 else 0.0
+
+
+def polytope_membership(C, b):
+    """A compiled x -> (C x <= b) for the staged pass."""
+    C = np.ascontiguousarray(C, dtype=np.float64)
+    b = np.ascontiguousarray(b, dtype=np.float64)
+
+    @njit
+    def inside(x):
+        return _in_poly(x, C, b)
+
+    return inside
+
+
+@njit(inline="always")
+def _linear_at(V, y, axes, starts, lens, strides, uni, spacing, offsets, fr):
+    """Multilinear interpolation at y, skipping the corners of axes where y lies on a grid node (within 1e-12 of
+    the cell width, so that resource levels reached by rounding still count as exact)."""
+    b = 0
+    zero = 0
+    d = y.shape[0]
+    for i in range(d):
+        c, f = _locate(y[i], axes, starts[i], lens[i], uni[i], spacing[i])
+        if f >= 1.0 - 1e-12 and c < lens[i] - 2:
+            c += 1
+            f = 0.0
+        if f <= 1e-12:
+            f = 0.0
+            zero |= 1 << i
+        b += c * strides[i]
+        fr[i] = f
+    total = 0.0
+    for c in range(offsets.shape[0]):
+        if c & zero:
+            continue
+        w = 1.0
+        for i in range(d):
+            if (c >> i) & 1:
+                w *= fr[i]
+            elif not (zero >> i) & 1:
+                w *= 1.0 - fr[i]
+        total += w * V[b + offsets[c]]
+    return total
+
+
+@njit(parallel=True)
+def staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, strides, uni, spacing, offsets,
+                max_steps, best, length):
+    """Matrix-free base-trajectory pass with compiled dynamics ``step(x, u, t, out)``: for every start X[s],
+    best[s] = max over the base trajectory's states x_k and switching controls u_j of k + 1 + F(f(x_k, u_j))
+    (F = the linear interpolant of V where in_v(y), 0 elsewhere) and the base exit time; length[s] = that exit
+    time (-1 when the trajectory is still in G, in_g, after max_steps)."""
+    S, n = X.shape
+    M = U_switch.shape[0]
+    for s in prange(S):
+        x = X[s].copy()
+        y = np.empty(n)
+        fr = np.empty(n)
+        v = 0.0
+        length[s] = -1
+        for k in range(max_steps):
+            for j in range(M):
+                step(x, U_switch[j], 0, y)
+                q = k + 1.0
+                if in_v(y):
+                    q += _linear_at(V, y, axes, starts, lens, strides, uni, spacing, offsets, fr)
+                if q > v:
+                    v = q
+            step(x, u_base, 0, y)
+            x[:] = y
+            if not in_g(x):
+                if k + 1.0 > v:
+                    v = k + 1.0
+                length[s] = k + 1
+                break
+        best[s] = v

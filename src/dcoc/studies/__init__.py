@@ -1,8 +1,8 @@
 """The case studies of the dissertation, each a model + solver settings + the dissertation's numbers."""
 
 # importing the modules registers the studies
-from . import (acc_dp, acc_smpc, attitude_linear, glider, intro, leo1, pendulum, smpc_tree,  # noqa: F401
-               vdp2, vdp_dp, vdp_linear)
+from . import (acc_dp, acc_smpc, attitude_linear, geo_ns, glider, intro, leo1, pendulum,  # noqa: F401
+               smpc_tree, vdp2, vdp_dp, vdp_linear)
 from ._base import REGISTRY, Study, run_study
 
 __all__ = ["REGISTRY", "Study", "run_study"]

@@ -1,0 +1,63 @@
+"""N-S GEO station keeping (Section 2.6.3.2) solve times: the exact per-fuel-level base-trajectory pass (compiled)
+against its NumPy lockstep form, conventional VI by the backward layer pass against global in-place sweeps, all
+in the same process. Dissertation (C, 12 cores), nominal grid 75 x 75 x 11 x 500: base-trajectory 1871 s,
+conventional 959 s.
+
+    python benchmarks/bench_geo_ns.py [--grid reduced|nominal] [--repeats 3]
+
+The nominal grid takes about 10 minutes per base-trajectory solve on 2 cores and about 2 GB for the layer pass's
+operator; its global sweeps (about 2000 of 31 M states) are not run, only the reduced grid's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from _timing import median_time, peak_mb
+
+from dcoc import Problem, value_iteration
+from dcoc.dp.base_trajectory import base_trajectory_vi
+from dcoc.dp.layered import layered_value_iteration
+from dcoc.grid import Grid, gd
+from dcoc.models.geo_ns import GeoNSModel, geo_ns_grid
+
+
+def once(fn):
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--grid", choices=["reduced", "nominal"], default="reduced")
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    model = GeoNSModel()
+    problem = model.problem()
+    reduced = Grid([gd(-7400.0, 7400.0, 15), gd(-0.65, 0.65, 15), np.arange(11.0), gd(0.0, 120000.0, 60)])
+    reps = args.repeats if args.grid == "reduced" else 1
+    grid = reduced if args.grid == "reduced" else geo_ns_grid("nominal")
+    bt = median_time(lambda: base_trajectory_vi(problem, grid, stage_axis=2), reps)
+    lay = median_time(lambda: layered_value_iteration(problem, grid, 3, eps=1e-3), reps)
+    print(f"{args.grid} grid {grid.shape}: base-trajectory (compiled, per fuel level) {bt:.2f} s, conventional "
+          f"VI by the layer pass {lay:.2f} s (median of {reps}); dissertation nominal 1871 s and 959 s")
+    print(f"  peak: base-trajectory {peak_mb(lambda: base_trajectory_vi(problem, reduced, stage_axis=2)):.1f} MB, "
+          f"layer pass {peak_mb(lambda: layered_value_iteration(problem, reduced, 3, eps=1e-3)):.1f} MB "
+          f"(reduced grid)")
+    numpy_problem = Problem(problem.dynamics, problem.G, problem.U, name="geo-ns numpy")
+    small = Grid([gd(-7400.0, 7400.0, 9), gd(-0.65, 0.65, 9), np.arange(11.0), gd(0.0, 120000.0, 30)])
+    fast = median_time(lambda: base_trajectory_vi(problem, small, stage_axis=2), args.repeats)
+    ref = once(lambda: base_trajectory_vi(numpy_problem, small, stage_axis=2))
+    print(f"base-trajectory pass {small.shape}: compiled {fast:.2f} s, NumPy lockstep {ref:.2f} s, "
+          f"ratio {ref / fast:.1f}x")
+    glob = once(lambda: value_iteration(problem, reduced, initial=0.0, eps=1e-3, max_iter=50_000, sweep="inplace"))
+    lay_r = median_time(lambda: layered_value_iteration(problem, reduced, 3, eps=1e-3), args.repeats)
+    print(f"conventional VI {reduced.shape}: layer pass {lay_r:.2f} s, global in-place sweeps {glob:.2f} s, "
+          f"ratio {glob / lay_r:.1f}x")
+
+
+if __name__ == "__main__":
+    main()

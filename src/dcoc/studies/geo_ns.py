@@ -1,0 +1,141 @@
+"""Study ``geo-ns``: north-south GEO station keeping, Section 2.6.3.2, (2.77)-(2.78): base-trajectory VI (one exact
+pass per fuel level) against conventional VI (the backward layer pass over the time grid), Table 2.7 and
+Figures 2.12-2.13, with closed-loop runs at dt = 10 s and the control recomputed every 1000 s."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..dp.base_trajectory import base_trajectory_vi
+from ..dp.layered import layered_value_iteration
+from ..grid import Grid, gd
+from ..models.geo_ns import DT, STEPS, X0, GeoNSModel, geo_ns_grid
+from ..models.geo_perturbations import perturbations
+from ._base import Study, StudyRun, register
+
+REFERENCE = {"exit_bt_nominal_steps": 116650, "exit_vi_nominal_steps": 90967, "exit_bt_nominal_days": 13.5,
+             "exit_vi_nominal_days": 10.53, "delta_v_bt_nominal": 0.97, "delta_v_vi_nominal": 1.173,
+             "tcomp_s_bt_nominal": 1871, "tcomp_s_vi_nominal": 959, "iterations_bt_nominal": 11,
+             "iterations_vi_nominal": 1920}
+DAY = 86400.0
+
+
+def closed_loop(model: GeoNSModel, policy, x0, horizon: int):
+    """Run at dt = 10 s; the control is the policy's at every 100th step and held in between. Returns the
+    states (one row per 10-s step, the last one the first outside G or the horizon), the controls held, and
+    the exit step (None when the run reaches the horizon still inside G)."""
+    x = np.asarray(x0, dtype=float).copy()
+    states, controls = [x.copy()], []
+    for t in range(horizon):
+        if t % STEPS == 0:
+            u = float(np.asarray(policy(x[None]))[0, 0])
+        controls.append(u)
+        x = model.fine_step(x, u)
+        states.append(x.copy())
+        if not model.in_G(x):
+            return np.array(states), np.array(controls), t + 1
+    return np.array(states), np.array(controls), None
+
+
+def run(ctx: StudyRun) -> None:
+    quick = ctx.quick
+    model = GeoNSModel()
+    problem = model.problem()
+    grid = geo_ns_grid("nominal") if not quick else Grid([gd(-7400.0, 7400.0, 15), gd(-0.65, 0.65, 15),
+                                                           np.arange(11.0), gd(0.0, float(model.horizon), 60)])
+    ctx.settings.update(x0=X0.tolist(), grid=list(grid.shape), dt_s=DT, decision_steps=STEPS, eps=1e-3,
+                        horizon_steps=model.horizon, i_th=30, epoch_utc="2015-09-03 05:00:00",
+                        ephemeris="astropy builtin", interpolation="linear")
+    _perturbation_orders(ctx)
+    results = {"bt": base_trajectory_vi(problem, grid, stage_axis=2, i_th=30, max_steps=2 * model.horizon // STEPS,
+                                        progress=ctx.progress),
+               "vi": layered_value_iteration(problem, grid, 3, eps=1e-3)}
+    runs = {}
+    for name, r in results.items():
+        states, controls, tau = closed_loop(model, r.policy(), X0, model.horizon)
+        v0 = float(r.value_function()(X0))
+        steps = tau if tau is not None else model.horizon
+        ctx.metric(f"exit_{name}_nominal_steps", tau)
+        ctx.metric(f"exit_{name}_nominal_days", None if tau is None else round(tau * DT / DAY, 2))
+        ctx.metric(f"delta_v_{name}_nominal", round(v0 / (steps / STEPS), 3))
+        ctx.metric(f"tcomp_s_{name}_nominal", round(r.wall_time, 1))
+        ctx.metric(f"iterations_{name}_nominal", r.iterations)
+        ctx.metric(f"status_{name}_nominal", r.status)
+        ctx.metric(f"fuel_used_{name}", round(float(X0[2] - states[-1, 2]), 3))
+        if tau is None:
+            ctx.note(f"{name}: still inside G at the horizon of {model.horizon} steps (censored)")
+        runs[name] = (states, controls, r)
+    ctx.metric("equivalent_global_sweeps_vi_nominal", results["vi"].settings["equivalent_global_sweeps"])
+    _paths_agree(ctx, model, problem, quick)
+    ctx.note("dense grid 251 x 251 x 11 x 2500 not run: its 1.73e9 states need 13.9 GB for the values alone and "
+             "104 GB for the conventional VI's successor operator (24 GB here); the matrix-free base-trajectory "
+             "pass would fit but needs about 56 times the nominal grid's time")
+    if quick:
+        ctx.note("quick mode: a 15 x 15 x 11 x 60 grid replaces the nominal one (keys filled, numbers not comparable)")
+    _figures(ctx, model, runs)
+
+
+def _perturbation_orders(ctx):
+    """Largest magnitudes of the Appendix C terms along the nominal orbit over the first day."""
+    p = perturbations(np.arange(0.0, DAY, 600.0))
+    for key in ("moon", "sun", "srp", "j2"):
+        ctx.metric(f"max_accel_{key}_m_s2", float(f"{np.linalg.norm(p[key], axis=1).max():.3g}"))
+    ctx.metric("max_accel_ns_m_s2", float(f"{np.abs(p['total'][:, 2]).max():.3g}"))
+
+
+def _paths_agree(ctx, model, problem, quick):
+    """The backward layer pass against global in-place sweeps on a reduced grid (both conventional VI)."""
+    from ..dp import value_iteration
+
+    grid = Grid([gd(-7400.0, 7400.0, 9 if quick else 15), gd(-0.65, 0.65, 9 if quick else 15), np.arange(11.0),
+                 gd(0.0, float(model.horizon), 30 if quick else 60)])
+    lay = layered_value_iteration(problem, grid, 3, eps=1e-3)
+    glob = value_iteration(problem, grid, initial=0.0, eps=1e-3, max_iter=50_000, sweep="inplace")
+    ctx.metric("reduced_grid", list(grid.shape))
+    ctx.metric("reduced_layered_equivalent_sweeps", lay.settings["equivalent_global_sweeps"])
+    ctx.metric("reduced_global_inplace_sweeps", glob.iterations)
+    ctx.metric("reduced_layered_s", round(lay.wall_time, 2))
+    ctx.metric("reduced_global_inplace_s", round(glob.wall_time, 2))
+    ctx.metric("reduced_layered_global_max_abs_diff", round(float(np.max(np.abs(lay.values - glob.values))), 4))
+    # both stop on an increment of 1e-3, which on this slowly contracting problem leaves up to ~0.5 apart;
+    # with 1e-6 they meet (the same fixed point)
+    lay = layered_value_iteration(problem, grid, 3, eps=1e-6)
+    glob = value_iteration(problem, grid, initial=0.0, eps=1e-6, max_iter=200_000, sweep="inplace")
+    ctx.metric("reduced_layered_global_max_abs_diff_eps_1e-6",
+               float(f"{np.max(np.abs(lay.values - glob.values)):.3g}"))
+
+
+def _figures(ctx, model, runs):
+    from ._plot import plt
+
+    labels = {"bt": "base-trajectory VI", "vi": "conventional VI"}
+    fig, axs = plt.subplots(3, 1, figsize=(6, 8), sharex=True)
+    for name, (states, _, _) in runs.items():
+        days = np.arange(len(states)) * DT / DAY
+        for ax, col, scale in zip(axs, range(3), (1e-3, 1.0, 1.0)):
+            ax.plot(days, states[:, col] * scale, lw=0.8, label=labels[name])
+    for ax, lab, lim in zip(axs, ("r [km]", "v [m/s]", "fuel"), (7.4, 0.65, None)):
+        ax.set_ylabel(lab)
+        if lim:
+            ax.axhline(lim, color="k", ls="--", lw=0.6)
+            ax.axhline(-lim, color="k", ls="--", lw=0.6)
+    axs[0].legend(fontsize=7)
+    axs[-1].set_xlabel("time [days]")
+    axs[0].set_title("Figure 2.12 (N-S GEO station keeping, x0 = [0, 0, 10, 0])")
+    ctx.save_figure(fig, "figure_2_12")
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
+    for name, (states, controls, r) in runs.items():
+        days = np.arange(len(controls)) * DT / DAY
+        a1.step(days, controls * 1e6, where="post", lw=0.8, label=labels[name])
+        k = np.arange(0, len(states), STEPS)
+        a2.plot(k * DT / DAY, r.value_function()(states[k]), lw=0.8, label=labels[name])
+    a1.set_ylabel("u [1e-6 m/s^2]")
+    a2.set_ylabel("F_dis along the run [1000-s steps]")
+    a2.set_xlabel("time [days]")
+    a1.legend(fontsize=7)
+    a1.set_title("Figure 2.13 (N-S GEO station keeping)")
+    ctx.save_figure(fig, "figure_2_13")
+
+
+register(Study("geo-ns", "2.6.3.2", "N-S GEO station keeping: base-trajectory VI against conventional VI",
+               REFERENCE, run))
