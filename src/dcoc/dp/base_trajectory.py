@@ -179,9 +179,21 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, axis: int, max_s
         raise ValueError("stage_axis needs a constant base control (the base trajectory must keep the level)")
     U_switch = np.ascontiguousarray(problem.U.points[switch], dtype=np.float64)
     levels = grid.axes[axis]
-    X = grid.points()
-    in_g = problem.in_G(X)
     V = np.zeros(grid.size)
+    others = [i for i in range(grid.ndim) if i != axis]
+    slice_shape = tuple(grid.shape[i] for i in others)
+    slice_size = int(np.prod(slice_shape))
+
+    def slice_points(m, lo, hi):
+        """Flat indices and points of the level-m slice's states lo .. hi - 1 (in grid order)."""
+        sub = np.unravel_index(np.arange(lo, hi), slice_shape)
+        flat = m * grid.strides[axis] + sum(sub[j] * grid.strides[i] for j, i in enumerate(others))
+        pts = np.empty((hi - lo, grid.ndim))
+        pts[:, axis] = levels[m]
+        for j, i in enumerate(others):
+            pts[:, i] = grid.axes[i][sub[j]]
+        return flat.astype(np.int64), pts
+
     G = problem.G
     jit_set = isinstance(G, (Box, Polytope)) or (isinstance(G, Predicate) and G.jit_fn is not None)
     compiled = problem.jit_dynamics is not None and jit_set
@@ -206,18 +218,23 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, axis: int, max_s
         bar = iteration_bar(len(levels), desc="base-trajectory VI levels", unit="level")
     longest = 0
     for m, level in enumerate(levels):
-        rows = np.nonzero(in_g & (X[:, axis] == level))[0]
-        if rows.size:
-            _check_levels(problem, X[rows[:: max(1, rows.size // 2000)]], axis, levels[m - 1] if m else None,
-                          base_control, U_switch)
         F = ValueFunction(grid, V, problem.G, beyond_grid=beyond_grid)  # the lower levels are final
         Um = U_switch if m else U_switch[:0]  # at the lowest level every switch leaves G: the base exit time
-        for c0 in range(0, rows.size, chunk):
-            idx = rows[c0:c0 + chunk]
+        checked = False
+        for c0 in range(0, slice_size, chunk):
+            flat, pts = slice_points(m, c0, min(slice_size, c0 + chunk))
+            keep = problem.in_G(pts)
+            idx, pts = flat[keep], np.ascontiguousarray(pts[keep])
+            if idx.size == 0:
+                continue
+            if not checked:
+                _check_levels(problem, pts[:: max(1, idx.size // 2000)], axis, levels[m - 1] if m else None,
+                              base_control, U_switch)
+                checked = True
             if compiled:
                 best = np.zeros(idx.size)
                 length = np.zeros(idx.size, dtype=np.int64)
-                staged_pass(problem.jit_dynamics, g_inside, v_inside, np.ascontiguousarray(X[idx]), Um, ub, V,
+                staged_pass(problem.jit_dynamics, g_inside, v_inside, pts, Um, ub, V,
                             ga.axes, ga.starts, ga.lens, ga.strides, ga.uniform, ga.spacing, ga.offsets,
                             int(max_steps), best, length)
                 if np.any(length < 0):
@@ -225,7 +242,7 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, axis: int, max_s
                                      f" = {max_steps} (Assumption 2.4 needs a finite exit time)")
                 longest = max(longest, int(length.max()))
             else:
-                best, k = _lockstep(problem, X[idx], Um, base_control, F, max_steps)
+                best, k = _lockstep(problem, pts, Um, base_control, F, max_steps)
                 longest = max(longest, k)
             V[idx] = best
         if bar is not None:

@@ -4,6 +4,9 @@ For grid state s, its base trajectory holds the points k = ptr[s] .. ptr[s + 1] 
 from x_s; for every point and every switching control j the successor f(x_k, u_j) is stored as a lower-corner
 index (-1 outside G) and d fractions. V_new[s] = max over (k, j) of F(f(x_k, u_j)) + t_k + 1, the t_{x*}(x) of
 (2.45) being t_k + 1. With ``frozen`` (Remark 2.8) only the stored maximizer best[s] is evaluated.
+
+``staged_pass`` is the matrix-free form for exact resource levels: it simulates each base trajectory with the
+problem's compiled dynamics and interpolates the successors on the fly, storing nothing but the values.
 """
 
 from __future__ import annotations

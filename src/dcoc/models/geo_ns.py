@@ -41,11 +41,15 @@ X0 = np.array([0.0, 0.0, 10.0, 0.0])
 class GeoNSModel:
     """The N-S dynamics with its perturbation table a_p[t] (t = 0 .. horizon + STEPS steps)."""
 
-    def __init__(self, horizon: int = HORIZON, n0: float = N0, a_p: np.ndarray | None = None):
+    def __init__(self, horizon: int = HORIZON, n0: float = N0, a_p: np.ndarray | None = None, coast_steps: int = 0):
+        """coast_steps: how far past the horizon the 10-s plant (``fine_step``) can be run (the a_p table's
+        length is horizon + coast_steps + 2 STEPS + 1)."""
         if int(horizon) != horizon or horizon <= 0:
             raise ValueError(f"horizon must be a positive number of steps, got {horizon}")
-        self.horizon, self.n0 = int(horizon), float(n0)
-        n_t = self.horizon + 2 * STEPS + 1
+        if int(coast_steps) != coast_steps or coast_steps < 0:
+            raise ValueError(f"coast_steps must be a non-negative number of steps, got {coast_steps}")
+        self.horizon, self.n0, self.coast_steps = int(horizon), float(n0), int(coast_steps)
+        n_t = self.horizon + self.coast_steps + 2 * STEPS + 1
         if a_p is None:
             t = np.arange(n_t) * DT
             a_p = perturbations(t)["total"][:, 2]

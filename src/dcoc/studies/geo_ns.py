@@ -20,26 +20,33 @@ REFERENCE = {"exit_bt_nominal_steps": 116650, "exit_vi_nominal_steps": 90967, "e
 DAY = 86400.0
 
 
-def closed_loop(model: GeoNSModel, policy, x0, horizon: int):
-    """Run at dt = 10 s; the control is the policy's at every 100th step and held in between. Returns the
-    states (one row per 10-s step, the last one the first outside G or the horizon), the controls held, and
-    the exit step (None when the run reaches the horizon still inside G)."""
+def closed_loop(model: GeoNSModel, policy, x0):
+    """Run at dt = 10 s; the control is the policy's at every 100th step and held in between. Past the grid's
+    horizon the policy is not defined: with less than one unit of fuel left the only admissible control is 0 and
+    the run coasts on (up to ``model.coast_steps``); with fuel left the run is censored there. Returns the states
+    (one row per 10-s step), the controls held, the exit step (None when censored) and why it ended."""
     x = np.asarray(x0, dtype=float).copy()
     states, controls = [x.copy()], []
-    for t in range(horizon):
+    end = model.horizon + model.coast_steps
+    for t in range(end):
         if t % STEPS == 0:
-            u = float(np.asarray(policy(x[None]))[0, 0])
+            if t < model.horizon:
+                u = float(np.asarray(policy(x[None]))[0, 0])
+            elif x[2] < 1.0 - 1e-9:
+                u = 0.0
+            else:
+                return np.array(states), np.array(controls), None, "fuel left at the horizon"
         controls.append(u)
         x = model.fine_step(x, u)
         states.append(x.copy())
         if not model.in_G(x):
-            return np.array(states), np.array(controls), t + 1
-    return np.array(states), np.array(controls), None
+            return np.array(states), np.array(controls), t + 1, "exit"
+    return np.array(states), np.array(controls), None, "inside G at the end of the coast"
 
 
 def run(ctx: StudyRun) -> None:
     quick = ctx.quick
-    model = GeoNSModel()
+    model = GeoNSModel(coast_steps=60_000)
     problem = model.problem()
     grid = geo_ns_grid("nominal") if not quick else Grid([gd(-7400.0, 7400.0, 15), gd(-0.65, 0.65, 15),
                                                            np.arange(11.0), gd(0.0, float(model.horizon), 60)])
@@ -52,9 +59,9 @@ def run(ctx: StudyRun) -> None:
                "vi": layered_value_iteration(problem, grid, 3, eps=1e-3)}
     runs = {}
     for name, r in results.items():
-        states, controls, tau = closed_loop(model, r.policy(), X0, model.horizon)
+        states, controls, tau, why = closed_loop(model, r.policy(), X0)
         v0 = float(r.value_function()(X0))
-        steps = tau if tau is not None else model.horizon
+        steps = tau if tau is not None else len(controls)
         ctx.metric(f"exit_{name}_nominal_steps", tau)
         ctx.metric(f"exit_{name}_nominal_days", None if tau is None else round(tau * DT / DAY, 2))
         ctx.metric(f"delta_v_{name}_nominal", round(v0 / (steps / STEPS), 3))
@@ -63,7 +70,11 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"status_{name}_nominal", r.status)
         ctx.metric(f"fuel_used_{name}", round(float(X0[2] - states[-1, 2]), 3))
         if tau is None:
-            ctx.note(f"{name}: still inside G at the horizon of {model.horizon} steps (censored)")
+            ctx.note(f"{name}: censored after {len(controls)} steps ({why})")
+        elif tau > model.horizon:
+            ctx.note(f"{name}: fuel used up before the grid's horizon ({model.horizon} steps), coasted with u = 0 "
+                     f"to the exit at step {tau}")
+        ctx.metric(f"exit_{name}_within_horizon", tau is not None and tau <= model.horizon)
         runs[name] = (states, controls, r)
     ctx.metric("equivalent_global_sweeps_vi_nominal", results["vi"].settings["equivalent_global_sweeps"])
     _paths_agree(ctx, model, problem, quick)

@@ -1,0 +1,113 @@
+"""Study ``rocket-attitude``: attitude control of a spacecraft during a 200-s burn with time-varying mass and
+inertia, Section 2.6.4: base-trajectory VI (one exact pass per propellant level, linear interpolation) on the
+nominal grid (2.89)-(2.90), the run from omega = theta = 0, m0 = 15.27 kg (Figure 2.15), the discretizations of
+Table 2.9 that fit this machine, and the robustness cases of Table 2.10."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..dp.base_trajectory import base_trajectory_vi
+from ..models.rocket_attitude import DT, T_BURN, THETA_LIMIT, X0, RocketAttitudeModel, RocketParameters, rocket_grid
+from ..operator import available_memory
+from ..simulation import simulate
+from ._base import Study, StudyRun, register
+
+REFERENCE = {"survival_s": 200, "propellant_left_kg": 0.672, "delta_v_criterion": 0.9954, "tcomp_s_nominal": 439,
+             "propellant_left_kg_sparse": 0.0, "delta_v_criterion_sparse": 0.986, "tcomp_s_sparse": 183,
+             "propellant_left_kg_dense": 0.672, "delta_v_criterion_dense": 0.9988, "tcomp_s_dense": 909,
+             "survival_s_plus_10": 200, "propellant_left_kg_plus_10": 0.769, "delta_v_plus_10": 0.9954,
+             "survival_s_minus_10": 200, "propellant_left_kg_minus_10": 0.769, "delta_v_minus_10": 0.9954,
+             "survival_s_plus_25": 193.2, "delta_v_plus_25": 1.031, "survival_s_minus_25": 185.4,
+             "delta_v_minus_25": 1.0742, "survival_s_plus_50": 163.5, "delta_v_plus_50": 1.2186,
+             "survival_s_minus_50": 153, "delta_v_minus_50": 1.3025, "survival_s_zero": 145.8, "delta_v_zero": 1.3647}
+GRIDS = {"sparse": (25, 14, 36), "nominal": (29, 17, 40), "dense": (32, 20, 45)}
+ROBUSTNESS = (("plus_10", 1.1), ("minus_10", 0.9), ("plus_25", 1.25), ("minus_25", 0.75), ("plus_50", 1.5),
+              ("minus_50", 0.5), ("zero", 0.0))
+BURN_STEPS = int(np.ceil(T_BURN / DT - 1e-9))  # 667: the first step with t > 200 s, the exit of a full burn
+
+
+def _outcome(ctx, suffix, problem_plant, policy, value_fn, *, dv_key="delta_v_criterion"):
+    tr = simulate(problem_plant, policy, X0, BURN_STEPS + 5)
+    survived = tr.exit_time >= BURN_STEPS
+    t_exit = min(tr.exit_time * DT, T_BURN)
+    last = tr.states[-2] if survived else tr.states[-1]  # the state at t = 200 s, or the first one outside G
+    ctx.metric(f"survival_s{suffix}", round(t_exit, 1))
+    ctx.metric(f"propellant_left_kg{suffix}", round(max(float(last[4]), 0.0), 3))
+    ctx.metric(f"{dv_key}{suffix}", round(float(value_fn(X0)) / tr.exit_time, 4))
+    return tr
+
+
+def run(ctx: StudyRun) -> None:
+    quick = ctx.quick
+    model = RocketAttitudeModel()
+    problem = model.problem()
+    ctx.settings.update(x0=X0.tolist(), dt_s=DT, burn_s=T_BURN, theta_limit=THETA_LIMIT, interpolation="linear",
+                        solver="base-trajectory VI, exact per propellant level (stage_axis=4)",
+                        i_th="8 for m >= 0.77 kg (no effect: every level is exact when computed)",
+                        c_m=model.params.c_m)
+    names = ["nominal"] if quick else ["sparse", "dense", "nominal"]  # the nominal values stay for Table 2.10
+    nominal = None
+    for name in names:
+        n_w, n_th, n_t = GRIDS[name] if not quick else (7, 5, 8)
+        grid = rocket_grid(n_w, n_th, 160, n_t)
+        need = grid.size * 8 * 1.15
+        key = "" if name == "nominal" else f"_{name}"
+        if need > 0.9 * available_memory():
+            ctx.note(f"{name} grid {list(grid.shape)} not run: its values alone need {grid.size * 8 / 2**30:.1f} GiB "
+                     f"of the {available_memory() / 2**30:.1f} GiB free")
+            for k in ("survival_s", "propellant_left_kg", "delta_v_criterion"):
+                ctx.metric(f"{k}{key}", None)
+            ctx.metric(f"tcomp_s_{name}", None)
+            continue
+        res = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=BURN_STEPS + 5, progress=ctx.progress)
+        ctx.metric(f"grid_{name}", list(grid.shape))
+        ctx.metric(f"tcomp_s_{name}", round(res.wall_time, 1))
+        ctx.metric(f"longest_base_trajectory_steps_{name}", res.settings["longest_base_trajectory"])
+        tr = _outcome(ctx, key, problem, res.policy(), res.value_function())
+        if name == "nominal":
+            nominal = (res, tr)
+        else:
+            del res
+    res, tr = nominal
+    policy, vf = res.policy(), res.value_function()
+    for label, scale in ROBUSTNESS:  # the nominal policy on plants with scaled disturbances (Table 2.10)
+        plant = RocketAttitudeModel(RocketParameters(scale=scale)).problem()
+        _outcome(ctx, f"_{label}", plant, policy, vf, dv_key="delta_v")
+    if quick:
+        for k in ("survival_s", "propellant_left_kg", "delta_v_criterion", "tcomp_s"):
+            for name in ("sparse", "dense"):
+                ctx.metric(f"{k}_{name}", None)
+        ctx.note("quick mode: a 7 x 7 x 5 x 5 x 160 x 8 grid replaces the nominal one, the sparse and dense grids "
+                 "are not run (keys filled, numbers not comparable)")
+    _figure(ctx, tr, vf)
+
+
+def _figure(ctx, tr, vf):
+    from ._plot import plt
+
+    fig, axs = plt.subplots(2, 2, figsize=(9, 7))
+    th = np.linspace(0, 2 * np.pi, 200)
+    axs[0, 0].plot(THETA_LIMIT * np.cos(th), THETA_LIMIT * np.sin(th), "r-", lw=0.8)
+    axs[0, 0].plot(tr.states[:, 2], tr.states[:, 3], lw=0.8)
+    axs[0, 0].set_aspect("equal")
+    axs[0, 0].set_xlabel("theta1")
+    axs[0, 0].set_ylabel("theta2")
+    t = tr.states[:, 5]
+    axs[0, 1].plot(t, tr.states[:, 4])
+    axs[0, 1].set_xlabel("t [s]")
+    axs[0, 1].set_ylabel("propellant m [kg]")
+    axs[1, 0].step(t[:-1], tr.controls[:-1, 0], where="post", lw=0.8, label="u1")
+    axs[1, 0].step(t[:-1], tr.controls[:-1, 1], where="post", lw=0.8, label="u2")
+    axs[1, 0].set_xlabel("t [s]")
+    axs[1, 0].set_ylabel("control moment [Nm]")
+    axs[1, 0].legend(fontsize=7)
+    axs[1, 1].plot(t, vf(tr.states) * DT)
+    axs[1, 1].set_xlabel("t [s]")
+    axs[1, 1].set_ylabel("F_dis along the run [s]")
+    fig.suptitle("Figure 2.15 (spacecraft attitude control, nominal disturbances)")
+    ctx.save_figure(fig, "figure_2_15")
+
+
+register(Study("rocket-attitude", "2.6.4", "attitude control during a burn with time-varying mass and inertia",
+               REFERENCE, run))

@@ -1,0 +1,90 @@
+"""Spacecraft attitude control during a burn (Section 2.6.4, Appendix A): the model against independent
+computations, and the staged base-trajectory pass on it against the stored one."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dcoc.dp.base_trajectory import base_trajectory_vi
+from dcoc.grid import Grid, gd
+from dcoc.models.rocket_attitude import (DT, M_PROP0, THETA_LIMIT, RocketAttitudeModel, RocketParameters,
+                                         mass_properties)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return RocketAttitudeModel()
+
+
+def test_printed_parameters_follow_from_the_engine():
+    p = RocketParameters()
+    assert p.m_B0 == 13117.0
+    M1, M2, f1, f2 = p.disturbances
+    assert abs(M1 - 66.7) < 0.05 and abs(M2 - 58.2) < 0.05 and abs(f1 + 58.2) < 0.05 and f2 == 0.0  # (2.86)-(2.87)
+    assert abs(p.c_m - 2.0 / 312 / 9.81 / 2.86) < 1e-7  # c_m = 2 / Isp / g / 2.86 m
+
+
+def test_rates_of_the_mass_properties_are_their_derivatives():
+    """v3 (A.20) = d r3/dt (A.19) and dJ_T/dt = d J_T/dt (A.23), by central differences; J_R (A.22) falls at the
+    constant rate (A.24)."""
+    t = np.linspace(1.0, 199.0, 9)
+    h = 1e-3
+    lo, mid, hi = mass_properties(t - h), mass_properties(t), mass_properties(t + h)
+    np.testing.assert_allclose(mid["v3"], (hi["r3"] - lo["r3"]) / (2 * h), rtol=1e-6)
+    np.testing.assert_allclose(mid["Jdot_T"], (hi["J_T"] - lo["J_T"]) / (2 * h), rtol=1e-6)
+    np.testing.assert_allclose((hi["J_R"] - lo["J_R"]) / (2 * h), -0.8**2 / 2 * (5.8 + 4.83), rtol=1e-8)
+    assert np.all(mid["J_T"] - mid["r3"] ** 2 * mid["m_B"] > 0)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-1, 1), min_size=6, max_size=6))
+def test_kinematics_are_the_stereographic_projection_of_a_rotating_axis(v):
+    """theta of (2.81) along a3' = -omega x a3 (an inertial axis seen from the rotating body) has the rates
+    (2.82)-(2.83); omega3 = 0 in the model, so the check uses omega3 = 0 too."""
+    a3 = np.array(v[:3]) + np.array([0.0, 0.0, 2.0])
+    a3 /= np.linalg.norm(a3)
+    omega = np.array([v[3], v[4], 0.0]) * 0.01
+    a, b, c = a3
+    th1, th2 = b / (1 + c), -a / (1 + c)
+    da, db, dc = -np.cross(omega, a3)
+    exact1 = db / (1 + c) - b * dc / (1 + c) ** 2
+    exact2 = -da / (1 + c) + a * dc / (1 + c) ** 2
+    r = RocketAttitudeModel().rates(np.array([omega[0], omega[1], th1, th2, 1.0, 10.0]), np.zeros(2))
+    np.testing.assert_allclose(r[2:4], [exact1, exact2], rtol=1e-9, atol=1e-15)
+
+
+def test_compiled_step_equals_the_numpy_step(model):
+    rng = np.random.default_rng(1)
+    step = model.jit_step()
+    out = np.empty(6)
+    for _ in range(20):
+        x = np.array([*rng.normal(0, 0.01, 2), *rng.uniform(-0.004, 0.004, 2), rng.uniform(0, 15), rng.uniform(0, 200)])
+        u = rng.choice([-1401.0, 0.0, 1401.0], 2)
+        step(x, u, 0, out)
+        np.testing.assert_allclose(out, model.step(x, u), rtol=1e-12, atol=1e-15)
+
+
+def test_one_thruster_pair_step_uses_one_propellant_level(model):
+    level = M_PROP0 / 159
+    y = model.step(np.array([0, 0, 0, 0, 10 * level, 0.0]), np.array([1401.0, -1401.0]))
+    assert abs(y[4] - 8 * level) < 1e-12
+
+
+def test_bad_parameters_are_refused():
+    with pytest.raises(TypeError, match="unknown rocket parameter 'thrust'"):
+        RocketParameters(thrust=1.0)
+    with pytest.raises(ValueError, match="scale must be finite"):
+        RocketParameters(scale=np.inf)
+
+
+def test_staged_pass_equals_iterated_base_trajectory_vi(model):
+    problem = model.problem()
+    w = np.radians(0.86)
+    grid = Grid([gd(-w, w, 3), gd(-w, w, 3), gd(-THETA_LIMIT, THETA_LIMIT, 3), gd(-THETA_LIMIT, THETA_LIMIT, 3),
+                 np.arange(4) * M_PROP0 / 159, gd(0.0, 30 * DT, 3)])
+    ref = base_trajectory_vi(problem, grid, eps=1e-9, max_iter=20)
+    staged = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=100)
+    assert staged.settings["compiled"] and ref.status == "converged"
+    np.testing.assert_allclose(staged.values, ref.values, atol=1e-4)  # float32 fractions in the stored path
+    assert staged.values.max() > 5
