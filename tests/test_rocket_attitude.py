@@ -88,3 +88,35 @@ def test_staged_pass_equals_iterated_base_trajectory_vi(model):
     assert staged.settings["compiled"] and ref.status == "converged"
     np.testing.assert_allclose(staged.values, ref.values, atol=1e-4)  # float32 fractions in the stored path
     assert staged.values.max() > 5
+
+
+def test_the_A12_reading_is_the_general_equation_A12():
+    """Solve (A.12) for the angular acceleration numerically (mdot_B = d m_B / dt, r = r_c/z = (0, 0, r3)) and
+    compare with the rates of reading='A.12'; the printed reading differs exactly in the two noted terms."""
+    p = RocketParameters(reading="A.12")
+    model = RocketAttitudeModel(p)
+    t = 73.2
+    mp = mass_properties(np.array([t]), p)
+    r = np.array([0.0, 0.0, mp["r3"][0]])
+    v = np.array([0.0, 0.0, mp["v3"][0]])
+    mB, dmB = mp["m_B"][0], -(p.mdot_ox + p.mdot_f)
+    J = np.diag([mp["J_T"][0], mp["J_T"][0], mp["J_R"][0]])
+    Jdot = np.diag([mp["Jdot_T"][0], mp["Jdot_T"][0], -p.r_E**2 / 2 * (p.mdot_ox + p.mdot_f)])
+    M1, M2, f1, f2 = p.disturbances
+    f = np.array([f1, f2, p.F_t * np.cos(p.beta)])
+    omega = np.array([0.004, -0.007, 0.0])
+    u = np.array([1401.0, 0.0])
+    M = np.array([M1 + u[0], M2 + u[1], 0.0])
+
+    def residual(alpha):
+        inner = (mB * (2 * np.cross(omega, v) + np.cross(alpha, r) + np.cross(omega, np.cross(omega, r)))
+                 + dmB * (v + np.cross(omega, r)) - f)
+        return Jdot @ omega + J @ alpha + np.cross(omega, J @ omega) - np.cross(r, inner) - M
+
+    r0 = residual(np.zeros(3))
+    A = np.column_stack([residual(e) - r0 for e in np.eye(3)])
+    alpha = np.linalg.solve(A, -r0)
+    x = np.array([omega[0], omega[1], 0.001, -0.002, 5.0, t])
+    np.testing.assert_allclose(model.rates(x, u)[:2], alpha[:2], rtol=1e-9)
+    printed = RocketAttitudeModel(RocketParameters()).rates(x, u)[:2]
+    assert np.all(np.abs(printed - alpha[:2]) > 1e-6)

@@ -26,6 +26,7 @@ KEYS = {
     "vdp2": ["exit_bt_nominal_1u", "exit_vi_nominal_1u", "exit_bt_dense_1u", "exit_vi_dense_1u",
              "exit_bt_nominal_2u", "exit_vi_nominal_2u"],
     "geo-ns": ["exit_bt_nominal_steps", "exit_vi_nominal_steps", "exit_bt_nominal_days", "exit_vi_nominal_days"],
+    "rocket-attitude": ["survival_s", "propellant_left_kg", "delta_v_criterion", "survival_s_zero", "delta_v_plus_25"],
 }
 
 

@@ -16,6 +16,11 @@ Readings (recorded here, checked in the tests):
   step of one thruster pair use exactly one level of the propellant grid gd(0, 15.27, 160) (2/Isp/g/2.86 m gives
   2.2850e-4 to the same four digits);
 - "gr(-0.86 deg/s, 0.86 deg/s, 29)" in (2.89) is read as gd(...).
+
+A mismatch found by deriving (2.79)-(2.80) from (A.12): there mdot_B is d m_B / dt = -(mdot_ox + mdot_f) (it
+enters through m_B a + mdot_B v = f), and the moment of the lateral thrust force about c is M - r_c/z x f, i.e.
+M1 + r3 f2 and M2 - r3 f1, where (2.79)-(2.80) and (A.26)-(A.27) print M1 - r3 f2 and M2 + r3 f1. The study
+follows the printed equations (``reading='printed'``, the default); ``reading='A.12'`` gives the derived form.
 """
 
 from __future__ import annotations
@@ -37,7 +42,10 @@ X0 = np.array([0.0, 0.0, 0.0, 0.0, M_PROP0, 0.0])
 class RocketParameters:
     """Section 2.6.4.2 and Table 2.8 (SI units). ``scale`` multiplies the disturbances f1, f2, M1, M2 (Table 2.10)."""
 
-    def __init__(self, scale: float = 1.0, **overrides):
+    def __init__(self, scale: float = 1.0, reading: str = "printed", **overrides):
+        if reading not in ("printed", "A.12"):
+            raise ValueError(f"reading must be 'printed' or 'A.12', got {reading!r}")
+        self.reading = reading
         self.F_t = 33360.0
         self.mdot_ox, self.mdot_f = 5.8, 4.83
         self.m_e, self.m_f0, self.m_ox0, self.m_p = 117.0, 2273.0, 2727.0, 8000.0
@@ -112,11 +120,12 @@ class RocketAttitudeModel:
         if np.any(den <= 0):
             raise ValueError("J_T - r3^2 m_B must stay positive over the burn (check the parameters)")
         # omega_dot_i = a * omega_i + (u_i + c_i) / den + b_i * omega_j * omega3
+        sign = 1.0 if p.reading == "printed" else -1.0  # mdot_B and the lever of f, see the module docstring
         self.coef = np.column_stack([
-            (2 * mp["r3"] * mp["v3"] * mp["m_B"] + mp["r3"] ** 2 * mp["mdot_B"] - mp["Jdot_T"]) / den,
+            (2 * mp["r3"] * mp["v3"] * mp["m_B"] + sign * mp["r3"] ** 2 * mp["mdot_B"] - mp["Jdot_T"]) / den,
             1.0 / den,
-            M1 - mp["r3"] * f2,
-            M2 + mp["r3"] * f1,
+            M1 - sign * mp["r3"] * f2,
+            M2 + sign * mp["r3"] * f1,
             (mp["J_T"] - mp["J_R"] - mp["r3"] ** 2 * mp["m_B"]) / den * mp["omega3"],
             mp["omega3"]])
 

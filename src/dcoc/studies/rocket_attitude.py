@@ -74,6 +74,7 @@ def run(ctx: StudyRun) -> None:
     for label, scale in ROBUSTNESS:  # the nominal policy on plants with scaled disturbances (Table 2.10)
         plant = RocketAttitudeModel(RocketParameters(scale=scale)).problem()
         _outcome(ctx, f"_{label}", plant, policy, vf, dv_key="delta_v")
+    _readings(ctx, quick)
     if quick:
         for k in ("survival_s", "propellant_left_kg", "delta_v_criterion", "tcomp_s"):
             for name in ("sparse", "dense"):
@@ -81,6 +82,17 @@ def run(ctx: StudyRun) -> None:
         ctx.note("quick mode: a 7 x 7 x 5 x 5 x 160 x 8 grid replaces the nominal one, the sparse and dense grids "
                  "are not run (keys filled, numbers not comparable)")
     _figure(ctx, tr, vf)
+
+
+def _readings(ctx, quick):
+    """The printed (2.79)-(2.80) against the form derived from (A.12) (model docstring), on one reduced grid."""
+    n_w, n_th, n_t = (5, 5, 6) if quick else (11, 9, 16)
+    grid = rocket_grid(n_w, n_th, 160, n_t)
+    ctx.metric("readings_grid", list(grid.shape))
+    for reading, tag in (("printed", "printed"), ("A.12", "a12")):
+        problem = RocketAttitudeModel(RocketParameters(reading=reading)).problem()
+        res = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=BURN_STEPS + 5)
+        _outcome(ctx, f"_reduced_{tag}", problem, res.policy(), res.value_function())
 
 
 def _figure(ctx, tr, vf):
