@@ -18,6 +18,13 @@ def median_time(fn, repeats):
     return statistics.median(ts)
 
 
+def once_time(fn):
+    """Wall time of one call (for references too slow to repeat)."""
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
+
+
 def peak_mb(fn):
     """Peak memory of NumPy allocations (tracemalloc) during one call, in MB."""
     tracemalloc.start()

@@ -12,22 +12,15 @@ operator; its global sweeps (about 2000 of 31 M states) are not run, only the re
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
-from _timing import median_time, peak_mb
+from _timing import median_time, once_time, peak_mb
 
 from dcoc import Problem, value_iteration
 from dcoc.dp.base_trajectory import base_trajectory_vi
 from dcoc.dp.layered import layered_value_iteration
 from dcoc.grid import Grid, gd
 from dcoc.models.geo_ns import GeoNSModel, geo_ns_grid
-
-
-def once(fn):
-    t = time.perf_counter()
-    fn()
-    return time.perf_counter() - t
 
 
 def main():
@@ -50,10 +43,10 @@ def main():
     numpy_problem = Problem(problem.dynamics, problem.G, problem.U, name="geo-ns numpy")
     small = Grid([gd(-7400.0, 7400.0, 9), gd(-0.65, 0.65, 9), np.arange(11.0), gd(0.0, 120000.0, 30)])
     fast = median_time(lambda: base_trajectory_vi(problem, small, stage_axis=2), args.repeats)
-    ref = once(lambda: base_trajectory_vi(numpy_problem, small, stage_axis=2))
+    ref = once_time(lambda: base_trajectory_vi(numpy_problem, small, stage_axis=2))
     print(f"base-trajectory pass {small.shape}: compiled {fast:.2f} s, NumPy lockstep {ref:.2f} s, "
           f"ratio {ref / fast:.1f}x")
-    glob = once(lambda: value_iteration(problem, reduced, initial=0.0, eps=1e-3, max_iter=50_000, sweep="inplace"))
+    glob = once_time(lambda: value_iteration(problem, reduced, initial=0.0, eps=1e-3, max_iter=50_000, sweep="inplace"))
     lay_r = median_time(lambda: layered_value_iteration(problem, reduced, 3, eps=1e-3), args.repeats)
     print(f"conventional VI {reduced.shape}: layer pass {lay_r:.2f} s, global in-place sweeps {glob:.2f} s, "
           f"ratio {glob / lay_r:.1f}x")

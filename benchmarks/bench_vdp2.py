@@ -8,22 +8,15 @@ layer, all in the same process. Dissertation (C, 12 cores): one control 0.5 s ba
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
-from _timing import median_time, peak_mb
+from _timing import median_time, once_time, peak_mb
 
 from dcoc import value_iteration
 from dcoc.dp.base_trajectory import base_trajectory_vi
 from dcoc.dp.layered import layered_value_iteration
 from dcoc.grid import Grid, gd
 from dcoc.models.vdp2 import vdp2_grid, vdp2_problem
-
-
-def once(fn):
-    t = time.perf_counter()
-    fn()
-    return time.perf_counter() - t
 
 
 def main():
@@ -37,8 +30,8 @@ def main():
           f"{args.repeats}); dissertation 0.5 s and 0.2 s")
     print(f"  peak {peak_mb(lambda: base_trajectory_vi(p1, g1, base_control=[0.0, 5.0], i_th=150)):.1f} MB")
     g = Grid([gd(1.0, 2.0, 21), gd(1.0, 2.0, 21), np.arange(0.0, 1001.0)])
-    lay = once(lambda: layered_value_iteration(p1, g, 2, eps=1e-3))  # kernels compiled above
-    glob = once(lambda: value_iteration(p1, g, initial=0.0, eps=1e-3, max_iter=20_000, sweep="inplace"))
+    lay = once_time(lambda: layered_value_iteration(p1, g, 2, eps=1e-3))  # kernels compiled above
+    glob = once_time(lambda: value_iteration(p1, g, initial=0.0, eps=1e-3, max_iter=20_000, sweep="inplace"))
     print(f"one time step per layer {g.shape}: layer pass {lay:.2f} s, global in-place sweeps {glob:.2f} s, "
           f"ratio {glob / lay:.1f}x")
 

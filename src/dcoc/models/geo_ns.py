@@ -96,6 +96,7 @@ class GeoNSModel:
 
     @staticmethod
     def in_G(x) -> np.ndarray:
+        """G of (2.78) itself, for the 10-s plant: without the DP's horizon on t."""
         x = np.asarray(x, dtype=float)
         return (np.abs(x[..., 0]) <= R_MAX) & (np.abs(x[..., 1]) <= V_MAX) & (x[..., 2] >= -1e-9)
 
