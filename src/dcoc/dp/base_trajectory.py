@@ -16,7 +16,8 @@ Exact resource levels (``stage_axis``): where one state component is a resource 
 fuel of Section 2.6.3.2) that the base policy leaves unchanged and every switching control lowers by whole levels,
 V_n at level m depends only on lower levels, so the iteration is exact after one pass per level ("base-trajectory
 VI converges in 11 iterations due to the exact discretization of the variable fuel"). That path is matrix-free:
-the base trajectories are simulated level by level in lockstep and nothing but the values is stored.
+the base trajectories are simulated level by level (one compiled loop per trajectory, or NumPy lockstep when the
+problem has no compiled dynamics) and nothing but the values is stored.
 """
 
 from __future__ import annotations
