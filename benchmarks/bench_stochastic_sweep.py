@@ -1,9 +1,9 @@
 """One stochastic value-iteration sweep (4.60) of the ACC problem (Section 4.6.3: 15 x 10 grid, 21 lead speeds,
 5 controls, 2 modes) and of the same problem on a grid 10 times finer per axis (150 x 100, 100 times the states).
 
-Times, in the same process, the compiled kernel (dcoc.kernels.stochastic, Jacobi order) and a plain NumPy
-reference of the same sweep (gather the 2^d corners, weight them, multiply by the transition rows, sum over modes,
-max over controls), checks that both give the same iterate, and prints medians, the ratio and peak memory
+Times, in the same process, the compiled kernel (the ``numba`` backend, Jacobi order) and the package's NumPy
+reference backend on the same sweep (gather the 2^d corners, weight them, multiply by the transition rows, sum over
+modes, max over controls), checks that both give the same iterate, and prints medians, the ratio and peak memory
 (tracemalloc, NumPy allocations).
 
     python benchmarks/bench_stochastic_sweep.py [--repeats 15]
@@ -17,31 +17,9 @@ import numpy as np
 from _timing import median_time, peak_mb
 
 from dcoc.grid import Grid, gd
-from dcoc.kernels.stochastic import MODE_CONSTANT, stochastic_sweep
+from dcoc.kernels import GainState, get_backend
 from dcoc.models.acc import acc_problem
 from dcoc.stochastic_operator import StochasticOperator
-
-
-def numpy_sweep(op, V):
-    """The reference: one Jacobi sweep of (4.34)-(4.35) with k = 1, all in NumPy."""
-    S, nW, M, B = op.base.shape
-    V2 = V.reshape(S, nW)
-    d = op.frac.shape[-1]
-    Q = np.full((S, nW, M), op.gconst)
-    for p in range(B):
-        b = op.base[..., p].astype(np.int64)
-        ok = b >= 0
-        bb = np.where(ok, b, 0)
-        ev = np.zeros((S, nW, M))
-        T = op.table[op.rows[:, :, p]]  # (S, nW, nW')
-        for c, off in enumerate(op.offsets):
-            w = np.ones((S, nW, M))
-            for i in range(d):
-                f = op.frac[..., p, i].astype(np.float64)
-                w *= f if (c >> i) & 1 else 1.0 - f
-            ev += w * np.einsum("swmk,swk->swm", V2[bb + off], T)
-        Q += np.where(ok, op.prob[..., p] * ev, 0.0)
-    return np.where(np.repeat(op.in_G, nW), Q.max(axis=2).reshape(-1), 0.0)
 
 
 def main():
@@ -57,15 +35,18 @@ def main():
         V = np.where(np.repeat(op.in_G, nW), rng.uniform(0, 100, grid.size * nW), 0.0)
         active = np.repeat(op.in_G, nW)
         out = np.empty_like(V)
-        K = np.ones(V.size)
-        ep = np.zeros(V.size)
+        gain = GainState.unit(V.size)
+        fast, reference = get_backend("numba"), get_backend("numpy")
+        ref = np.empty_like(V)
 
         def compiled():
-            stochastic_sweep(V, out, op.base, op.frac, op.prob, op.rows, op.table, np.zeros((1, 1)), False,
-                             op.gconst, op.offsets, active, K, MODE_CONSTANT, 0.0, 1.0, ep)
+            op.sweep(fast, V, out, active, gain)
+
+        def numpy_sweep(op, V):
+            op.sweep(reference, V, ref, active, gain)
 
         compiled()
-        ref = numpy_sweep(op, V)
+        numpy_sweep(op, V)
         err = float(np.max(np.abs(out - ref)))
         tc = median_time(compiled, args.repeats)
         tn = median_time(lambda: numpy_sweep(op, V), max(3, args.repeats // 3))

@@ -19,7 +19,8 @@ import numpy as np
 from _timing import median_time, peak_mb
 from scipy.interpolate import RegularGridInterpolator
 
-from dcoc import kernels, value_iteration
+from dcoc import value_iteration
+from dcoc.kernels import GainState, get_backend
 from dcoc.models.leo import leo_grid, leo_problem
 from dcoc.operator import build_operator
 
@@ -39,16 +40,17 @@ def main():
     rng = np.random.default_rng(0)
     V = np.where(op.in_G, 1.0 + rng.random(S), 0.0)
     V2 = V.copy()
-    K = np.ones(S)
+    gain = GainState.unit(S)
+    fast = get_backend("numba")
     active = op.in_G.copy()
 
     def jacobi():
-        kernels.sweep(V, V2, 0, blk, active, K)
+        fast.sweep(V, V2, 0, blk, active, gain, 4 * fast.threads())
 
     Vi = V.copy()
 
     def inplace():
-        kernels.sweep(Vi, Vi, 0, blk, active, K)
+        fast.sweep(Vi, Vi, 0, blk, active, gain)
 
     mats = op.to_csr()
 

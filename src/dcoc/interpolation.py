@@ -89,7 +89,8 @@ def locate(grid: Grid, points: np.ndarray):
 class ValueFunction:
     """Grid values with their interpolant, F(x) = Interpolant[V](x) in G and 0 outside, (2.56) and (2.59)."""
 
-    def __init__(self, grid: Grid, values, G: ConstraintSet, method: str = "linear", beyond_grid: str = "clamp"):
+    def __init__(self, grid: Grid, values, G: ConstraintSet, method: str = "linear", beyond_grid: str = "clamp",
+                 backend=None):
         values = np.asarray(values, dtype=np.float64)
         if values.shape not in (grid.shape, (grid.size,)):
             raise ValueError(f"values must have the grid's shape {grid.shape} or ({grid.size},), "
@@ -102,6 +103,7 @@ class ValueFunction:
         self._check_method(method)
         self.beyond_grid = check_beyond_grid(beyond_grid)
         self.arrays = GridArrays.from_grid(grid)
+        self.backend = kernels.get_backend(backend)
 
     def _check_method(self, method: str) -> int:
         code = method_code(method)
@@ -118,7 +120,7 @@ class ValueFunction:
         out = np.zeros(flat.shape[0])
         inside = self.domain_contains(flat)
         if inside.any():
-            out[inside] = kernels.interpolate(self.values, self.arrays, flat[inside],
+            out[inside] = self.backend.interpolate(self.values, self.arrays, flat[inside],
                                               self._check_method(method or self.method))
         return out.reshape(lead)
 

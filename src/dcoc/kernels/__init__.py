@@ -1,24 +1,76 @@
-"""Heavy kernels behind a small interface.
+"""Heavy kernels behind one seam: the algorithms ask :func:`get_backend` for a backend and call only its methods.
 
-The algorithms (value iteration, backward induction, closed-loop simulation) call only these functions:
+The interface every backend provides (arrays are NumPy arrays; V flat, in grid order):
 
-- ``sweep(V_read, V_write, s0, block, active, gains, ...) -> (max|e|, signed Delta V)``: one sweep of
-  (2.24)-(2.25) or (2.37) over a block of states, Jacobi when ``V_read is not V_write`` and in place otherwise;
+- ``sweep(V_read, V_write, s0, block, active, gain) -> (max |e|, signed Delta V)``: one sweep of (2.24) under the
+  gain rule ``gain`` (:class:`GainState`: (2.25), (2.37), (4.49)) over a block of a successor operator, Jacobi
+  when ``V_read is not V_write`` and in place otherwise;
+- ``stochastic_sweep(V_read, V_write, op, active, gain)``: the same for (4.34) over grid x W (``op`` a
+  :class:`dcoc.stochastic_operator.StochasticOperator`);
 - ``backup(V_next, V_out, s0, block, active)``: one Bellman backup V_out = max_u g + F_next(f(x, u));
-- ``interpolate(values, grid_arrays, points, method)``: batch evaluation of the interpolant;
-- ``simulate_greedy(...)``: the compiled closed-loop step loop.
+- ``interpolate(values, grid_arrays, points, method)``: batch evaluation of an interpolant;
+- ``simulate_greedy(...)``: the closed-loop step loop of a greedy policy with compiled dynamics;
+- ``base_trajectory_sweep(...)`` and ``staged_level(...)``: base-trajectory VI (2.57), stored and per exact level;
+- ``set_threads(n)``, ``threads()``.
 
-The NumPy/Numba CPU implementation lives in :mod:`dcoc.kernels.cpu`. A distributed or GPU backend provides the
-same functions on its own arrays; the algorithms need not change.
+Backends: ``"numba"`` (:mod:`dcoc.kernels.compiled`, the default, compiled and parallel) and ``"numpy"``
+(:mod:`dcoc.kernels.reference`, plain NumPy/SciPy from the definitions, the reference every kernel is tested
+against). A user backend is any object with these methods, passed as ``backend=`` in a solver's settings or
+registered under a name with :func:`register_backend`; a distributed or GPU backend plugs in here.
 """
 
-from .cpu import (  # noqa: F401
-    METHOD_CUBIC,
-    METHOD_LINEAR,
-    METHOD_NEAREST,
-    backup,
-    corner_offsets,
-    interpolate,
-    simulate_greedy,
-    sweep,
-)
+from __future__ import annotations
+
+import importlib
+
+from .common import (GAIN_ADAPTIVE, GAIN_CONSTANT, GAIN_DAMPED, METHOD_CUBIC, METHOD_LINEAR,  # noqa: F401
+                     METHOD_NEAREST, GainState, corner_offsets)
+
+__all__ = ["get_backend", "register_backend", "available_backends", "jit", "GainState", "corner_offsets",
+           "DEFAULT_BACKEND", "BACKEND_METHODS"]
+
+DEFAULT_BACKEND = "numba"
+BACKEND_METHODS = ("sweep", "stochastic_sweep", "backup", "interpolate", "simulate_greedy",
+                   "base_trajectory_sweep", "staged_level", "set_threads", "threads")
+_MODULES = {"numba": "dcoc.kernels.compiled", "numpy": "dcoc.kernels.reference"}
+_REGISTERED: dict = {}
+
+
+def register_backend(name: str, backend) -> None:
+    """Make ``backend`` (an object with the methods of :data:`BACKEND_METHODS`) available as ``backend=name``."""
+    missing = [m for m in BACKEND_METHODS if not callable(getattr(backend, m, None))]
+    if missing:
+        raise TypeError(f"backend {name!r} lacks the kernel method(s) {missing}")
+    _REGISTERED[str(name)] = backend
+
+
+def available_backends() -> list[str]:
+    return sorted(set(_MODULES) | set(_REGISTERED))
+
+
+def get_backend(backend=None):
+    """The backend named ``backend`` (None: the default, ``"numba"``), or ``backend`` itself if it is one."""
+    if backend is None:
+        backend = DEFAULT_BACKEND
+    if not isinstance(backend, str):
+        missing = [m for m in BACKEND_METHODS if not callable(getattr(backend, m, None))]
+        if missing:
+            raise TypeError(f"backend must be a backend name {available_backends()} or an object with the "
+                            f"kernel methods; {type(backend).__name__} lacks {missing}")
+        return backend
+    if backend in _REGISTERED:
+        return _REGISTERED[backend]
+    if backend not in _MODULES:
+        raise ValueError(f"backend must be one of {available_backends()}, got {backend!r}")
+    return importlib.import_module(_MODULES[backend]).BACKEND
+
+
+def jit(fn=None, **options):
+    """Compile a function for the compiled kernels (a step function ``step(x, u, t, out)`` for
+    ``Problem(jit_dynamics=...)``, a membership test for ``Predicate(jit_fn=...)``); usable as ``@jit`` or
+    ``@jit(cache=True)``. The models use this instead of importing a compiler themselves."""
+    from .compiled import jit as _jit
+
+    if fn is None:
+        return lambda f: _jit(f, **options)
+    return _jit(fn, **options)

@@ -1,4 +1,5 @@
-"""Numba CPU kernels: value-iteration sweeps, Bellman backups, interpolation and the closed-loop step loop.
+"""Numba CPU kernels (the ``numba`` backend): value-iteration sweeps, Bellman backups, interpolation and the
+closed-loop step loop.
 
 The successor operator is stored compactly (see :mod:`dcoc.operator`): for each grid state s and control j, the
 flat index ``base[s, j]`` of the lower corner of the grid cell holding f(x_s, u_j) (or -1 when f(x_s, u_j) is
@@ -13,20 +14,7 @@ import functools
 import numpy as np
 from numba import njit, prange
 
-METHOD_LINEAR, METHOD_NEAREST, METHOD_CUBIC = 0, 1, 2
-
-
-def corner_offsets(strides: np.ndarray, shape) -> np.ndarray:
-    """Flat-index offsets of the 2^d cell corners; bit i of the corner number selects the upper node on axis i.
-
-    Axes with a single point get offset 0 (their fraction is always 0)."""
-    d = len(strides)
-    off = np.zeros(2 ** d, dtype=np.int64)
-    for c in range(2 ** d):
-        for i in range(d):
-            if (c >> i) & 1 and shape[i] > 1:
-                off[c] += strides[i]
-    return off
+from .common import GainState, corner_offsets  # noqa: F401
 
 
 @njit(inline="always")
@@ -45,13 +33,25 @@ def _stencil_value(V, b, fr, offsets):
 
 
 @njit(inline="always")
-def _update(V_read, V_write, s, sv, best, K, adapt, delta, kmin, kmax):
+def gain_update(V_read, V_write, sv, best, K, e_prev, mode, delta, zeta, kmin, kmax):
+    """The update of one state under the gain rule of :class:`dcoc.kernels.common.GainState`; returns (e, k e)."""
     v = V_read[sv]
     e = best - v
     k = K[sv]
+    if mode == 2:  # GAIN_DAMPED, (4.49)
+        if e_prev[sv] * e >= 0.0:
+            k = k + delta * e
+        else:
+            k = zeta * k
+        if k < kmin:
+            k = kmin
+        elif k > kmax:
+            k = kmax
+        K[sv] = k
+        e_prev[sv] = e
     dv = k * e
     V_write[sv] = v + dv
-    if adapt:
+    if mode == 1:  # GAIN_ADAPTIVE, (2.37) / (4.48)
         kn = k + delta * e
         if kn < kmin:
             kn = kmin
@@ -101,8 +101,8 @@ def _sweep_kernels(d: int):
         return best
 
     @njit(inline="always")
-    def sweep_range(V_read, V_write, lo, hi, s0, base, frac, gy, use_gy, gconst, offsets, active, K, adapt, delta,
-                    kmin, kmax):
+    def sweep_range(V_read, V_write, lo, hi, s0, base, frac, gy, use_gy, gconst, offsets, active, K, e_prev, mode,
+                    delta, zeta, kmin, kmax):
         emax = 0.0
         dvabs = -1.0
         dvs = 0.0
@@ -112,7 +112,7 @@ def _sweep_kernels(d: int):
                 V_write[sv] = V_read[sv]
                 continue
             best = best_q(V_read, s, base, frac, gy, use_gy, gconst, offsets)
-            e, dv = _update(V_read, V_write, s, sv, best, K, adapt, delta, kmin, kmax)
+            e, dv = gain_update(V_read, V_write, sv, best, K, e_prev, mode, delta, zeta, kmin, kmax)
             ae = abs(e)
             if not ae <= emax:  # NaN propagates
                 emax = ae
@@ -122,22 +122,22 @@ def _sweep_kernels(d: int):
         return emax, dvs
 
     @njit(parallel=True)
-    def sweep_parallel(V_read, V_write, s0, base, frac, gy, use_gy, gconst, offsets, active, K, adapt, delta,
-                       kmin, kmax, nchunks, emax_out, dv_out):
+    def sweep_parallel(V_read, V_write, s0, base, frac, gy, use_gy, gconst, offsets, active, K, e_prev, mode,
+                       delta, zeta, kmin, kmax, nchunks, emax_out, dv_out):
         S = base.shape[0]
         size = (S + nchunks - 1) // nchunks
         for ci in prange(nchunks):
             lo = ci * size
             hi = min(S, lo + size)
             emax_out[ci], dv_out[ci] = sweep_range(V_read, V_write, lo, hi, s0, base, frac, gy, use_gy, gconst,
-                                                   offsets, active, K, adapt, delta, kmin, kmax)
+                                                   offsets, active, K, e_prev, mode, delta, zeta, kmin, kmax)
 
     @njit
-    def sweep_serial(V_read, V_write, s0, base, frac, gy, use_gy, gconst, offsets, active, K, adapt, delta,
-                     kmin, kmax):
+    def sweep_serial(V_read, V_write, s0, base, frac, gy, use_gy, gconst, offsets, active, K, e_prev, mode,
+                     delta, zeta, kmin, kmax):
         """Jacobi when V_write is another array, Gauss-Seidel in lexicographic order when it is V_read."""
         return sweep_range(V_read, V_write, 0, base.shape[0], s0, base, frac, gy, use_gy, gconst, offsets, active,
-                           K, adapt, delta, kmin, kmax)
+                           K, e_prev, mode, delta, zeta, kmin, kmax)
 
     @njit(parallel=True)
     def backup(V_next, V_out, s0, base, frac, gy, use_gy, gconst, offsets, active):
@@ -162,23 +162,24 @@ def _yield_args(gy, gconst):
     return gy, True, 0.0
 
 
-def sweep(V_read, V_write, s0, block, active, K, *, adapt=False, delta=0.0, kmin=-np.inf, kmax=np.inf,
-          nchunks=8):
-    """One sweep of (2.24)-(2.25) / (2.37) over the states s0 .. s0 + len(block) - 1.
+def sweep(V_read, V_write, s0, block, active, gain: GainState, nchunks: int = 8):
+    """One sweep of (2.24) under ``gain`` over the states s0 .. s0 + len(block) - 1.
 
     ``block`` has ``base``, ``frac``, ``offsets``, ``gy`` (None when g is constant ``gconst``). Jacobi when
     ``V_write is not V_read``, in place (Gauss-Seidel, lexicographic order) when it is. Returns
     (max |e_n| over active states, the signed Delta V of (2.68))."""
     gy, use_gy, gconst = _yield_args(block.gy, block.gconst)
     parallel, serial, _ = _sweep_kernels(block.frac.shape[2])
+    g = (gain.K, gain.e_prev, int(gain.mode), float(gain.delta), float(gain.zeta), float(gain.kmin),
+         float(gain.kmax))
     if V_write is V_read or block.base.size < PARALLEL_MIN_PAIRS:
         emax, dvs = serial(V_read, V_write, s0, block.base, block.frac, gy, use_gy, gconst, block.offsets, active,
-                           K, adapt, delta, kmin, kmax)
+                           *g)
         return float(emax), float(dvs)
     e_out = np.zeros(nchunks)
     dv_out = np.zeros(nchunks)
-    parallel(V_read, V_write, s0, block.base, block.frac, gy, use_gy, gconst, block.offsets, active, K,
-             adapt, delta, kmin, kmax, nchunks, e_out, dv_out)
+    parallel(V_read, V_write, s0, block.base, block.frac, gy, use_gy, gconst, block.offsets, active, *g,
+             nchunks, e_out, dv_out)
     if not np.all(np.isfinite(e_out)):
         return float("nan"), float("nan")
     i = int(np.argmax(np.abs(dv_out)))

@@ -1,4 +1,4 @@
-"""Numba kernel of one stochastic sweep, (4.34) with (4.35), (4.48) or (4.49), on a grid times W.
+"""Numba kernel (the ``numba`` backend) of one stochastic sweep, (4.34) with (4.35), (4.48) or (4.49), on a grid times W.
 
 The flat state index is s |W| + w (grid state s in C order, the disturbance index fastest). For each (s, w, u_j)
 and branch p (a hybrid mode, Section 4.5.2; one branch without modes) the successor f(x_s, u_j, w, p) is stored as
@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-MODE_CONSTANT, MODE_ADAPTIVE, MODE_DAMPED = 0, 1, 2
+from .common import GainState
+from .cpu import gain_update
 
 
 @njit(inline="always")
@@ -48,17 +49,10 @@ def _expected_q(V, s, w, base, frac, prob, rows, table, gy, use_gy, gconst, offs
 
 
 @njit(cache=True)
-def stochastic_sweep(V_read, V_write, base, frac, prob, rows, table, gy, use_gy, gconst, offsets, active, K, mode,
-                     delta, zeta, e_prev):
+def stochastic_sweep_arrays(V_read, V_write, base, frac, prob, rows, table, gy, use_gy, gconst, offsets, active, K,
+                            e_prev, mode, delta, zeta, kmin, kmax):
     """One sweep; in place (Gauss-Seidel, w fastest) when V_write is V_read. Returns (max |e|, signed Delta V).
-
-    mode 0: V += k e. mode 1 (4.48): V += k e, then k += delta e. mode 2 (4.49): k is first set to k + delta e where
-    e_prev e >= 0 (e_prev = 0 before the first sweep) and to zeta k where e_prev e < 0, then V += k e.
-
-    Reading of (4.49): its increment delta e_n is taken with the error of the sweep that makes the sign test,
-    k_{n+1} = k_n + delta e_{n+1}. With it the stochastic pendulum needs 489 in-place sweeps at delta = 0.00375,
-    zeta = 0.95 (the dissertation's 488 counts the sweep that passes the test out); the literal k_n + delta e_n,
-    applied before or after the update, takes 515 or 535."""
+    The gain rule is that of :class:`dcoc.kernels.common.GainState`."""
     nW = table.shape[1]
     emax = 0.0
     dvabs = -1.0
@@ -70,20 +64,7 @@ def stochastic_sweep(V_read, V_write, base, frac, prob, rows, table, gy, use_gy,
                 V_write[sv] = V_read[sv]
                 continue
             best = _expected_q(V_read, s, w, base, frac, prob, rows, table, gy, use_gy, gconst, offsets)
-            v = V_read[sv]
-            e = best - v
-            k = K[sv]
-            if mode == 2:
-                if e_prev[sv] * e >= 0.0:
-                    k = k + delta * e
-                else:
-                    k = zeta * k
-                K[sv] = k
-            dv = k * e
-            V_write[sv] = v + dv
-            if mode == 1:
-                K[sv] = k + delta * e
-            e_prev[sv] = e
+            e, dv = gain_update(V_read, V_write, sv, best, K, e_prev, mode, delta, zeta, kmin, kmax)
             ae = abs(e)
             if not ae <= emax:
                 emax = ae
@@ -91,3 +72,21 @@ def stochastic_sweep(V_read, V_write, base, frac, prob, rows, table, gy, use_gy,
                 dvabs = abs(dv)
                 dvs = dv
     return emax, dvs
+
+
+_NO_YIELDS = np.zeros((1, 1))
+
+
+def stochastic_sweep(V_read, V_write, op, active, gain: GainState):
+    """One sweep of (4.34) over grid x W with the arrays of a :class:`dcoc.stochastic_operator.StochasticOperator`.
+
+    Reading of (4.49) (``GAIN_DAMPED``): its increment delta e_n is taken with the error of the sweep that makes
+    the sign test, k_{n+1} = k_n + delta e_{n+1}. With it the stochastic pendulum needs 489 in-place sweeps at
+    delta = 0.00375, zeta = 0.95 (the dissertation's 488 counts the sweep that passes the test out); the literal
+    k_n + delta e_n, applied before or after the update, takes 515 or 535."""
+    use_gy = op.gy is not None
+    emax, dv = stochastic_sweep_arrays(V_read, V_write, op.base, op.frac, op.prob, op.rows, op.table,
+                                       op.gy if use_gy else _NO_YIELDS, use_gy, op.gconst, op.offsets, active,
+                                       gain.K, gain.e_prev, int(gain.mode), float(gain.delta), float(gain.zeta),
+                                       float(gain.kmin), float(gain.kmax))
+    return float(emax), float(dv)

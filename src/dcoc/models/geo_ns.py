@@ -102,14 +102,14 @@ class GeoNSModel:
 
     def jit_decision_step(self):
         """``decision_step`` compiled for one state: step(x, u, t, out) (Problem.jit_dynamics)."""
-        from numba import njit
+        from ..kernels import jit
 
         (p00, p01), (p10, p11) = self.Phi
         g0, g1 = self.Gamma
         c = self.c
         last, horizon, per_u = c.shape[0] - 2, float(self.horizon), STEPS * DT / U_NORM
 
-        @njit
+        @jit
         def step(x, u, t, out):
             tt = min(x[3], horizon)
             i = min(int(tt), last)

@@ -15,7 +15,7 @@ of the discretization (see ``beyond_grid`` in :mod:`dcoc.interpolation` and the 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from ..kernels import jit
 
 from ..grid import Grid, gd
 from ..problem import Problem
@@ -46,7 +46,7 @@ def leo_dynamics(x, u):
     return np.stack([r + DT * vr, vr + DT * ar, vt + DT * at, m - DT * np.abs(ut) / C_EX], axis=-1)
 
 
-@njit(cache=True)
+@jit(cache=True)
 def leo_step(x, u, t, out):
     r, vr, vt, m = x[0], x[1], x[2], x[3]
     ut = u[0]

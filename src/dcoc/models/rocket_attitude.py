@@ -156,11 +156,11 @@ class RocketAttitudeModel:
 
     def jit_step(self):
         """``step`` compiled for one state (Problem.jit_dynamics)."""
-        from numba import njit
+        from ..kernels import jit
 
         coef, last, c_m, t_end = self.coef, len(self.t_table) - 2, self.params.c_m, float(self.t_table[-1])
 
-        @njit
+        @jit
         def step(x, u, t, out):
             tt = min(max(x[5], 0.0), t_end)
             pos = tt / DT
@@ -189,11 +189,11 @@ class RocketAttitudeModel:
                 & (x[..., 5] <= T_BURN + 1e-9))
 
     def problem(self) -> Problem:
-        from numba import njit
+        from ..kernels import jit
 
         lim2, t_end = THETA_LIMIT**2 * (1 + 1e-12), T_BURN + 1e-9
 
-        @njit
+        @jit
         def inside(x):
             return x[2] * x[2] + x[3] * x[3] <= lim2 and x[4] >= -1e-9 and x[5] <= t_end
 

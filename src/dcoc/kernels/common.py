@@ -1,0 +1,53 @@
+"""What every backend shares and what the algorithms hand to the kernels: the corner offsets of a grid cell, the
+interpolation method codes and the gain-rule state of a value-iteration sweep. Plain NumPy, no compiler."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["METHOD_LINEAR", "METHOD_NEAREST", "METHOD_CUBIC", "GAIN_CONSTANT", "GAIN_ADAPTIVE", "GAIN_DAMPED",
+           "GainState", "corner_offsets"]
+
+METHOD_LINEAR, METHOD_NEAREST, METHOD_CUBIC = 0, 1, 2
+GAIN_CONSTANT, GAIN_ADAPTIVE, GAIN_DAMPED = 0, 1, 2
+
+
+def corner_offsets(strides: np.ndarray, shape) -> np.ndarray:
+    """Flat-index offsets of the 2^d cell corners; bit i of the corner number selects the upper node on axis i.
+
+    Axes with a single point get offset 0 (their fraction is always 0)."""
+    d = len(strides)
+    off = np.zeros(2 ** d, dtype=np.int64)
+    for c in range(2 ** d):
+        for i in range(d):
+            if (c >> i) & 1 and shape[i] > 1:
+                off[c] += strides[i]
+    return off
+
+
+@dataclass
+class GainState:
+    """The per-state gains of a sweep and the rule that updates them (made by :class:`dcoc.dp.GainRule`).
+
+    With e = (T V)(x) - V(x) the error of (2.24) / (4.34) at a state and k its gain:
+
+    - ``GAIN_CONSTANT``: V += k e ((2.25), (4.35));
+    - ``GAIN_ADAPTIVE``: V += k e, then k = clip(k + delta e, kmin, kmax) ((2.37), (4.48));
+    - ``GAIN_DAMPED``: first k = k + delta e where e_prev e >= 0 and k = zeta k where e_prev e < 0 (clipped), then
+      V += k e ((4.49); e_prev is the error of the state's previous sweep, 0 before the first).
+    """
+
+    K: np.ndarray
+    e_prev: np.ndarray
+    mode: int = GAIN_CONSTANT
+    delta: float = 0.0
+    zeta: float = 1.0
+    kmin: float = -np.inf
+    kmax: float = np.inf
+
+    @classmethod
+    def unit(cls, size: int) -> "GainState":
+        """k = 1 everywhere: the conventional iteration, and the Bellman backup."""
+        return cls(np.ones(size), np.zeros(1))

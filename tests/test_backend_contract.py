@@ -1,0 +1,266 @@
+"""The backend seam: every kernel of every backend against the NumPy/SciPy reference backend on random problems
+(deterministic, stochastic, hybrid, base-trajectory stored and per-level), one sweep at a time, from random values,
+gains and previous errors, for every gain rule and both sweep orders. The reference itself is checked against the
+definitions elsewhere (closed forms and exact linear systems in the other test files)."""
+
+import numpy as np
+import pytest
+
+from dcoc import (Box, FiniteControls, Grid, MarkovChain, ModeModel, Problem, StochasticProblem, kernels,
+                  value_iteration)
+from dcoc.dp import GainRule
+from dcoc.interpolation import GridArrays, method_code
+from dcoc.kernels import get_backend
+from dcoc.operator import StencilOperator
+from dcoc.sets import polytope_form
+from dcoc.stochastic_operator import StochasticOperator
+
+REF = get_backend("numpy")
+BACKENDS = [b for b in kernels.available_backends() if b != "numpy"]
+RULES = [GainRule(1.0), GainRule(1.3), GainRule(0.8, 0.05, bounds=(0.5, 1.6)), GainRule(1.1, 0.02, 0.9)]
+
+
+def _problem(rng, yield_kind):
+    A = np.eye(2) + 0.15 * rng.standard_normal((2, 2))
+    B = rng.standard_normal((2, 1))
+    c = 0.1 * rng.standard_normal(2)
+
+    def f(x, u):
+        return x @ A.T + u @ B.T + c + 0.05 * np.sin(3 * x[..., ::-1])
+
+    g = None if yield_kind == "time" else (lambda x, u: 1.0 + 0.3 * np.abs(u[..., 0]) + 0.1 * x[..., 0] ** 2)
+    return Problem(f, Box([-1.0, -1.2], [1.0, 0.9]), FiniteControls([[-0.4], [0.0], [0.3]]), g)
+
+
+def _grid():
+    return Grid([np.linspace(-1.0, 1.0, 7), np.array([-1.2, -0.7, -0.1, 0.4, 0.9])])
+
+
+def _state(rng, rule, size):
+    gain = rule.state(size)
+    gain.K[:] = rule.k0 + 0.1 * rng.standard_normal(size)
+    gain.e_prev[:] = rng.standard_normal(gain.e_prev.size)
+    return gain
+
+
+def _one_sweep(op, backend, V0, sweep, active, gain):
+    """One sweep of ``op`` on ``backend`` from copies of V0 and the gains: (the written values, (max |e|, dv), gains)."""
+    V = V0.copy()
+    W = V if sweep == "inplace" else np.full_like(V, -7.0)
+    gs = kernels.GainState(gain.K.copy(), gain.e_prev.copy(), gain.mode, gain.delta, gain.zeta, gain.kmin, gain.kmax)
+    out = op.sweep(backend, V, W, active, gs)
+    return W.copy(), out, gs
+
+
+def _compare(a, b):
+    (fast, out_fast, g_fast), (ref, out_ref, g_ref) = a, b
+    np.testing.assert_allclose(out_fast[0], out_ref[0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(out_fast[1], out_ref[1], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fast, ref, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(g_fast.K, g_ref.K, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(g_fast.e_prev, g_ref.e_prev, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("yield_kind", ["time", "state"])
+@pytest.mark.parametrize("rule", RULES, ids=["k1", "k1.3", "adaptive", "damped"])
+@pytest.mark.parametrize("sweep", ["jacobi", "inplace"])
+def test_deterministic_sweep_matches_reference(backend, seed, yield_kind, rule, sweep):
+    rng = np.random.default_rng(seed)
+    p, g = _problem(rng, yield_kind), _grid()
+    op = StencilOperator(p, g)
+    active = op.in_G & (rng.random(g.size) > 0.1)
+    V0 = np.where(op.in_G, rng.random(g.size) * 5, 0.0)
+    gain = _state(rng, rule, g.size)
+    _compare(*(_one_sweep(op, b, V0, sweep, active, gain) for b in (get_backend(backend), REF)))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("seed", range(3))
+def test_backup_matches_reference(backend, seed):
+    rng = np.random.default_rng(seed)
+    p, g = _problem(rng, "state"), _grid()
+    op = StencilOperator(p, g)
+    Vn = rng.random(g.size)
+    outs = []
+    for b in (get_backend(backend), REF):
+        out = np.full(g.size, np.nan)
+        b.backup(Vn, out, 0, op.block, op.in_G)
+        outs.append(out)
+    np.testing.assert_allclose(outs[0], outs[1], rtol=1e-12, atol=1e-12)
+
+
+def _stochastic(rng, modes):
+    P = rng.random((3, 3)) + 0.1
+    P /= P.sum(axis=1, keepdims=True)
+    chain = MarkovChain(np.array([-0.2, 0.0, 0.25]), P)
+    mm = None
+    if modes:
+        P2 = rng.random((3, 3)) + 0.1
+        P2 /= P2.sum(axis=1, keepdims=True)
+        mm = ModeModel(2, lambda x, u, w: np.stack([np.where(x[:, 0] > 0, 0.6, 1.0),
+                                                    np.where(x[:, 0] > 0, 0.4, 0.0)], axis=1), np.stack([P, P2]))
+
+    def f(x, u, w, theta=None):
+        y = np.stack([0.9 * x[..., 0] + 0.3 * x[..., 1] + w[..., 0], x[..., 1] + u[..., 0] - 0.1 * x[..., 0]], axis=-1)
+        return y if theta is None else y - 0.3 * (theta == 1)[..., None]
+
+    dyn = f if modes else (lambda x, u, w: f(x, u, w))
+    return StochasticProblem(dyn, Box([-1.0, -1.2], [1.0, 0.9]), FiniteControls([[-0.3], [0.0], [0.2]]), chain,
+                             modes=mm)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("modes", [False, True], ids=["stochastic", "hybrid"])
+@pytest.mark.parametrize("rule", RULES, ids=["k1", "k1.3", "adaptive", "damped"])
+@pytest.mark.parametrize("sweep", ["jacobi", "inplace"])
+def test_stochastic_sweep_matches_reference(backend, modes, rule, sweep):
+    rng = np.random.default_rng(5 + modes)
+    p, g = _stochastic(rng, modes), _grid()
+    op = StochasticOperator(p, g)
+    size = op.value_in_G.size
+    active = op.value_in_G & (rng.random(size) > 0.1)
+    V0 = np.where(op.value_in_G, rng.random(size) * 5, 0.0)
+    gain = _state(rng, rule, size)
+    _compare(*(_one_sweep(op, b, V0, sweep, active, gain) for b in (get_backend(backend), REF)))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("method", ["linear", "nearest", "cubic"])
+def test_interpolation_matches_reference(backend, method):
+    rng = np.random.default_rng(3)
+    g = Grid([np.linspace(-1.0, 1.0, 7), np.linspace(0.0, 2.0, 5), np.linspace(3.0, 4.0, 2)])
+    ga = GridArrays.from_grid(g)
+    V = rng.standard_normal(g.size)
+    X = np.column_stack([rng.uniform(-1.2, 1.2, 500), rng.uniform(-0.1, 2.1, 500), rng.uniform(3.0, 4.0, 500)])
+    X[:10, 0] = g.axes[0][:10 % 7 + 3][:1]  # on grid nodes too
+    a = get_backend(backend).interpolate(V, ga, X, method_code(method))
+    b = REF.interpolate(V, ga, X, method_code(method))
+    np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_base_trajectory_sweep_matches_reference(backend):
+    from dcoc.dp.base_trajectory import _base_trajectories
+    from dcoc.interpolation import locate
+
+    rng = np.random.default_rng(7)
+    f = (lambda x, u: np.stack([x[..., 0] + 0.37 + 0.1 * x[..., 1], x[..., 1] - 0.6 * u[..., 0]], axis=-1))
+    p = Problem(f, Box([0.0, -1.0], [4.0, 1.0]), FiniteControls([[0.0], [1.0], [-1.0]]))
+    g = Grid([np.linspace(0.0, 4.0, 9), np.linspace(-1.0, 1.0, 5)])
+    ptr, pts, tsteps, V0 = _base_trajectories(p, g, np.zeros(1), 1000)
+    U = p.U.points[1:]
+    base = np.full((len(pts), 2), -1, dtype=np.int32)
+    frac = np.zeros((len(pts), 2, 2), dtype=np.float32)
+    for j, u in enumerate(U):
+        Y = f(pts, np.broadcast_to(u, (len(pts), 1)))
+        b, fr = locate(g, Y)
+        b[~p.in_G(Y)] = -1
+        base[:, j], frac[:, j] = b, fr
+    active = p.in_G(g.points())
+    V = V0 + rng.random(g.size)
+    for frozen in (False, True):
+        outs = []
+        best0 = rng.integers(0, 2, g.size) + ptr[:-1] * 2
+        for b in (get_backend(backend), REF):
+            W = np.zeros(g.size)
+            best = best0.copy()
+            e = b.base_trajectory_sweep(V, W, ptr, tsteps, base, frac, g_offsets(g), active, best, frozen)
+            outs.append((W, best, e))
+        np.testing.assert_allclose(outs[0][0], outs[1][0], rtol=1e-12)
+        np.testing.assert_array_equal(outs[0][1], outs[1][1])
+        assert outs[0][2] == pytest.approx(outs[1][2], rel=1e-12)
+
+
+def g_offsets(g):
+    return kernels.corner_offsets(g.strides, g.shape)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_staged_level_matches_reference(backend):
+    """A resource level pass with compiled dynamics: x = [position, fuel]; the base control coasts, a burn spends one
+    fuel level and pushes back."""
+    from dcoc.kernels import jit
+
+    @jit
+    def step(x, u, t, out):
+        out[0] = x[0] + 0.3
+        out[1] = x[1] - u[0]
+        if u[0] > 0:
+            out[0] = x[0] - 0.9
+
+    f = (lambda x, u: np.stack([np.where(u[..., 0] > 0, x[..., 0] - 0.9, x[..., 0] + 0.3), x[..., 1] - u[..., 0]],
+                               axis=-1))
+    p = Problem(f, Box([0.0, 0.0], [3.0, 3.0]), FiniteControls([[0.0], [1.0]]), jit_dynamics=step)
+    g = Grid([np.linspace(0.0, 3.0, 13), np.arange(4.0)])
+    V = np.random.default_rng(2).random(g.size)
+    pts = np.column_stack([g.axes[0], np.full(13, 2.0)])
+    a = get_backend(backend).staged_level(p, pts, p.U.points[1:], np.zeros(1), V, g, "clamp", 1000)
+    b = REF.staged_level(p, pts, p.U.points[1:], np.zeros(1), V, g, "clamp", 1000)
+    np.testing.assert_allclose(a[0], b[0], rtol=1e-12)
+    assert a[1] == b[1]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_simulate_greedy_matches_reference(backend):
+    from dcoc.kernels import jit
+
+    @jit
+    def step(x, u, t, out):
+        out[0] = x[0] + 1.0 - u[0]
+        out[1] = x[1] - 0.1 * u[0]
+
+    f = (lambda x, u: np.stack([x[..., 0] - u[..., 0] + 1, x[..., 1] - 0.1 * u[..., 0]], axis=-1))
+    p = Problem(f, Box([-3, 0], [3, 1], atol=1e-9), FiniteControls(np.linspace(0, 1, 11)[:, None]),
+                jit_dynamics=step)
+    g = Grid([np.linspace(-3, 3, 61), np.linspace(0, 1, 101)])
+    res = value_iteration(p, g, initial=0.0, eps=1e-9)
+    vf = res.value_function()
+    C, b = polytope_form(p.G)
+    pol = res.policy()
+    args = (step, np.array([-3.0, 1.0]), 0, p.U.points, pol.order, 1.0, vf.values, vf.arrays, 0, C, b, C, b, 100, 1,
+            1e-9)
+    out_a = get_backend(backend).simulate_greedy(*args)
+    out_b = REF.simulate_greedy(*args)
+    assert out_a[0] == out_b[0] == 17 and out_a[1] == out_b[1]
+    np.testing.assert_allclose(out_a[2], out_b[2])
+    np.testing.assert_array_equal(out_a[4], out_b[4])
+
+
+def test_whole_solves_agree_across_backends():
+    """A full value iteration on each backend: the same iterations and values (the contract at the solver level)."""
+    f = (lambda x, u: np.stack([x[..., 0] - u[..., 0] + 1, x[..., 1] - 0.1 * u[..., 0]], axis=-1))  # (1.1)
+    p = Problem(f, Box([-3, 0], [3, 1], atol=1e-9), FiniteControls(np.linspace(0, 1, 5)[:, None]),
+                lambda x, u: 1.0 + 0.2 * u[..., 0])
+    g = Grid([np.linspace(-3, 3, 13), np.linspace(0, 1, 11)])
+    runs = [value_iteration(p, g, gain=0.9, learning_rate=0.001, gain_bounds=(0.5, 1.05), sweep=s,
+                            eps=1e-8, initial=0.0, backend=b)
+            for s in ("jacobi", "inplace") for b in (*BACKENDS, "numpy")]
+    for a, b in zip(runs[::2], runs[1::2]):
+        assert a.success and a.iterations == b.iterations
+        np.testing.assert_allclose(a.values, b.values, rtol=1e-10, atol=1e-10)
+
+
+def test_backend_names_and_objects_are_checked():
+    with pytest.raises(ValueError, match="backend must be one of"):
+        value_iteration(_problem(np.random.default_rng(0), "time"), _grid(), backend="cuda-please")
+    with pytest.raises(TypeError, match="lacks"):
+        get_backend(object())
+    with pytest.raises(TypeError, match="lacks"):
+        kernels.register_backend("half", type("Half", (), {"sweep": staticmethod(lambda *a: None)})())
+    kernels.register_backend("mine", REF)
+    try:
+        assert get_backend("mine") is REF and "mine" in kernels.available_backends()
+    finally:
+        kernels._REGISTERED.pop("mine")
+
+
+def test_nothing_outside_kernels_imports_numba():
+    import pathlib
+    import re
+
+    root = pathlib.Path(__import__("dcoc").__file__).parent
+    offenders = [str(f.relative_to(root)) for f in root.rglob("*.py") if "kernels" not in f.parts
+                 and re.search(r"^\s*(import numba|from numba)", f.read_text(), re.M)]
+    assert offenders == []
