@@ -22,7 +22,7 @@ def test_exact_where_both_are_exact():
     a, b = np.meshgrid(np.arange(6.0), np.arange(4.0), indexing="ij")
     np.testing.assert_allclose(bt.value, 6 - a + b)
     np.testing.assert_allclose(vi.value, 6 - a + b)
-    assert bt.success and bt.settings["switch_controls"] == 1  # u = 0 left out (Remark 2.6)
+    assert bt.success and bt.info["switch_controls"] == 1  # u = 0 left out (Remark 2.6)
 
 
 def test_iterates_are_monotone_and_start_at_the_base_exit_time():
@@ -70,6 +70,6 @@ def test_layered_pass_equals_global_sweeps():
     t = np.broadcast_to(np.arange(21.0), (5, 21))
     np.testing.assert_allclose(lay.value, 21 - t)
     np.testing.assert_allclose(glob.value, 21 - t)
-    assert lay.settings["sweeps_per_layer"] == [2] * 21  # one sweep per layer and one to confirm it
+    assert lay.info["sweeps_per_layer"] == [2] * 21  # one sweep per layer and one to confirm it
     with pytest.raises(ValueError, match="time component"):
         layered_value_iteration(p, g, 0)

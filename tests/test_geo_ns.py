@@ -79,10 +79,10 @@ def test_staged_pass_equals_iterated_base_trajectory_vi(model):
     grid = _small_grid(model)
     ref = base_trajectory_vi(problem, grid, eps=1e-9, max_iter=50)
     staged = base_trajectory_vi(problem, grid, stage_axis=2)
-    assert staged.settings["compiled"]
+    assert staged.info["compiled"]
     numpy_problem = Problem(problem.dynamics, problem.G, problem.U, name="geo-ns numpy")
     lock = base_trajectory_vi(numpy_problem, grid, stage_axis=2)
-    assert not lock.settings["compiled"]
+    assert not lock.info["compiled"]
     assert ref.iterations <= grid.shape[2] + 1  # exact fuel levels: converges in levels + 1 sweeps
     np.testing.assert_allclose(staged.values, ref.values, atol=1e-5)  # the stored path keeps float32 fractions
     np.testing.assert_allclose(lock.values, staged.values, atol=1e-9)

@@ -85,7 +85,7 @@ def test_staged_pass_equals_iterated_base_trajectory_vi(model):
                  np.arange(4) * M_PROP0 / 159, gd(0.0, 30 * DT, 3)])
     ref = base_trajectory_vi(problem, grid, eps=1e-9, max_iter=20)
     staged = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=100)
-    assert staged.settings["compiled"] and ref.status == "converged"
+    assert staged.info["compiled"] and ref.status == "converged"
     np.testing.assert_allclose(staged.values, ref.values, atol=1e-4)  # float32 fractions in the stored path
     assert staged.values.max() > 5
 

@@ -91,7 +91,11 @@ def _successor_block(problem: Problem, grid: Grid, points: np.ndarray, in_g: np.
 
 
 class _Operator:
-    """What every successor operator holds: the problem, the grid, the time layer t, ``in_G`` per grid state."""
+    """What every successor operator holds: the problem, the grid, the time layer t, ``in_G`` per grid state.
+
+    The operator protocol the DP engine uses (shared with :class:`dcoc.stochastic_operator.StochasticOperator`):
+    ``n_disturbances``, ``value_in_G`` (which entries of the value vector lie in G) and
+    ``sweep(backend, V_read, V_write, active, gain, nchunks)``."""
 
     def __init__(self, problem: Problem, grid: Grid, t, chunk: int, beyond_grid: str):
         if grid.ndim != problem.n:
@@ -100,6 +104,24 @@ class _Operator:
         self.problem, self.grid, self.t, self.chunk, self.beyond_grid = problem, grid, t, chunk, beyond_grid
         self.offsets = kernels.corner_offsets(grid.strides, grid.shape)
         self.in_G = np.zeros(grid.size, dtype=np.bool_)
+
+    n_disturbances = 1
+
+    @property
+    def value_in_G(self) -> np.ndarray:
+        """Which entries of the value vector lie in G (here: the grid states)."""
+        return self.in_G
+
+    def sweep(self, backend, V_read, V_write, active, gain, nchunks: int = 8):
+        """One sweep of (2.24) under the gain rule over all blocks; (max |e|, the signed Delta V of (2.68))."""
+        emax, dv, dv_abs = 0.0, 0.0, -1.0
+        for s0, blk in self.blocks():
+            e, d = backend.sweep(V_read, V_write, s0, blk, active, gain, nchunks)
+            if not e <= emax:
+                emax = e
+            if abs(d) > dv_abs:
+                dv_abs, dv = abs(d), d
+        return emax, dv
 
 
 class StencilOperator(_Operator):
@@ -133,21 +155,9 @@ class StencilOperator(_Operator):
 
     def to_csr(self) -> list[sp.csr_matrix]:
         """One CSR matrix per control: row s holds the multilinear weights of f(x_s, u_j) (zero outside G)."""
-        b, fr, off = self.block.base.astype(np.int64), self.block.frac.astype(np.float64), self.offsets
-        S, M, d = fr.shape
-        mats = []
-        for j in range(M):
-            rows = np.nonzero(b[:, j] >= 0)[0]
-            cols, vals = [], []
-            for c in range(off.size):
-                w = np.ones(rows.size)
-                for i in range(d):
-                    w *= fr[rows, j, i] if (c >> i) & 1 else 1.0 - fr[rows, j, i]
-                cols.append(b[rows, j] + off[c])
-                vals.append(w)
-            r = np.tile(rows, off.size)
-            mats.append(sp.csr_matrix((np.concatenate(vals), (r, np.concatenate(cols))), shape=(S, S)))
-        return mats
+        from .kernels.reference import stencil_csr
+
+        return stencil_csr(self.block, self.grid.size)
 
 
 class MatrixFreeOperator(_Operator):

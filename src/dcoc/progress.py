@@ -1,4 +1,4 @@
-"""Progress bars (tqdm) for long solves and simulations; silent when output is not a terminal."""
+"""Progress bars (tqdm) for long solves and simulations; silent unless asked for and stderr is a terminal."""
 
 from __future__ import annotations
 
@@ -6,7 +6,10 @@ import sys
 
 from tqdm.auto import tqdm
 
+__all__ = ["bar"]
 
-def iteration_bar(total: int, initial: int = 0, desc: str = "", unit: str = "it"):
+
+def bar(total: int, *, enabled: bool, initial: int = 0, desc: str = "", unit: str = "it"):
+    """A tqdm bar, disabled (a no-op with the same methods) when ``enabled`` is false or stderr is no terminal."""
     return tqdm(total=total, initial=initial, desc=desc, unit=unit, leave=False, mininterval=0.5,
-                disable=not sys.stderr.isatty())
+                disable=not (enabled and sys.stderr.isatty()))

@@ -55,6 +55,22 @@ class StochasticOperator:
         self.gconst = 0.0 if problem.constant_yield is None else float(problem.constant_yield)
         self.table = np.ascontiguousarray(problem.transition_table)
 
+    kind = "stochastic"
+
+    @property
+    def n_disturbances(self) -> int:
+        return self.table.shape[1]
+
+    @property
+    def value_in_G(self) -> np.ndarray:
+        """Which entries of the value vector (flat index s |W| + w) lie in G."""
+        return np.repeat(self.in_G, self.n_disturbances)
+
+    def sweep(self, backend, V_read, V_write, active, gain, nchunks: int = 8):
+        """One sweep of (4.34) under the gain rule; (max |e|, signed Delta V). The operator protocol of
+        :mod:`dcoc.operator`."""
+        return backend.stochastic_sweep(V_read, V_write, self, active, gain)
+
     @property
     def nbytes(self) -> int:
         return self.base.nbytes + self.frac.nbytes + self.prob.nbytes + self.rows.nbytes

@@ -1,12 +1,20 @@
-"""Grid dynamic programming: value iteration (Section 2.3), stochastic value iteration (Section 4.4) and
-time-indexed backward induction."""
+"""Grid dynamic programming: value iteration (Section 2.3), stochastic value iteration (Section 4.4), base-trajectory
+VI (Section 2.5), the backward layer pass and time-indexed backward induction, all on one engine
+(:mod:`dcoc.dp.engine`), one gain rule (:class:`GainRule`) and frozen settings (:mod:`dcoc.dp.settings`)."""
 
 from .analysis import greedy_operator, jacobi_gain_limit
+from .backward import backward_induction
 from .base_trajectory import base_trajectory_vi
-from .backward import TimeIndexedResult, backward_induction
-from .result import VIResult
-from .stochastic import StochasticVIResult, stochastic_value_iteration
+from .gain import GainRule
+from .layered import layered_value_iteration
+from .result import GridResult, StochasticVIResult, TimeIndexedResult, TimeLayeredStochasticResult, VIResult
+from .settings import BaseTrajectorySettings, LayeredSettings, RunOptions, StochasticVISettings, VISettings
+from .stochastic import stochastic_value_iteration
+from .stochastic_backward import stochastic_backward_induction
 from .value_iteration import value_iteration
 
 __all__ = ["value_iteration", "VIResult", "backward_induction", "TimeIndexedResult", "jacobi_gain_limit",
-           "greedy_operator", "stochastic_value_iteration", "StochasticVIResult", "base_trajectory_vi"]
+           "greedy_operator", "stochastic_value_iteration", "StochasticVIResult", "base_trajectory_vi",
+           "layered_value_iteration", "stochastic_backward_induction", "TimeLayeredStochasticResult", "GridResult",
+           "GainRule", "VISettings", "StochasticVISettings", "BaseTrajectorySettings", "LayeredSettings",
+           "RunOptions"]

@@ -8,58 +8,50 @@ function (2.4) of the discretized problem; it serves as a fine reference for the
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
-from .. import kernels
 from ..grid import Grid
-from ..interpolation import ValueFunction
+from ..kernels import get_backend
 from ..operator import StencilOperator
-from ..policy import TimeIndexedGreedyPolicy
 from ..problem import Problem
+from .engine import Monitor, Passes, iterate
+from .result import TimeIndexedResult
+from .settings import RunOptions
 
-__all__ = ["backward_induction", "TimeIndexedResult"]
-
-
-@dataclass
-class TimeIndexedResult:
-    problem: Problem
-    grid: Grid
-    values: np.ndarray  # (T + 1, size): V_0 .. V_T
-    horizon: int
-    wall_time: float
-    status: str = "done"
-    message: str = ""
-
-    def value_function(self, t: int, method: str = "linear") -> ValueFunction:
-        return ValueFunction(self.grid, self.values[min(t, self.horizon)], self.problem.G, method)
-
-    def policy(self, method: str = "linear", tie_tol: float = 1e-9):
-        """Greedy time-varying policy: u_t = argmax_u g + F_{t+1}(f(x, u, t))."""
-        return TimeIndexedGreedyPolicy(self, method=method, tie_tol=tie_tol)
+__all__ = ["backward_induction", "TimeIndexedResult", "backward_layers"]
 
 
-def backward_induction(problem: Problem, grid: Grid, horizon: int, *, progress: bool = False) -> TimeIndexedResult:
-    """Backward pass over t = horizon-1 .. 0 of a time-varying problem on ``grid`` (time not a grid axis)."""
-    if not problem.time_varying:
-        raise ValueError("backward_induction needs a time-varying problem (time_varying=True)")
+def backward_layers(horizon: int, backup_layer, options: RunOptions, desc: str):
+    """Run ``backup_layer(t)`` for t = horizon - 1 .. 0 through the engine (progress, callback, Ctrl-C).
+    Returns (status, message, layers done)."""
     if int(horizon) != horizon or horizon < 1:
         raise ValueError(f"horizon must be a positive integer, got {horizon}")
     horizon = int(horizon)
-    t0 = time.perf_counter()
-    values = np.zeros((horizon + 1, grid.size))
-    bar = None
-    if progress:
-        from ..progress import iteration_bar
+    layer = iter(range(horizon - 1, -1, -1))
 
-        bar = iteration_bar(horizon, desc="backward DP", unit="layer")
-    for t in range(horizon - 1, -1, -1):
+    def step():
+        backup_layer(next(layer))
+        return 0.0, 0.0
+
+    monitor = Monitor(options, horizon, 0, desc, unit="layer")
+    return iterate(step, Passes(horizon, f"{horizon} layers"), n0=0, max_iter=horizon, monitor=monitor)
+
+
+def backward_induction(problem: Problem, grid: Grid, horizon: int, *, progress: bool = False,
+                       backend=None) -> TimeIndexedResult:
+    """Backward pass over t = horizon-1 .. 0 of a time-varying problem on ``grid`` (time not a grid axis)."""
+    if not problem.time_varying:
+        raise ValueError("backward_induction needs a time-varying problem (time_varying=True)")
+    kern = get_backend(backend)
+    t0 = time.perf_counter()
+    values = np.zeros((int(horizon) + 1 if int(horizon) == horizon and horizon >= 1 else 1, grid.size))
+
+    def backup_layer(t):
         op = StencilOperator(problem, grid, t=t)
-        kernels.backup(values[t + 1], values[t], 0, op.block, op.in_G)
-        if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
-    return TimeIndexedResult(problem, grid, values, horizon, time.perf_counter() - t0,
-                             message=f"{horizon} layers of {grid.size} states")
+        kern.backup(values[t + 1], values[t], 0, op.block, op.in_G)
+
+    status, message, n = backward_layers(horizon, backup_layer, RunOptions(progress=progress), "backward DP")
+    return TimeIndexedResult(problem=problem, grid=grid, values=values, horizon=int(horizon), status=status,
+                             message=f"{message} of {grid.size} states", nit=n,
+                             wall_time=time.perf_counter() - t0, settings={"horizon": int(horizon)})

@@ -27,11 +27,12 @@ import time
 import numpy as np
 
 from ..grid import Grid
-from ..interpolation import ValueFunction, locate
+from ..interpolation import locate
 from ..kernels import corner_offsets
-from ..kernels.base_trajectory import base_trajectory_sweep
 from ..problem import Problem
+from .engine import Monitor, Passes, Tolerance, iterate
 from .result import VIResult
+from .settings import BaseTrajectorySettings, RunOptions, prepare_run
 
 __all__ = ["base_trajectory_vi"]
 
@@ -67,33 +68,28 @@ def _base_trajectories(problem: Problem, grid: Grid, base, max_steps: int):
     return ptr, pts, tsteps.astype(np.float64), V0
 
 
-def base_trajectory_vi(problem: Problem, grid: Grid, *, base_control=None, eps: float = 1e-3,
-                       max_iter: int = 10_000, i_th: int | None = None, max_steps: int = 1_000_000,
-                       beyond_grid: str = "clamp", memory_limit: float = 8e9, stage_axis: int | None = None,
-                       chunk: int = 400_000, progress: bool = False) -> VIResult:
+def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySettings | None = None, *,
+                       options: RunOptions | None = None, progress: bool = False, callback=None,
+                       **overrides) -> VIResult:
     """Base-trajectory VI on ``grid`` (time maximization, g = 1).
 
-    base_control : the base policy: None (u = 0, Assumption 2.3), a control vector, or a callable pi_0(x).
-    eps : stop when max |V_n - V_{n-1}| < eps (Algorithm 2.3, line 3, over all grid states).
-    i_th : freeze the maximizing pair after i_th sweeps (Remark 2.8); None: never.
-    stage_axis : a state component on exact resource levels (see the module docstring): one matrix-free pass per
-        level, in chunks of ``chunk`` trajectories; ``iterations`` is then the number of levels and i_th has no
-        effect (every level is exact when it is computed).
+    settings : :class:`dcoc.dp.BaseTrajectorySettings`, or its fields as keywords: base_control (None: u = 0,
+        Assumption 2.3; a control vector; a callable pi_0(x)), eps (stop when max |V_n - V_{n-1}| < eps, Algorithm
+        2.3, line 3), i_th (freeze the maximizing pair after i_th sweeps, Remark 2.8), stage_axis (a state component
+        on exact resource levels, see the module docstring: one matrix-free pass per level, in chunks of ``chunk``
+        trajectories; ``nit`` is then the number of levels and i_th has no effect), max_steps, memory_limit,
+        beyond_grid, backend.
     """
-    if not isinstance(problem, Problem):
-        raise TypeError(f"problem must be a dcoc.Problem, got {type(problem).__name__}")
-    if problem.time_varying:
-        raise ValueError("base_trajectory_vi needs a time-invariant problem (put the time in the state)")
+    from .value_iteration import check_problem_grid
+
+    check_problem_grid(problem, grid, Problem, "base_trajectory_vi")
     if problem.constant_yield != 1.0:
         raise ValueError("base-trajectory VI is for time maximization (g = 1), Section 2.5")
-    if grid.ndim != problem.n:
-        raise ValueError(f"grid has {grid.ndim} axes but the problem's state has dimension {problem.n}")
-    if not eps > 0:
-        raise ValueError(f"eps must be > 0, got {eps}")
-    if i_th is not None and (int(i_th) != i_th or i_th < 0):
-        raise ValueError(f"i_th must be a non-negative integer or None, got {i_th}")
+    settings, options, backend = prepare_run(BaseTrajectorySettings, settings, overrides, "base_trajectory_vi",
+                                             options, dict(progress=progress, callback=callback))
     t_start = time.perf_counter()
     U = problem.U.points
+    base_control = settings.base_control
     if base_control is None:
         base_control = np.zeros(problem.p)
         if not np.any(np.all(U == 0.0, axis=1)):
@@ -104,49 +100,46 @@ def base_trajectory_vi(problem: Problem, grid: Grid, *, base_control=None, eps: 
         switch = np.nonzero(~np.all(np.isclose(U, base_control), axis=1))[0]  # Remark 2.6
     if switch.size == 0:
         raise ValueError("U holds no control besides the base control: nothing to switch to")
-    if stage_axis is not None:
-        return _staged(problem, grid, base_control, switch, int(stage_axis), max_steps, beyond_grid, chunk,
-                       progress, t_start, eps, i_th)
-    ptr, pts, tsteps, V0 = _base_trajectories(problem, grid, base_control, max_steps)
+    if settings.stage_axis is not None:
+        return _staged(problem, grid, base_control, switch, settings, options, backend, t_start)
+    ptr, pts, tsteps, V0 = _base_trajectories(problem, grid, base_control, settings.max_steps)
     K, M, d = pts.shape[0], switch.size, grid.ndim
     need = K * M * (4 + 4 * d)
-    if need > memory_limit:
+    if need > settings.memory_limit:
         raise MemoryError(f"base-trajectory successors need {need / 1e9:.1f} GB (> memory_limit "
-                          f"{memory_limit / 1e9:.1f} GB): {K} trajectory states x {M} controls")
+                          f"{settings.memory_limit / 1e9:.1f} GB): {K} trajectory states x {M} controls")
     base = np.full((K, M), -1, dtype=np.int32)
     frac = np.zeros((K, M, d), dtype=np.float32)
     for jj, j in enumerate(switch):
         Y = np.asarray(problem.step(pts, np.broadcast_to(U[j], (K, problem.p))), dtype=float)
         inside = problem.in_G(Y)
-        if beyond_grid == "zero":
+        if settings.beyond_grid == "zero":
             inside &= np.all((Y >= grid.lower) & (Y <= grid.upper), axis=1)
         b, f = locate(grid, Y)
         b[~inside] = -1
         base[:, jj], frac[:, jj] = b, f
     active = problem.in_G(grid.points())
     offsets = corner_offsets(grid.strides, grid.shape)
-    V, Vn = V0.copy(), V0.copy()
+    it = {"V": V0.copy(), "other": V0.copy(), "n": 0}
     best = np.zeros(grid.size, dtype=np.int64)
-    errs, dvs = [], []
-    status, message, n = "max_iter", f"max_iter={max_iter} reached before max |V_n - V_n-1| < {eps:g}", 0
     t_build = time.perf_counter() - t_start
-    while n < max_iter:
-        frozen = i_th is not None and n >= i_th
-        e = base_trajectory_sweep(V, Vn, ptr, tsteps, base, frac, offsets, active, best, frozen)
-        V, Vn = Vn, V
-        n += 1
-        errs.append(e)
-        dvs.append(e)
-        if e < eps:
-            status, message = "converged", f"max |V_n - V_n-1| = {e:.3g} < eps = {eps:g} after {n} sweeps"
-            break
-    settings = {"solver": "base_trajectory_vi", "eps": eps, "i_th": i_th, "grid_shape": list(grid.shape),
-                "trajectory_states": int(K), "switch_controls": int(M), "beyond_grid": beyond_grid,
-                "build_s": round(t_build, 3), "problem": problem.name,
-                "base": "callable" if callable(base_control) else base_control.tolist()}
-    return VIResult(problem=problem, grid=grid, values=V, status=status, message=message, iterations=n,
-                    max_error=np.asarray(errs), delta_v=np.asarray(dvs), wall_time=time.perf_counter() - t_start,
-                    settings=settings)
+
+    def step():
+        frozen = settings.i_th is not None and it["n"] >= settings.i_th
+        e = backend.base_trajectory_sweep(it["V"], it["other"], ptr, tsteps, base, frac, offsets, active, best,
+                                          frozen)
+        it["V"], it["other"] = it["other"], it["V"]
+        it["n"] += 1
+        return e, e
+
+    monitor = Monitor(options, settings.max_iter, 0, "base-trajectory VI")
+    stop = Tolerance(settings.eps, settings.threshold, strict=True, label="max |V_n - V_n-1|", unit="sweeps")
+    status, message, n = iterate(step, stop, n0=0, max_iter=settings.max_iter, monitor=monitor)
+    info = {"solver": "base_trajectory_vi", "grid_shape": list(grid.shape), "trajectory_states": int(K),
+            "switch_controls": int(M), "build_s": round(t_build, 3), "problem": problem.name}
+    return VIResult(problem=problem, grid=grid, values=it["V"], status=status, message=message, nit=n,
+                    max_error=np.asarray(monitor.errs), delta_v=np.asarray(monitor.dvs),
+                    wall_time=time.perf_counter() - t_start, settings=settings.record(), info=info)
 
 
 def _check_levels(problem: Problem, x: np.ndarray, axis: int, lower, base_control, U_switch) -> None:
@@ -163,17 +156,14 @@ def _check_levels(problem: Problem, x: np.ndarray, axis: int, lower, base_contro
                              "stage_axis does not apply")
 
 
-def _staged(problem: Problem, grid: Grid, base_control, switch, axis: int, max_steps: int, beyond_grid: str,
-            chunk: int, progress: bool, t_start: float, eps: float, i_th) -> VIResult:
-    """Matrix-free base-trajectory VI, one exact pass per resource level of ``axis`` (lowest level first):
+def _staged(problem: Problem, grid: Grid, base_control, switch, settings, options, backend,
+            t_start: float) -> VIResult:
+    """Matrix-free base-trajectory VI, one exact pass per resource level of ``stage_axis`` (lowest level first):
     V(x) = max over the base trajectory's states x_k (k = 0, 1, ...) and the switching controls u_j of
-    k + 1 + F(f(x_k, u_j)), F interpolating the already final lower levels, and the base exit time itself.
-    Runs the compiled kernel when the problem has ``jit_dynamics`` and G is a Box, a Polytope or a Predicate with
-    ``jit_fn``; else NumPy lockstep."""
-    from ..interpolation import GridArrays
-    from ..kernels.base_trajectory import polytope_membership, staged_pass
-    from ..sets import Box, Polytope, Predicate, polytope_form
-
+    k + 1 + F(f(x_k, u_j)), F interpolating the already final lower levels, and the base exit time itself. Each
+    level is one step of the engine (progress, callback, Ctrl-C); the backend's ``staged_level`` runs it, compiled
+    where the problem allows."""
+    axis = int(settings.stage_axis)
     if not 0 <= axis < grid.ndim:
         raise ValueError(f"stage_axis must be a state index in 0 .. {grid.ndim - 1}, got {axis}")
     if callable(base_control):
@@ -195,35 +185,14 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, axis: int, max_s
             pts[:, i] = grid.axes[i][sub[j]]
         return flat.astype(np.int64), pts
 
-    G = problem.G
-    jit_set = isinstance(G, (Box, Polytope)) or (isinstance(G, Predicate) and G.jit_fn is not None)
-    compiled = problem.jit_dynamics is not None and jit_set
-    if compiled:
-        if isinstance(G, Predicate):
-            g_inside = v_inside = G.jit_fn
-            if beyond_grid == "zero":
-                raise ValueError("beyond_grid='zero' with a Predicate G is not compiled; use 'clamp'")
-        else:
-            C, b = polytope_form(G)
-            g_inside = v_inside = polytope_membership(C, b)
-            if beyond_grid == "zero":
-                eye = np.eye(problem.n)
-                v_inside = polytope_membership(np.vstack([C, eye, -eye]),
-                                               np.concatenate([b, grid.upper, -grid.lower]))
-        ga = GridArrays.from_grid(grid)
-        ub = np.ascontiguousarray(base_control, dtype=np.float64)
-    bar = None
-    if progress:
-        from ..progress import iteration_bar
+    state = {"m": 0, "longest": 0}
 
-        bar = iteration_bar(len(levels), desc="base-trajectory VI levels", unit="level")
-    longest = 0
-    for m, level in enumerate(levels):
-        F = ValueFunction(grid, V, problem.G, beyond_grid=beyond_grid)  # the lower levels are final
+    def step():
+        m = state["m"]
         Um = U_switch if m else U_switch[:0]  # at the lowest level every switch leaves G: the base exit time
         checked = False
-        for c0 in range(0, slice_size, chunk):
-            flat, pts = slice_points(m, c0, min(slice_size, c0 + chunk))
+        for c0 in range(0, slice_size, settings.chunk):
+            flat, pts = slice_points(m, c0, min(slice_size, c0 + settings.chunk))
             keep = problem.in_G(pts)
             idx, pts = flat[keep], np.ascontiguousarray(pts[keep])
             if idx.size == 0:
@@ -232,51 +201,21 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, axis: int, max_s
                 _check_levels(problem, pts[:: max(1, idx.size // 2000)], axis, levels[m - 1] if m else None,
                               base_control, U_switch)
                 checked = True
-            if compiled:
-                best = np.zeros(idx.size)
-                length = np.zeros(idx.size, dtype=np.int64)
-                staged_pass(problem.jit_dynamics, g_inside, v_inside, pts, Um, ub, V,
-                            ga.axes, ga.starts, ga.lens, ga.strides, ga.uniform, ga.spacing, ga.offsets,
-                            int(max_steps), best, length)
-                if np.any(length < 0):
-                    raise ValueError(f"{int(np.sum(length < 0))} base trajectories are still in G after max_steps"
-                                     f" = {max_steps} (Assumption 2.4 needs a finite exit time)")
-                longest = max(longest, int(length.max()))
-            else:
-                best, k = _lockstep(problem, pts, Um, base_control, F, max_steps)
-                longest = max(longest, k)
+            best, longest = backend.staged_level(problem, pts, Um, base_control, V, grid, settings.beyond_grid,
+                                                 settings.max_steps)
+            state["longest"] = max(state["longest"], int(longest))
             V[idx] = best
-        if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
-    n = len(levels)
-    settings = {"solver": "base_trajectory_vi", "eps": eps, "i_th": i_th, "grid_shape": list(grid.shape),
-                "stage_axis": axis, "longest_base_trajectory": longest, "switch_controls": int(len(switch)),
-                "beyond_grid": beyond_grid, "problem": problem.name, "base": np.asarray(base_control).tolist(),
-                "matrix_free": True, "compiled": compiled}
-    return VIResult(problem=problem, grid=grid, values=V, status="converged",
-                    message=f"exact after one pass per level of state {axis} ({n} levels)", iterations=n,
+        state["m"] += 1
+        return 0.0, 0.0
+
+    n_levels = len(levels)
+    monitor = Monitor(options, n_levels, 0, "base-trajectory VI levels", unit="level")
+    stop = Passes(n_levels, f"exact after one pass per level of state {axis} ({n_levels} levels)")
+    status, message, n = iterate(step, stop, n0=0, max_iter=n_levels, monitor=monitor)
+    compiled = getattr(backend, "can_compile_set", None)
+    info = {"solver": "base_trajectory_vi", "grid_shape": list(grid.shape), "problem": problem.name,
+            "longest_base_trajectory": state["longest"], "switch_controls": int(len(switch)), "matrix_free": True,
+            "compiled": bool(problem.jit_dynamics is not None and compiled is not None and compiled(problem.G))}
+    return VIResult(problem=problem, grid=grid, values=V, status=status, message=message, nit=n,
                     max_error=np.zeros(n), delta_v=np.zeros(n), wall_time=time.perf_counter() - t_start,
-                    settings=settings)
-
-
-def _lockstep(problem: Problem, x: np.ndarray, U_switch, base_control, F, max_steps: int):
-    """The NumPy form of the staged pass: all trajectories of a chunk advanced together."""
-    alive = np.arange(x.shape[0])
-    best = np.zeros(x.shape[0])
-    x = x.copy()
-    for k in range(max_steps + 1):
-        if alive.size == 0:
-            return best, k
-        if k == max_steps:
-            raise ValueError(f"{alive.size} base trajectories are still in G after max_steps = {max_steps} "
-                             "(Assumption 2.4 needs a finite exit time)")
-        for u in U_switch:
-            Y = np.asarray(problem.step(x, np.broadcast_to(u, (x.shape[0], problem.p))), dtype=float)
-            best[alive] = np.maximum(best[alive], k + 1.0 + F(Y))
-        x = np.asarray(problem.step(x, np.broadcast_to(base_control, (x.shape[0], problem.p))), dtype=float)
-        stay = problem.in_G(x)
-        best[alive[~stay]] = np.maximum(best[alive[~stay]], k + 1.0)
-        alive, x = alive[stay], x[stay]
-    return best, max_steps
+                    settings=settings.record(), info=info)

@@ -14,11 +14,14 @@ import time
 
 import numpy as np
 
-from .. import kernels
 from ..grid import Grid
+from ..kernels import GainState, get_backend
 from ..operator import StencilBlock, StencilOperator
 from ..problem import Problem
+from ..result import Status
+from .engine import Monitor, Passes, Tolerance, iterate
 from .result import VIResult
+from .settings import LayeredSettings, RunOptions, apply_overrides
 
 __all__ = ["layered_value_iteration"]
 
@@ -34,23 +37,23 @@ def _permuted_set(G, perm, inv):
     return Predicate(lambda x: G.contains(x[..., inv]), G.ndim)
 
 
-def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, *, eps: float = 1e-3,
-                            max_sweeps_per_layer: int = 100_000, initial: float = 0.0,
-                            beyond_grid: str = "clamp") -> VIResult:
+def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settings: LayeredSettings | None = None,
+                            *, progress: bool = False, callback=None, **overrides) -> VIResult:
     """Conventional VI (k = 1) layer by layer from the last time layer back to the first.
 
     ``time_axis`` is the state component (and grid axis) holding the time; the dynamics must increase it.
-    ``iterations`` is the total number of layer sweeps; ``settings['equivalent_global_sweeps']`` weights them by
-    the layer size, for comparison with :func:`dcoc.value_iteration`."""
+    settings : :class:`dcoc.dp.LayeredSettings` (eps, max_iter sweeps per layer, initial, beyond_grid, backend),
+        or its fields as keywords. ``nit`` is the total number of layer sweeps; ``info['equivalent_global_sweeps']``
+        weights them by the layer size, for comparison with :func:`dcoc.value_iteration`."""
     if not isinstance(problem, Problem) or problem.time_varying:
         raise TypeError("problem must be a time-invariant dcoc.Problem with the time in the state")
+    settings = apply_overrides(LayeredSettings, settings, overrides, "layered_value_iteration")
+    backend = get_backend(settings.backend)
     n = problem.n
     if int(time_axis) != time_axis or not 0 <= time_axis < n:
         raise ValueError(f"time_axis must be a state index in 0 .. {n - 1}, got {time_axis}")
     if grid.ndim != n:
         raise ValueError(f"grid has {grid.ndim} axes but the problem's state has dimension {n}")
-    if not eps > 0:
-        raise ValueError(f"eps must be > 0, got {eps}")
     t_start = time.perf_counter()
     perm = [time_axis] + [i for i in range(n) if i != time_axis]
     inv = np.argsort(perm)
@@ -68,41 +71,52 @@ def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, *, eps
              for u in problem.U.points]
     if not np.all(rises):
         raise ValueError("the dynamics do not increase the time component: use value_iteration instead")
-    op = StencilOperator(pproblem, pgrid, beyond_grid=beyond_grid)
+    op = StencilOperator(pproblem, pgrid, beyond_grid=settings.beyond_grid)
     blk = op.block
     L = pgrid.shape[0]
     size = pgrid.size // L
-    V = np.where(op.in_G, float(initial), 0.0)
-    K = np.ones(pgrid.size)
+    V = np.where(op.in_G, float(settings.initial), 0.0)
+    gain = GainState.unit(pgrid.size)
     active = op.in_G.copy()
     errs, dvs, per_layer = [], [], []
-    status, message = "converged", ""
-    for k in range(L - 1, -1, -1):
+    layers = iter(range(L - 1, -1, -1))
+    stop = Tolerance(settings.eps, settings.threshold)
+    quiet = RunOptions()
+    failed: list = []
+
+    def layer_step():
+        k = next(layers)
         s0, s1 = k * size, (k + 1) * size
         sub = StencilBlock(blk.base[s0:s1], blk.frac[s0:s1], None if blk.gy is None else blk.gy[s0:s1],
                            blk.gconst, blk.offsets)
-        for m in range(1, max_sweeps_per_layer + 1):
-            e, dv = kernels.sweep(V, V, s0, sub, active, K)
-            errs.append(e)
-            dvs.append(dv)
-            if not np.isfinite(e):
-                status, message = "diverged", f"non-finite values in layer {k}"
-                break
-            if e <= eps:
-                break
-        else:
-            status = "max_iter"
-            message = f"layer {k} did not reach max |e| <= {eps:g} in {max_sweeps_per_layer} sweeps"
+        inner = Monitor(quiet, settings.max_iter, 0, "")
+        status, msg, m = iterate(lambda: backend.sweep(V, V, s0, sub, active, gain), stop, n0=0,
+                                 max_iter=settings.max_iter, monitor=inner)
+        errs.extend(inner.errs)
+        dvs.extend(inner.dvs)
         per_layer.append(m)
-        if status == "diverged":
-            break
+        if status == Status.DIVERGED:
+            return float("nan"), float("nan")
+        if status == Status.INTERRUPTED:
+            raise KeyboardInterrupt
+        if status != Status.CONVERGED:  # later layers are still computed, as the message says
+            failed.append(f"layer {k} did not reach max |e| <= {settings.eps:g} in {settings.max_iter} sweeps")
+        return 0.0, 0.0
+
+    options = RunOptions(progress=progress, callback=callback)
+    monitor = Monitor(options, L, 0, "layer pass", unit="layer")
+    status, message, _ = iterate(layer_step, Passes(L, ""), n0=0, max_iter=L, monitor=monitor)
+    if status == Status.CONVERGED and failed:
+        status, message = Status.MAX_ITER, "; ".join(failed)
+    elif status == Status.DIVERGED:
+        message = f"non-finite values in layer {L - len(per_layer)}"
+    elif status == Status.CONVERGED:
+        message = f"every layer reached max |e| <= {settings.eps:g}; {sum(per_layer)} layer sweeps"
     per_layer = per_layer[::-1]
-    if status == "converged":
-        message = f"every layer reached max |e| <= {eps:g}; {sum(per_layer)} layer sweeps"
     values = V.reshape(pgrid.shape).transpose(inv).reshape(-1)
-    settings = {"solver": "layered_value_iteration", "eps": eps, "time_axis": int(time_axis),
-                "sweeps_per_layer": per_layer, "equivalent_global_sweeps": round(sum(per_layer) / L, 2),
-                "grid_shape": list(grid.shape), "beyond_grid": beyond_grid, "problem": problem.name}
+    info = {"solver": "layered_value_iteration", "time_axis": int(time_axis), "sweeps_per_layer": per_layer,
+            "equivalent_global_sweeps": round(sum(per_layer) / L, 2), "grid_shape": list(grid.shape),
+            "problem": problem.name}
     return VIResult(problem=problem, grid=grid, values=values, status=status, message=message,
-                    iterations=int(sum(per_layer)), max_error=np.asarray(errs), delta_v=np.asarray(dvs),
-                    wall_time=time.perf_counter() - t_start, settings=settings)
+                    nit=int(sum(per_layer)), max_error=np.asarray(errs), delta_v=np.asarray(dvs),
+                    wall_time=time.perf_counter() - t_start, settings=settings.record(), info=info)

@@ -1,0 +1,277 @@
+"""Frozen, documented settings of the grid-DP solvers (one field, one docstring, as do-mpc's settings), separate from
+the run options (progress, callback, checkpoint, threads) that do not change the answer. ``dataclasses.asdict`` of
+a settings object is what results, studies and checkpoints record."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+
+__all__ = ["VISettings", "StochasticVISettings", "BaseTrajectorySettings", "LayeredSettings", "RunOptions",
+           "apply_overrides", "prepare_run", "check_number"]
+
+
+def check_number(value, name, low=None, low_inclusive=True, allow_inf=False) -> float:
+    """``value`` as a float, or a TypeError / ValueError that names ``name`` and what was expected."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a number, got {type(value).__name__}") from None
+    if math.isnan(v) or (not allow_inf and not math.isfinite(v)):
+        raise ValueError(f"{name} must be finite, got {value}")
+    if low is not None and (v < low or (v == low and not low_inclusive)):
+        raise ValueError(f"{name} must be {'>=' if low_inclusive else '>'} {low}, got {value}")
+    return v
+
+
+def _check_int(value, name, low) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer, float)) or int(value) != value \
+            or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+def _check_choice(value, name, choices):
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+    return value
+
+
+def _check_backend(value):
+    if value is None or isinstance(value, str):
+        from ..kernels import get_backend
+
+        get_backend(value)  # names the known backends if not one of them
+    return value
+
+
+@dataclass(frozen=True)
+class _Iterative:
+    """Fields of every iterative grid solver."""
+
+    eps: float = 1e-3
+    """Stop when max |e_n| <= eps over the grid, (2.67)."""
+    max_iter: int = 100_000
+    """The most sweeps to make."""
+    divergence_threshold: float | None = None
+    """Report 'diverged' when max |e_n| exceeds it (or is not finite). None: eps / machine epsilon (4.5e12 for
+    eps = 1e-3), where double precision can no longer resolve eps. Below it growing errors may still turn: for
+    k > 1 the iteration is non-normal, and errors can grow by orders of magnitude before they decay (LEO 1)."""
+    beyond_grid: str = "clamp"
+    """'clamp' or 'zero': the value of a successor in G but outside the grid box (:mod:`dcoc.interpolation`)."""
+    backend: object = None
+    """Kernel backend: 'numba' (default, compiled), 'numpy' (the reference) or a backend object."""
+
+    # fields that may differ between a checkpoint and the run that resumes it (they do not change the iterate)
+    RESUMABLE = ("eps", "max_iter", "divergence_threshold", "backend")
+
+    def __post_init__(self):
+        object.__setattr__(self, "eps", check_number(self.eps, "eps", low=0.0, low_inclusive=False))
+        object.__setattr__(self, "max_iter", _check_int(self.max_iter, "max_iter", 1))
+        if self.divergence_threshold is not None:
+            object.__setattr__(self, "divergence_threshold", check_number(
+                self.divergence_threshold, "divergence_threshold", low=0.0, low_inclusive=False, allow_inf=True))
+        _check_choice(self.beyond_grid, "beyond_grid", ("clamp", "zero"))
+        _check_backend(self.backend)
+
+    @property
+    def threshold(self) -> float:
+        """The divergence threshold in force."""
+        if self.divergence_threshold is None:
+            return self.eps / np.finfo(float).eps
+        return self.divergence_threshold
+
+    def record(self) -> dict:
+        """The settings as plain data (for results, studies and checkpoints)."""
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray):
+                v = "array"
+            elif f.name == "backend" and v is not None and not isinstance(v, str):
+                v = type(v).__name__
+            elif isinstance(v, tuple):
+                v = list(v)
+            out[f.name] = v
+        return out
+
+
+@dataclass(frozen=True)
+class _Gains(_Iterative):
+    """Fields of proportional-feedback value iteration."""
+
+    gain: float = 1.0
+    """k of (2.25) / (4.35), or k_0 of (2.37), (4.48)-(4.49) when ``learning_rate > 0``."""
+    learning_rate: float = 0.0
+    """delta of (2.37) / (4.48)-(4.49); 0 gives a constant gain."""
+    damping: float | None = None
+    """zeta of (4.49) in (0, 1]; None: no damping."""
+    gain_bounds: tuple | None = None
+    """(k_min, k_max) clipping the adaptive gains; None: unclipped."""
+    sweep: str = "jacobi"
+    """'jacobi' (every state from the previous iterate) or 'inplace' (Gauss-Seidel, lexicographic order)."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        object.__setattr__(self, "gain", check_number(self.gain, "gain"))
+        object.__setattr__(self, "learning_rate", check_number(self.learning_rate, "learning_rate", low=0.0))
+        if self.damping is not None:
+            z = check_number(self.damping, "damping")
+            if not 0 < z <= 1:
+                raise ValueError(f"damping (zeta) must be in (0, 1], got {self.damping}")
+            object.__setattr__(self, "damping", z)
+        if self.gain_bounds is not None:
+            if not isinstance(self.gain_bounds, (tuple, list, np.ndarray)) or len(self.gain_bounds) != 2:
+                raise ValueError(f"gain_bounds must be a pair (k_min, k_max), got {self.gain_bounds!r}")
+            kmin, kmax = (check_number(b, "gain_bounds", allow_inf=True) for b in self.gain_bounds)
+            if kmin > kmax:
+                raise ValueError(f"gain_bounds must have k_min <= k_max, got {self.gain_bounds}")
+            object.__setattr__(self, "gain_bounds", (kmin, kmax))
+        _check_choice(self.sweep, "sweep", ("jacobi", "inplace"))
+
+    def gain_rule(self):
+        from .gain import GainRule
+
+        return GainRule(self.gain, self.learning_rate, self.damping, self.gain_bounds)
+
+
+@dataclass(frozen=True)
+class VISettings(_Gains):
+    """Settings of :func:`dcoc.value_iteration` (Section 2.3)."""
+
+    initial: object = "exit-sets"
+    """V_0: a number, an array of the grid's shape, or 'exit-sets' (Section 2.6.1.1: V_0 = 2 on H (2.26) and
+    V = max_u g on K0 (2.27))."""
+    hold_k0: bool | None = None
+    """Keep V fixed on K0 (None: True with 'exit-sets', else False)."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        if isinstance(self.initial, str):
+            _check_choice(self.initial, "initial", ("exit-sets",))
+        elif np.ndim(self.initial) == 0:
+            object.__setattr__(self, "initial", check_number(self.initial, "initial"))
+
+    @property
+    def holds_k0(self) -> bool:
+        return isinstance(self.initial, str) if self.hold_k0 is None else bool(self.hold_k0)
+
+    def record(self) -> dict:
+        out = super().record()
+        out["hold_k0"] = self.holds_k0
+        return out
+
+
+@dataclass(frozen=True)
+class StochasticVISettings(_Gains):
+    """Settings of :func:`dcoc.stochastic_value_iteration` (Section 4.4, and 4.5.2 for hybrid problems)."""
+
+    eps: float = 0.01
+    """Stop when max over grid x W of |e_n| <= eps."""
+    sweep: str = "inplace"
+    """'inplace' (Gauss-Seidel, lexicographic, the disturbance index fastest) or 'jacobi'."""
+    initial: float = 1.0
+    """V_0 on G x W (0 outside G)."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        object.__setattr__(self, "initial", check_number(self.initial, "initial"))
+
+
+@dataclass(frozen=True)
+class BaseTrajectorySettings(_Iterative):
+    """Settings of :func:`dcoc.dp.base_trajectory_vi` (Section 2.5, Algorithms 2.2-2.3)."""
+
+    max_iter: int = 10_000
+    """The most sweeps of Algorithm 2.3."""
+    base_control: object = None
+    """The base policy: None (u = 0, Assumption 2.3), a control vector, or a callable pi_0(x)."""
+    i_th: int | None = None
+    """Freeze the maximizing pair after i_th sweeps (Remark 2.8); None: never."""
+    max_steps: int = 1_000_000
+    """The longest base trajectory allowed (Assumption 2.4 needs a finite exit time)."""
+    stage_axis: int | None = None
+    """A state component on exact resource levels: one matrix-free pass per level (see the module docstring)."""
+    memory_limit: float = 8e9
+    """Bytes the stored successors of the base trajectories may take (without ``stage_axis``)."""
+    chunk: int = 400_000
+    """Trajectories per chunk of the per-level pass."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.i_th is not None:
+            object.__setattr__(self, "i_th", _check_int(self.i_th, "i_th", 0))
+        object.__setattr__(self, "max_steps", _check_int(self.max_steps, "max_steps", 1))
+        object.__setattr__(self, "chunk", _check_int(self.chunk, "chunk", 1))
+
+    def record(self) -> dict:
+        out = super().record()
+        b = self.base_control
+        out["base_control"] = "callable" if callable(b) else (None if b is None else np.asarray(b).tolist())
+        return out
+
+
+@dataclass(frozen=True)
+class LayeredSettings(_Iterative):
+    """Settings of :func:`dcoc.dp.layered.layered_value_iteration` (the backward layer pass)."""
+
+    max_iter: int = 100_000
+    """The most sweeps per time layer."""
+    initial: float = 0.0
+    """V_0 on G."""
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How a solve runs, not what it computes: none of these changes the answer."""
+
+    progress: bool = False
+    """Show a progress bar (tqdm; silent when stderr is not a terminal)."""
+    callback: object = None
+    """``callback(n, max |e_n|)`` after every sweep (or pass)."""
+    checkpoint: object = None
+    """Path of an atomic checkpoint, written every ``checkpoint_every`` seconds and at the end."""
+    checkpoint_every: float = 60.0
+    """Seconds between checkpoints."""
+    resume: bool = False
+    """Start from ``checkpoint`` if it exists (refused if it was written by another solver or settings)."""
+    threads: int | None = None
+    """Threads of the kernel backend (None: its default)."""
+
+    def __post_init__(self):
+        if self.resume and self.checkpoint is None:
+            raise ValueError("resume=True needs a checkpoint path")
+        if self.callback is not None and not callable(self.callback):
+            raise TypeError(f"callback must be callable as callback(n, max_error), got {type(self.callback).__name__}")
+        check_number(self.checkpoint_every, "checkpoint_every", low=0.0)
+        if self.threads is not None:
+            _check_int(self.threads, "threads", 1)
+
+
+def apply_overrides(cls, settings, overrides: dict, where: str):
+    """``settings`` (an instance of ``cls`` or None) with the keyword ``overrides``; unknown names are refused."""
+    if settings is None:
+        settings = cls()
+    elif not isinstance(settings, cls):
+        raise TypeError(f"settings must be a {cls.__name__}, got {type(settings).__name__}")
+    names = {f.name for f in fields(cls)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise TypeError(f"{where}() got unknown setting(s) {unknown}; the settings are {sorted(names)}")
+    return replace(settings, **overrides) if overrides else settings
+
+
+def prepare_run(cls, settings, overrides: dict, where: str, options, run_kwargs: dict):
+    """What every solver front-end does first: the settings (with keyword overrides), the run options (given, or
+    made from the keywords), and the kernel backend with its thread count set. Returns (settings, options,
+    backend)."""
+    from ..kernels import get_backend
+
+    settings = apply_overrides(cls, settings, overrides, where)
+    options = options or RunOptions(**run_kwargs)
+    backend = get_backend(settings.backend)
+    if options.threads is not None:
+        backend.set_threads(options.threads)
+    return settings, options, backend
