@@ -68,9 +68,9 @@ def test_tree_milp_equals_brute_force(N, w0, x0):
     best = min(_tree_value(tree, model, chain, x0, dict(zip(inner, us)))
                for us in itertools.product([-1.0, 0.0, 1.0], repeat=inner.size))
     out = HighsSolver().solve(build_tree_program(model, tree, [x0], chain.values, kind="milp"))
-    assert out.optimal and out.objective == pytest.approx(best, abs=1e-9)
+    assert out.success and out.objective == pytest.approx(best, abs=1e-9)
     lp = HighsSolver().solve(build_tree_program(model, tree, [x0], chain.values, kind="lp"))
-    assert lp.optimal and lp.objective <= out.objective + 1e-9  # the relaxation never costs more
+    assert lp.success and lp.objective <= out.objective + 1e-9  # the relaxation never costs more
 
 
 def test_time_limit_falls_back_to_the_lp():

@@ -128,7 +128,7 @@ def test_policy_values_reproduce_dp_and_round_trip(tmp_path):
 def test_monte_carlo_matches_the_gamblers_ruin_and_is_reproducible():
     chain = MarkovChain(STEPS, [[0.5, 0.5], [0.5, 0.5]])
     prob = StochasticProblem(lambda x, u, w: x + w, Box([0.0], [float(N)]), FiniteControls([[0.0]]), chain)
-    ctrl = (lambda x, w: np.zeros((len(x), 1)))
+    ctrl = (lambda x, t, w: np.zeros((len(x), 1)))
     mc = monte_carlo(prob, ctrl, [3.0], 0, runs=4000, seed=11)
     # the first step uses w_0 = -1 (to x = 2), then i.i.d. +-1 steps: 1 + (2 + 1)(N + 1 - 2)
     exact = 1 + 3 * (N - 1)
@@ -144,7 +144,7 @@ def test_monte_carlo_matches_the_gamblers_ruin_and_is_reproducible():
 
 def test_monte_carlo_hybrid_mode_frequencies():
     prob = _walk(True, False)
-    mc = monte_carlo(prob, lambda x, w: np.zeros((len(x), 1)), [6.0], 1, runs=1, seed=0, record=1)
+    mc = monte_carlo(prob, lambda x, t, w: np.zeros((len(x), 1)), [6.0], 1, runs=1, seed=0, record=1)
     tr = mc.trajectories[0]
     assert tr.states.shape[0] == tr.exit_time + 1 and tr.modes.size == tr.exit_time
     # every recorded step follows the model: y = x + w - 2 theta, theta = 1 only where x >= 5
@@ -168,11 +168,11 @@ def test_bad_inputs_name_the_argument():
                           MarkovChain([0, 1], np.eye(2)), modes=ModeModel(2, lambda x, u, w: np.ones((len(x), 2))))
     prob = _walk()
     with pytest.raises(ValueError, match="x0 must lie in G"):
-        monte_carlo(prob, lambda x, w: np.zeros((len(x), 1)), [20.0], 0)
+        monte_carlo(prob, lambda x, t, w: np.zeros((len(x), 1)), [20.0], 0)
     with pytest.raises(ValueError, match="w0 must be disturbance indices"):
-        monte_carlo(prob, lambda x, w: np.zeros((len(x), 1)), [2.0], 5)
+        monte_carlo(prob, lambda x, t, w: np.zeros((len(x), 1)), [2.0], 5)
     with pytest.raises(ValueError, match="runs must be"):
-        monte_carlo(prob, lambda x, w: np.zeros((len(x), 1)), [2.0], 0, runs=0)
+        monte_carlo(prob, lambda x, t, w: np.zeros((len(x), 1)), [2.0], 0, runs=0)
 
 
 @settings(max_examples=60, deadline=None)
@@ -224,3 +224,21 @@ def test_acc_chain_data_and_cut_in():
     y = prob.successors(x, np.full((2, 1), 0.25), np.array([3, 3]), 1)
     np.testing.assert_allclose(y, [[30.0, 26.15], [20.0, 28.25]])
     assert np.all(prob.transition_table[21 + 3] == np.eye(21)[10])
+
+
+@settings(max_examples=60, deadline=None)
+@given(s=st.floats(10.0, 80.0), vf=st.floats(25.4, 30.0), a=st.floats(-0.25, 0.25), w=st.integers(0, 20))
+def test_acc_linear_model_is_the_nonlinear_model_without_cut_in(s, vf, a, w):
+    """The two forms of the ACC physics (models/acc.py): the hybrid model in mode 0 (and the no-cut-in problem) and the
+    SMPC's linear model x' = A x + B a + E v_l agree at random states, controls and lead speeds, and so do their G."""
+    from dcoc.models import acc
+
+    x, u = np.array([[s, vf]]), np.array([[a]])
+    vl = acc.lead_speed_chain().values[w]
+    lin = acc.acc_linear_model()
+    y_lin = lin.step(x[0], u[0], 0) + acc.ACC_E @ vl
+    y_hyb = acc.acc_problem().successors(x, u, np.array([w]), 0)[0]
+    y_plain = acc.acc_problem(cut_in=False).successors(x, u, np.array([w]), 0)[0]
+    np.testing.assert_allclose(y_hyb, y_lin, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(y_plain, y_lin, rtol=1e-12, atol=1e-9)
+    assert lin.in_G(x[0]) == bool(acc.acc_G().contains(x)[0]) or abs(s / vf - 0.5) < 1e-6 or abs(s / vf - 2.5) < 1e-6

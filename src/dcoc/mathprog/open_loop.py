@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..result import SolveResult, Status
 from .linear_model import LinearDCOC
 from .programs import build_program
 from .solver import HighsSolver
@@ -22,28 +23,27 @@ __all__ = ["OpenLoopResult", "solve_direct", "lp_iter", "milp_iter", "zero_contr
 E_ZERO = 1e-7  # e_t below this counts as 0 in Step 4 (normalized units)
 
 
-@dataclass
-class OpenLoopResult:
+@dataclass(kw_only=True, repr=False)
+class OpenLoopResult(SolveResult):
+    """An open-loop control sequence of a direct program or of Algorithms 3.1-3.2: the controls, the exit time
+    simulated from them, the program's own estimate ``tau_program``, the last horizon N and tau_lb; ``nit`` is the
+    number of programs solved (``history`` one record each), ``solve_time`` the time spent in the solver."""
+
     method: str
-    status: str
-    message: str
     controls: np.ndarray
     exit_time: int
     tau_program: int
     N: int
     tau_lb: int
-    programs_solved: int
     solve_time: float
-    wall_time: float
     history: list = field(default_factory=list)
 
     @property
-    def success(self) -> bool:
-        return self.status == "optimal"
+    def programs_solved(self) -> int:
+        return self.nit
 
-    def __repr__(self) -> str:
-        return (f"OpenLoopResult({self.method}: exit_time={self.exit_time}, status={self.status!r}, N={self.N}, "
-                f"tau_lb={self.tau_lb}, programs={self.programs_solved}, solve_time={self.solve_time:.3g}s)")
+    def _extra_repr(self) -> str:
+        return f"{self.method}: exit_time={self.exit_time}, N={self.N}, tau_lb={self.tau_lb}"
 
 
 def zero_control_exit_time(model: LinearDCOC, x0, t0: int = 0, max_steps: int = 1_000_000) -> int:
@@ -86,13 +86,14 @@ def solve_direct(model: LinearDCOC, x0, N: int, kind: str = "milp", *, tau_lb: i
 
 
 def _result(method, model, x0, t0, prog, out, count, solve_time, t_start, history):
+    common = dict(method=method, status=out.status, message=out.message, N=prog.N, tau_lb=prog.tau_lb, nit=count,
+                  solve_time=solve_time, history=history)
     if not out.has_solution:
-        return OpenLoopResult(method, out.status, out.message, np.zeros((0, model.p)), 0, 0, prog.N, prog.tau_lb,
-                              count, solve_time, time.perf_counter() - t_start, history)
+        return OpenLoopResult(controls=np.zeros((0, model.p)), exit_time=0, tau_program=0,
+                              wall_time=time.perf_counter() - t_start, **common)
     U = prog.controls(out.x)
-    status = out.status if method.startswith("milp") else ("optimal" if out.optimal else out.status)
-    return OpenLoopResult(method, status, out.message, U, model.exit_time(x0, U, t0), _tau(prog, out.x), prog.N,
-                          prog.tau_lb, count, solve_time, time.perf_counter() - t_start, history)
+    return OpenLoopResult(controls=U, exit_time=model.exit_time(x0, U, t0), tau_program=_tau(prog, out.x),
+                          wall_time=time.perf_counter() - t_start, **common)
 
 
 def _iterate(kind, model, x0, alpha, tau_lb, t0, big_m, q, weight, time_limit, max_programs, method):
@@ -116,7 +117,7 @@ def _iterate(kind, model, x0, alpha, tau_lb, t0, big_m, q, weight, time_limit, m
             return _result(method, model, x0, t0, prog, out, count, total, t_start, history)
         tau_lb = tau
     res = _result(method, model, x0, t0, prog, out, max_programs, total, t_start, history)
-    res.status, res.message = "max_programs", f"still inside G after {max_programs} programs (N = {N})"
+    res.status, res.message = Status.MAX_ITER, f"still inside G after {max_programs} programs (N = {N})"
     return res
 
 
@@ -142,6 +143,6 @@ def milp_iter(model: LinearDCOC, x0, alpha_milp: int, *, alpha_lp: int = 25, t0:
                    "milp-iter")
     res.history = [dict(h, program="lp") for h in lp.history] + [dict(h, program="milp") for h in res.history]
     res.solve_time += lp.solve_time
-    res.programs_solved += lp.programs_solved
+    res.nit += lp.nit
     res.wall_time = time.perf_counter() - t_start
     return res

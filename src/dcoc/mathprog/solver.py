@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import highspy
 import numpy as np
 
+from ..result import SolveResult, Status
 from .programs import Program
 
 __all__ = ["SolveOutcome", "HighsSolver"]
@@ -28,19 +29,22 @@ _STATUS = {
 }
 
 
-@dataclass
-class SolveOutcome:
-    status: str
-    has_solution: bool
-    x: np.ndarray | None
-    objective: float
-    solve_time: float
-    message: str
+@dataclass(kw_only=True, repr=False)
+class SolveOutcome(SolveResult):
+    """One HiGHS solve: status 'optimal', 'time_limit' (with or without an incumbent: ``has_solution``),
+    'infeasible', 'unbounded', 'iteration_limit' or 'error'; the solution ``x`` where there is one."""
+
+    has_solution: bool = False
+    x: np.ndarray | None = None
+    objective: float = float("nan")
     mip_gap: float | None = None
 
     @property
-    def optimal(self) -> bool:
-        return self.status == "optimal"
+    def solve_time(self) -> float:
+        return self.wall_time
+
+    def _extra_repr(self) -> str:
+        return f"objective={self.objective:.6g}"
 
 
 _banner_done = False
@@ -152,4 +156,29 @@ class HighsSolver:
         msg = h.modelStatusToString(ms)
         if status == "time_limit":
             msg += " (incumbent kept)" if has else " (no feasible point found)"
-        return SolveOutcome(status, bool(has), x, obj, time.perf_counter() - t0, msg, gap)
+        return SolveOutcome(status=Status(status), has_solution=bool(has), x=x, objective=obj,
+                            wall_time=time.perf_counter() - t0, message=msg, mip_gap=gap)
+
+    # -- changes to the loaded model (HiGHS warm-starts the next resolve from its last basis) -------------------
+    def change_row_bounds(self, rows, lower, upper) -> None:
+        """Set the bounds lower <= a_r x <= upper of the rows ``rows`` of the loaded model (inf for none)."""
+        rows = np.asarray(rows, dtype=np.int32)
+        self._loaded().changeRowsBounds(rows.size, rows, _clip_inf(np.broadcast_to(lower, rows.shape)),
+                                        _clip_inf(np.broadcast_to(upper, rows.shape)))
+
+    def change_col_bounds(self, cols, lower, upper) -> None:
+        """Set the bounds of the variables ``cols`` of the loaded model."""
+        cols = np.asarray(cols, dtype=np.int32)
+        self._loaded().changeColsBounds(cols.size, cols, _clip_inf(np.broadcast_to(lower, cols.shape)),
+                                        _clip_inf(np.broadcast_to(upper, cols.shape)))
+
+    def change_col_costs(self, cols, costs) -> None:
+        """Set the objective coefficients of the variables ``cols`` of the loaded model."""
+        cols = np.asarray(cols, dtype=np.int32)
+        self._loaded().changeColsCost(cols.size, cols, np.ascontiguousarray(np.broadcast_to(costs, cols.shape),
+                                                                            dtype=np.float64))
+
+    def _loaded(self):
+        if self.h is None:
+            raise RuntimeError("no model is loaded: call load(program) or solve(program) first")
+        return self.h

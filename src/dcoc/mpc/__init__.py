@@ -1,5 +1,5 @@
 """Model predictive control: the LP-based MPC of Algorithm 3.3."""
 
-from .lp_mpc import MPCResult, lp_mpc
+from .lp_mpc import LPMPCController, MPCResult, lp_mpc
 
-__all__ = ["lp_mpc", "MPCResult"]
+__all__ = ["lp_mpc", "LPMPCController", "MPCResult"]

@@ -16,42 +16,35 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..closed_loop import FunctionPlant, Trajectory, run_closed_loop
 from ..mathprog.linear_model import LinearDCOC
 from ..mathprog.open_loop import E_ZERO, step4_tau, zero_control_exit_time
 from ..mathprog.programs import build_program
 from ..mathprog.solver import INF, HighsSolver
+from ..result import Status
 
-__all__ = ["lp_mpc", "MPCResult"]
+__all__ = ["lp_mpc", "LPMPCController", "MPCResult"]
 
 
-@dataclass
-class MPCResult:
-    exit_time: int
-    censored: bool
-    states: np.ndarray
-    controls: np.ndarray
-    step_times: np.ndarray  # wall time of Steps 3-19 per step
+@dataclass(kw_only=True, repr=False)
+class MPCResult(Trajectory):
+    """A closed-loop run of the LP-based MPC (a :class:`dcoc.Trajectory` with the time of each step's Steps 3-19
+    in ``step_times``) and what the controller counted: LPs per step, recovery steps, infeasible LPs,
+    reused models that HiGHS could not solve and that were solved again from a fresh model."""
+
     lps_per_step: np.ndarray
-    recovery_steps: int
-    infeasible_recoveries: int
-    reuse: bool
-    reuse_fallbacks: int = 0  # reused models that HiGHS could not solve, solved again from a fresh model
+    recovery_steps: int = 0
+    infeasible_recoveries: int = 0
+    reuse: bool = True
+    reuse_fallbacks: int = 0
 
-    @property
-    def mean_step_time(self) -> float:
-        return float(self.step_times.mean()) if self.step_times.size else float("nan")
-
-    @property
-    def max_step_time(self) -> float:
-        return float(self.step_times.max()) if self.step_times.size else float("nan")
-
-    def __repr__(self) -> str:
-        return (f"MPCResult(exit_time={self.exit_time}{' (censored)' if self.censored else ''}, mean step "
-                f"{1e3 * self.mean_step_time:.2f} ms, worst {1e3 * self.max_step_time:.2f} ms, reuse={self.reuse})")
+    def _extra_repr(self) -> str:
+        return (f"exit_time={self.exit_time}, mean step {1e3 * self.mean_step_time:.2f} ms, worst "
+                f"{1e3 * self.max_step_time:.2f} ms, reuse={self.reuse}")
 
 
 class _ReusedLP:
-    """LP (3.19) for horizons up to a cap, kept in one HiGHS model."""
+    """LP (3.19) for horizons up to a cap, kept in one HiGHS model; only bounds and costs change."""
 
     def __init__(self, model: LinearDCOC, x0, t0: int, cap: int, weight: float, time_limit):
         self.model, self.weight, self.cap = model, weight, cap
@@ -65,28 +58,20 @@ class _ReusedLP:
         self.m = s.Cs.shape[0]
 
     def solve(self, x0, t0: int, N: int, tau_lb: int):
-        p, h, model = self.prog, self.solver.h, self.model
+        p, sol, model = self.prog, self.solver, self.model
         xh = model.normalize(x0)
         rhs = np.stack([model.step_data(t0 + t).d for t in range(self.cap)])
         rhs[0] += model.step_data(t0).A @ xh
-        idx = p.dyn_rows.reshape(-1).astype(np.int32)
-        h.changeRowsBounds(idx.size, idx, rhs.reshape(-1), rhs.reshape(-1))
+        sol.change_row_bounds(p.dyn_rows.reshape(-1), rhs.reshape(-1), rhs.reshape(-1))
         t = np.arange(1, self.cap + 1)
-        lo = np.zeros(self.cap)
-        hi = np.where(t < tau_lb, 0.0, INF)
-        cost = np.where((t >= tau_lb) & (t <= N), 1.0, 0.0)
-        cols = (self.e0 + np.arange(self.cap)).astype(np.int32)
-        h.changeColsBounds(self.cap, cols, lo, hi)
-        h.changeColsCost(self.cap, cols, cost)
-        inside = t <= N
-        srows = (p.state_rows[:-1, None] + np.arange(self.m)[None, :]).reshape(-1).astype(np.int32)
-        up = np.where(np.repeat(inside, self.m), np.tile(self.bs, self.cap), INF)
-        h.changeRowsBounds(srows.size, srows, np.full(srows.size, -INF), up)
+        cols = self.e0 + np.arange(self.cap)
+        sol.change_col_bounds(cols, 0.0, np.where(t < tau_lb, 0.0, INF))
+        sol.change_col_costs(cols, np.where((t >= tau_lb) & (t <= N), 1.0, 0.0))
+        srows = (p.state_rows[:-1, None] + np.arange(self.m)[None, :]).reshape(-1)
+        sol.change_row_bounds(srows, -INF, np.where(np.repeat(t <= N, self.m), np.tile(self.bs, self.cap), INF))
         if p.mono_start >= 0:
-            mrows = (p.mono_start + np.arange(self.cap - 1)).astype(np.int32)
-            mup = np.where(t[1:] <= N, 0.0, INF)
-            h.changeRowsBounds(mrows.size, mrows, np.full(mrows.size, -INF), mup)
-        out = self.solver.resolve()
+            sol.change_row_bounds(p.mono_start + np.arange(self.cap - 1), -INF, np.where(t[1:] <= N, 0.0, INF))
+        out = sol.resolve()
         if not out.has_solution:
             return out, None, None
         e = out.x[self.e0:self.e0 + self.cap][:N]
@@ -102,96 +87,115 @@ def _rebuilt_lp(model, x0, t0, N, tau_lb, weight, solver):
     return out, prog.controls(out.x), (step4_tau(e, tau_lb), e[N - 1])
 
 
-def lp_mpc(model: LinearDCOC, x0, alpha_lp: int, *, G_tight=None, N_recover: int = 10, N_ub: float = np.inf,
-           tau_lb0: int | None = None, weight: float = 0.0, plant=None, plant_in_G=None, max_steps: int = 100_000,
-           reuse: bool = True, time_limit: float | None = None, progress: bool = False) -> MPCResult:
-    """Run Algorithm 3.3 from x0 until the plant leaves G (or ``max_steps``).
+class LPMPCController:
+    """Algorithm 3.3 as a controller of :mod:`dcoc.closed_loop`: ``u = controller(x, t)`` solves Steps 3-19 for the
+    state x at step t and returns the first control. It keeps the warm start tau_lb,0 (Step 18) and, with
+    ``reuse``, one HiGHS model between steps, so it sees one run at a time (``vectorized = False``).
 
     model : the linear model of the controller, (3.7).
     G_tight : the tightened set G~ of (3.18) (Box, Polytope or (C, b)); default G (no tightening).
-    plant, plant_in_G : the simulated system x_{t+1} = plant(x, u, t) and its G test; default: the model.
     weight : w of (3.35a)/(3.50) (auxiliary variables zeta >= |u|); the recovery LP uses it as in (3.35b).
     reuse : keep one HiGHS model between steps (see the module docstring).
     """
-    if int(alpha_lp) != alpha_lp or alpha_lp < 1:
-        raise ValueError(f"alpha_lp must be a positive integer, got {alpha_lp}")
-    if int(N_recover) != N_recover or N_recover < 1:
-        raise ValueError(f"N_recover must be a positive integer, got {N_recover}")
-    x = model.check_x0(x0)
-    ctrl = model if G_tight is None else model.with_G(G_tight)
-    plant = plant or (lambda x, u, t: model.step(x, u, t))
-    plant_in_G = plant_in_G or (lambda x, t: model.in_G(x, t))
-    reuse = bool(reuse) and ctrl.constant_structure
-    solver = HighsSolver(time_limit=time_limit)
-    if tau_lb0 is None:
-        tau_lb0 = zero_control_exit_time(ctrl, x) if ctrl.in_G(x) else 1
-    tau_lb0 = int(min(max(tau_lb0, 1), N_ub))
-    reused = None
-    states, controls, times, nlps = [x.copy()], [], [], []
-    recoveries = infeasible = fallbacks = 0
-    bar = None
-    if progress:
-        from ..progress import iteration_bar
 
-        bar = iteration_bar(max_steps, desc="LP-MPC steps")
-    t_sys = 0
-    censored = True
-    try:
-        while t_sys < max_steps:
-            t_step = time.perf_counter()
-            count = 0
-            if not ctrl.in_G(x, t_sys):  # Step 6: recovery LP (3.20)
-                prog = build_program(ctrl, x, int(N_recover), 1, "recovery", t0=t_sys, weight=weight)
-                out = solver.solve(prog)
-                count += 1
-                recoveries += 1
-                if not out.has_solution:
-                    raise RuntimeError(f"recovery LP (3.20) failed at t = {t_sys}: {out.message}")
-                u0 = prog.controls(out.x)[0]
-            else:
-                tau_lb = tau_lb0
-                while True:  # Steps 9-17
-                    N = int(tau_lb + alpha_lp)
-                    if reuse:
-                        if reused is None or N > reused.cap:
-                            reused = _ReusedLP(ctrl, x, t_sys, N + 2 * int(alpha_lp), weight, time_limit)
-                        out, U, info = reused.solve(x, t_sys, N, tau_lb)
-                        if U is None and out.status != "infeasible":  # numerical trouble: solve afresh
-                            fallbacks += 1
-                            reused = None
-                            out, U, info = _rebuilt_lp(ctrl, x, t_sys, N, tau_lb, weight, solver)
-                    else:
-                        out, U, info = _rebuilt_lp(ctrl, x, t_sys, N, tau_lb, weight, solver)
-                    count += 1
-                    if U is None:  # Steps 10-12
-                        if out.status != "infeasible":
-                            raise RuntimeError(f"LP (3.19) failed at t = {t_sys}: {out.message}")
-                        infeasible += 1
-                        new = int(min(zero_control_exit_time(ctrl, x, t_sys), N_ub))
-                        if new >= tau_lb:
-                            new = max(1, tau_lb - 1)
-                        tau_lb = max(1, new)
-                        continue
-                    tau, eN = info
-                    if eN <= E_ZERO and N < N_ub:  # Steps 15-16
-                        tau_lb = tau
-                        continue
-                    tau_lb0 = int(max(1, min(tau - 1, N_ub)))  # Step 18
-                    break
-                u0 = U[0]
-            times.append(time.perf_counter() - t_step)
-            nlps.append(count)
-            controls.append(u0)
-            x = plant(x, u0, t_sys)
-            states.append(np.asarray(x, dtype=float).copy())
-            t_sys += 1
-            if bar is not None:
-                bar.update(1)
-            if not plant_in_G(x, t_sys):
-                censored = False
-                break
-    finally:
-        if bar is not None:
-            bar.close()
-    return MPCResult(t_sys, censored, np.array(states), np.array(controls).reshape(-1, model.p), np.array(times),
-                     np.array(nlps), recoveries, infeasible, reuse, fallbacks)
+    vectorized = False
+
+    def __init__(self, model: LinearDCOC, alpha_lp: int, *, G_tight=None, N_recover: int = 10,
+                 N_ub: float = np.inf, tau_lb0: int | None = None, weight: float = 0.0, reuse: bool = True,
+                 time_limit: float | None = None):
+        if int(alpha_lp) != alpha_lp or alpha_lp < 1:
+            raise ValueError(f"alpha_lp must be a positive integer, got {alpha_lp}")
+        if int(N_recover) != N_recover or N_recover < 1:
+            raise ValueError(f"N_recover must be a positive integer, got {N_recover}")
+        self.model, self.alpha, self.N_recover, self.N_ub = model, int(alpha_lp), int(N_recover), N_ub
+        self.ctrl = model if G_tight is None else model.with_G(G_tight)
+        self.weight, self.time_limit, self.first_tau_lb0 = weight, time_limit, tau_lb0
+        self.reuse = bool(reuse) and self.ctrl.constant_structure
+        self.solver = HighsSolver(time_limit=time_limit)
+        self.reset()
+
+    def reset(self, x0=None, w0=None, t0: int = 0) -> None:
+        """Start a run from x0 (the first tau_lb,0 is tau(x0, {0}) unless given)."""
+        self.reused = None
+        self.lps, self.recoveries, self.infeasible, self.fallbacks = [], 0, 0, 0
+        self.tau_lb0 = None
+        if x0 is not None:
+            x = self.model.check_x0(np.asarray(x0, dtype=float).reshape(-1)[:self.model.n])
+            tau = self.first_tau_lb0
+            if tau is None:
+                tau = zero_control_exit_time(self.ctrl, x) if self.ctrl.in_G(x) else 1
+            self.tau_lb0 = int(min(max(tau, 1), self.N_ub))
+
+    def __call__(self, X, t, w=None) -> np.ndarray:
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        T = np.broadcast_to(np.asarray(t, dtype=np.int64), X.shape[:1])
+        return np.stack([self.control(x, int(tt)) for x, tt in zip(X, T)])
+
+    def control(self, x, t: int) -> np.ndarray:
+        """Steps 3-19 of Algorithm 3.3 at state x and step t."""
+        if self.tau_lb0 is None:
+            self.reset(x)
+        ctrl = self.ctrl
+        count = 0
+        if not ctrl.in_G(x, t):  # Step 6: recovery LP (3.20)
+            prog = build_program(ctrl, x, self.N_recover, 1, "recovery", t0=t, weight=self.weight)
+            out = self.solver.solve(prog)
+            self.recoveries += 1
+            self.lps.append(1)
+            if not out.has_solution:
+                raise RuntimeError(f"recovery LP (3.20) failed at t = {t}: {out.message}")
+            return prog.controls(out.x)[0]
+        tau_lb = self.tau_lb0
+        while True:  # Steps 9-17
+            N = int(tau_lb + self.alpha)
+            out, U, info = self._solve(x, t, N, tau_lb)
+            count += 1
+            if U is None:  # Steps 10-12
+                if out.status != Status.INFEASIBLE:
+                    raise RuntimeError(f"LP (3.19) failed at t = {t}: {out.message}")
+                self.infeasible += 1
+                new = int(min(zero_control_exit_time(ctrl, x, t), self.N_ub))
+                if new >= tau_lb:
+                    new = max(1, tau_lb - 1)
+                tau_lb = max(1, new)
+                continue
+            tau, eN = info
+            if eN <= E_ZERO and N < self.N_ub:  # Steps 15-16
+                tau_lb = tau
+                continue
+            self.tau_lb0 = int(max(1, min(tau - 1, self.N_ub)))  # Step 18
+            self.lps.append(count)
+            return U[0]
+
+    def _solve(self, x, t, N, tau_lb):
+        if not self.reuse:
+            return _rebuilt_lp(self.ctrl, x, t, N, tau_lb, self.weight, self.solver)
+        if self.reused is None or N > self.reused.cap:
+            self.reused = _ReusedLP(self.ctrl, x, t, N + 2 * self.alpha, self.weight, self.time_limit)
+        out, U, info = self.reused.solve(x, t, N, tau_lb)
+        if U is None and out.status != Status.INFEASIBLE:  # numerical trouble: solve afresh
+            self.fallbacks += 1
+            self.reused = None
+            out, U, info = _rebuilt_lp(self.ctrl, x, t, N, tau_lb, self.weight, self.solver)
+        return out, U, info
+
+
+def lp_mpc(model: LinearDCOC, x0, alpha_lp: int, *, G_tight=None, N_recover: int = 10, N_ub: float = np.inf,
+           tau_lb0: int | None = None, weight: float = 0.0, plant=None, plant_in_G=None, max_steps: int = 100_000,
+           reuse: bool = True, time_limit: float | None = None, progress: bool = False) -> MPCResult:
+    """Run Algorithm 3.3 (:class:`LPMPCController`) from x0 in the closed-loop engine until the plant leaves G (or
+    ``max_steps``). plant, plant_in_G : the simulated system x_{t+1} = plant(x, u, t) and its G test; default: the
+    model. The other arguments are the controller's."""
+    x = model.check_x0(x0)
+    ctl = LPMPCController(model, alpha_lp, G_tight=G_tight, N_recover=N_recover, N_ub=N_ub, tau_lb0=tau_lb0,
+                          weight=weight, reuse=reuse, time_limit=time_limit)
+    fp = FunctionPlant(plant or (lambda x, u, t: model.step(x, u, t)),
+                       plant_in_G or (lambda x, t: model.in_G(x, t)), model.n, model.p)
+    *_, trajs, wall = run_closed_loop(fp, ctl, x[None], max_steps=int(max_steps), progress=progress,
+                                      desc="LP-MPC", time_steps=True, initial_check=False)
+    tr = trajs[0]
+    return MPCResult(t=tr.t, states=tr.states, controls=tr.controls, exit_time=tr.exit_time, status=tr.status,
+                     total_yield=tr.total_yield, step_times=tr.step_times, wall_time=wall, nit=tr.exit_time,
+                     lps_per_step=np.array(ctl.lps), recovery_steps=ctl.recoveries,
+                     infeasible_recoveries=ctl.infeasible, reuse=ctl.reuse, reuse_fallbacks=ctl.fallbacks,
+                     message=f"{'censored at' if tr.censored else 'left G after'} {tr.exit_time} steps")

@@ -27,7 +27,8 @@ class StepRecord:
 
 @dataclass
 class SMPCController:
-    """Callable as ``controller(x, w)`` on batches (x (k, n) of the plant, w (k,) indices).
+    """A controller of :mod:`dcoc.closed_loop`: ``controller(x, t, w)`` on batches (x (k, n) of the plant, w (k,)
+    disturbance indices; t is the plant's step, the model's time comes from ``state_map``).
 
     model : the SMPC's linear model (A_t, B_t, G_t, U_t) of (5.1); ``E`` maps the disturbance values into it.
     state_map : plant state -> (model state, t), default (x, 0) for time-invariant models.
@@ -71,7 +72,12 @@ class SMPCController:
         self.records.append(StepRecord(time.perf_counter() - t_start, used, out.status))
         return prog.root_control(sol).copy()
 
-    def __call__(self, X, W) -> np.ndarray:
+    def reset(self, x0=None, w0=None, t0: int = 0) -> None:
+        """The trees and the step records are kept across runs (the trees depend only on w)."""
+
+    def __call__(self, X, t=None, W=None) -> np.ndarray:
+        if W is None:
+            raise TypeError("the SMPC needs the disturbance index: call it as controller(x, t, w)")
         X = np.atleast_2d(X)
         out = np.empty((X.shape[0], self.model.p))
         for i in range(X.shape[0]):
