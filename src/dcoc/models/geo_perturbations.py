@@ -42,9 +42,13 @@ class SRPSpacecraft:
 
 @functools.lru_cache(maxsize=8)
 def _ephemeris(t_end: float, sample: float, epoch: str):
-    from astropy import units as u
-    from astropy.coordinates import get_body_barycentric, solar_system_ephemeris
-    from astropy.time import Time
+    try:
+        from astropy import units as u
+        from astropy.coordinates import get_body_barycentric, solar_system_ephemeris
+        from astropy.time import Time
+    except ImportError as exc:
+        raise ImportError("the Sun and Moon positions come from astropy's built-in ephemeris: "
+                          "pip install 'dcoc[studies]'") from exc
     from astropy.utils import iers
 
     ts = np.arange(0.0, t_end + 2 * sample, sample)

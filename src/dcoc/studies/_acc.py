@@ -20,7 +20,7 @@ def acc_sample_figure(ctx, tr, title: str, name: str) -> None:
     ax[0, 1].plot(t, tr.states[:, 1], lw=0.6)
     ax[0, 1].axhline(30, color="r", ls=":")
     ax[0, 1].set_ylabel("v_f [m/s]")
-    ax[1, 0].step(t[:-1], tr.controls[:, 0], where="post", lw=0.5)
+    ax[1, 0].step(t[:-1], tr.controls[:-1, 0], where="post", lw=0.5)
     ax[1, 0].set_ylabel("a [m/s^2]")
     ax[1, 1].plot(t, acc.LEAD_SPEEDS[tr.disturbances], lw=0.6)
     ax[1, 1].set_ylabel("v_l [m/s]")

@@ -9,7 +9,8 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from types import MappingProxyType
+from typing import Callable, Mapping
 
 from .._version import __version__
 
@@ -23,6 +24,7 @@ class StudyRun:
     quick: bool
     out: Path
     progress: bool = False
+    config: Mapping = field(default_factory=dict)
     metrics: dict = field(default_factory=dict)
     settings: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
@@ -42,18 +44,33 @@ class StudyRun:
         fig.savefig(tmp, dpi=110, bbox_inches="tight")
         os.replace(tmp, path)
         self.figures.append(path.name)
-        import matplotlib.pyplot as plt
+        from ._plot import plt
 
         plt.close(fig)
 
 
 @dataclass
 class Study:
+    """A case study: the dissertation's numbers (``reference``, the keys every run writes), the code that computes
+    ours, and its settings for each mode as data (``modes['full']``, ``modes['quick']``: grids, runs, gains, ...),
+    which the run reads from ``ctx.config`` and results.json records under ``settings['config']``."""
+
     id: str
     section: str
     title: str
     reference: dict
     run: Callable[[StudyRun], None]
+    modes: dict = field(default_factory=lambda: {"full": {}, "quick": {}})
+
+    def __post_init__(self):
+        if set(self.modes) != {"full", "quick"}:
+            raise ValueError(f"study {self.id}: modes must have the keys 'full' and 'quick', got {sorted(self.modes)}")
+        missing = set(self.modes["full"]) ^ set(self.modes["quick"])
+        if missing:
+            raise ValueError(f"study {self.id}: the modes declare different settings {sorted(missing)}")
+
+    def config(self, quick: bool) -> Mapping:
+        return MappingProxyType(dict(self.modes["quick" if quick else "full"]))
 
 
 REGISTRY: dict[str, Study] = {}
@@ -110,7 +127,8 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
     study = REGISTRY[study_id]
     out = Path(out) if out is not None else Path("results") / study_id
     out.mkdir(parents=True, exist_ok=True)
-    run = StudyRun(quick=quick, out=out, progress=progress, log=log)
+    run = StudyRun(quick=quick, out=out, progress=progress, log=log, config=study.config(quick))
+    run.settings["config"] = dict(run.config)
     t0 = time.perf_counter()
     study.run(run)
     wall = time.perf_counter() - t0

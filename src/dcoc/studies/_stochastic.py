@@ -11,19 +11,17 @@ from ..dp.stochastic import stochastic_value_iteration
 def delta_curve(problem, grid, operator, deltas, damping, *, gain=1.0, sweep="inplace", eps=0.01, initial=1.0,
                 max_iter=20_000, progress=False):
     """Iterations to convergence for each delta (None where it did not converge) and the statuses."""
-    from ..progress import iteration_bar
+    from ..progress import bar
 
     iters, statuses = [], []
-    bar = iteration_bar(len(deltas), desc=f"delta sweep zeta={damping}") if progress else None
+    pb = bar(len(deltas), enabled=progress, desc=f"delta sweep zeta={damping}")
     for d in deltas:
         r = stochastic_value_iteration(problem, grid, gain=gain, learning_rate=float(d), damping=damping,
                                        sweep=sweep, eps=eps, initial=initial, max_iter=max_iter, operator=operator)
         iters.append(r.iterations if r.success else None)
         statuses.append(r.status)
-        if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
+        pb.update(1)
+    pb.close()
     return iters, statuses
 
 

@@ -18,15 +18,18 @@ from ._stochastic import best, delta_curve, first_failure, mc_metrics, plot_curv
 REFERENCE = {"iterations_vi": 6442, "iterations_delta_0.019_zeta_0.95": 2521, "mean_exit_time_s": 2591,
              "iterations_vi_inplace": None}
 W0 = int(np.argmin(np.abs(acc.LEAD_SPEEDS - acc.CUT_IN_SPEED)))
+MODES = {
+    "full": {"deltas": np.round(np.unique(np.concatenate([np.arange(0.0, 0.0301, 0.002), [0.001, 0.019]])),
+                                6).tolist(), "mc_runs": 1000},
+    "quick": {"deltas": [0.0, 0.01, 0.019, 0.025], "mc_runs": 100},
+}
 
 
 def run(ctx: StudyRun) -> None:
-    quick = ctx.quick
+    cfg = ctx.config
     problem, grid = acc.acc_problem(), acc.acc_grid()
     op = StochasticOperator(problem, grid)
-    deltas = np.round(np.array([0.0, 0.01, 0.019, 0.025]) if quick else np.arange(0.0, 0.0301, 0.002), 6)
-    if not quick:
-        deltas = np.unique(np.concatenate([deltas, [0.001, 0.019]]))
+    deltas = np.array(cfg["deltas"])
     ctx.settings.update(grid=list(grid.shape), controls=len(problem.U), eps=0.01, initial=1.0, gain=1.0,
                         deltas=deltas.tolist(), sweep_named="jacobi",
                         lead_speed_chain=f"dcoc/models/data/{acc.CHAIN_FILE}: discretized mean-reverting random "
@@ -58,7 +61,7 @@ def run(ctx: StudyRun) -> None:
             gap = np.max(np.abs(damped.values - conv.values)) / np.max(conv.values)
             ctx.metric("value_functions_agree_max_rel", round(float(gap), 6) if damped.success else None)
     x0 = acc.acc_x0()
-    runs = 100 if quick else 1000
+    runs = cfg["mc_runs"]
     mc = monte_carlo(problem, solution.policy(), x0, W0, runs=runs, seed=4, max_steps=200_000, record=1,
                      progress=ctx.progress)
     mc_metrics(ctx, mc, "mean_exit_time", dt=problem.dt, unit="_s")
@@ -69,4 +72,4 @@ def run(ctx: StudyRun) -> None:
     acc_sample_figure(ctx, mc.trajectories[0], "Figure 4.10 (ACC by DP, sample run)", "figure_4_10")
 
 
-register(Study("acc-dp", "4.6.3", "adaptive cruise control, stochastic hybrid DP", REFERENCE, run))
+register(Study("acc-dp", "4.6.3", "adaptive cruise control, stochastic hybrid DP", REFERENCE, run, MODES))

@@ -19,12 +19,14 @@ REFERENCE = {"smpc_mean_exit_s_N100": 3120.7, "dp_mean_exit_s": 2591, "smpc_mean
              "smpc_mean_exit_s_beta_0.05": 1074.1, "smpc_mean_exit_s_beta_0.1": 46.1,
              "smpc_mean_step_ms_N100": 5, "smpc_worst_step_ms_N100": 60}
 W0 = int(np.argmin(np.abs(acc.LEAD_SPEEDS - acc.CUT_IN_SPEED)))
+MODES = {"full": {"smpc_runs": 10, "smpc_cap_steps": 6000, "dp_runs": 1000},
+         "quick": {"smpc_runs": 2, "smpc_cap_steps": 300, "dp_runs": 100}}
 
 
 def run(ctx: StudyRun) -> None:
-    quick = ctx.quick
+    cfg = ctx.config
     N = 100
-    runs, cap, dp_runs = (2, 300, 100) if quick else (10, 6000, 1000)
+    runs, cap, dp_runs = cfg["smpc_runs"], cfg["smpc_cap_steps"], cfg["dp_runs"]
     plant, x0 = acc.acc_problem(), acc.acc_x0()
     ctx.settings.update(N=N, smpc_runs_per_beta=runs, max_steps=cap, dp_runs=dp_runs, seed=6, t_max_s=10.0,
                         normalized_leaf_probabilities=True, x0=x0.tolist(), w0=float(acc.LEAD_SPEEDS[W0]),
@@ -54,7 +56,7 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"smpc_mean_step_ms_{tag}", round(tm["mean_ms"], 2))
         ctx.metric(f"smpc_worst_step_ms_{tag}", round(tm["worst_ms"], 2))
         ctx.metric(f"smpc_lp_fallbacks_{tag}", tm["lp_fallbacks"])
-        ctx.metric(f"mean_abs_accel_{tag}", round(float(np.mean(np.abs(res.trajectories[0].controls))), 4))
+        ctx.metric(f"mean_abs_accel_{tag}", round(float(np.mean(np.abs(res.trajectories[0].controls[:-1]))), 4))
         if s["censored"]:
             ctx.note(f"{key}: {s['censored']} of {s['runs']} runs still in G at {cap} s (censored); the mean "
                      "counts them at the cap and is a lower bound")
@@ -64,4 +66,4 @@ def run(ctx: StudyRun) -> None:
     acc_sample_figure(ctx, samples[0.01], "Figure 5.5 (SMPC, beta_a = 0.01)", "figure_5_5")
 
 
-register(Study("acc-smpc", "5.5.2", "adaptive cruise control by tree-based SMPC", REFERENCE, run))
+register(Study("acc-smpc", "5.5.2", "adaptive cruise control by tree-based SMPC", REFERENCE, run, MODES))

@@ -17,24 +17,27 @@ REFERENCE = {"zero_control_exit": 54, "milp_iter_exit": 172, "lp_direct_N225_exi
              "lp_iter_alpha50_exit": 172, "lp_iter_alpha75_exit": 172, "mpc_mean_step_ms": 330,
              "mpc_worst_step_ms": 1140, "milp_direct_N225_worst_ms": 6890, "milp_iter_alpha5_worst_ms": 1390}
 
+MODES = {"full": {"timing_repeats": 10, "light_printed": False, "mpc_runs": 3},
+         "quick": {"timing_repeats": 1, "light_printed": True, "mpc_runs": 1}}
+
 
 def run(ctx: StudyRun) -> None:
-    quick = ctx.quick
-    repeats = 1 if quick else 10
+    cfg = ctx.config
+    repeats = cfg["timing_repeats"]
     ctx.settings.update(x0=X0.tolist(), big_m=100, q=1, solver="HiGHS", repeats_for_times=repeats,
                         mpc_alpha_lp=50, N_ub="inf", milp_time_limit_s=120,
                         linearization="Jacobian at omega = 0, wheels (190, -100), Euler angles 0; Euler, dt = 2 s")
     results = {}
     for which, sfx in (("physical", ""), ("printed", "_printed")):
         model = attitude_linear_model(which)
-        light = quick and which == "printed"  # its optimum of some 650 steps makes the MILPs slow
+        light = cfg["light_printed"] and which == "printed"  # its optimum of some 650 steps makes the MILPs slow
         best = open_loop_table(ctx, model, X0, milp_N=() if light else (175, 200, 225), lp_N=(175, 200, 225),
                                milp_alphas=(5,) if light else (5, 10, 15), alpha_lp_for_milp=50,
                                lp_alphas=(50,) if light else (25, 50, 75), repeats=repeats, time_limit=120,
                                suffix=sfx)
         mpc = None
         if which == "physical":  # the printed model's 650-step optimum makes every MPC LP four times longer
-            mpc = mpc_runs(ctx, model, X0, 50, runs=1 if quick else 3, suffix=sfx)
+            mpc = mpc_runs(ctx, model, X0, 50, runs=cfg["mpc_runs"], suffix=sfx)
         results[which] = (model, best, mpc)
     ctx.note("printed B and d (Section 3.4.1.2) differ from the linearization of the stated physics by a dropped "
              f"leading digit; with them the optimum is {ctx.metrics['milp_iter_exit_printed']} steps, with the "
@@ -56,7 +59,7 @@ def _figure(ctx, res):
     ax[0].legend(fontsize=8)
     for i, a in enumerate(ax[1:]):
         a.step(np.arange(best.exit_time), best.controls[:best.exit_time, i], "b", where="post")
-        a.step(np.arange(len(mpc.controls)), mpc.controls[:, i], "r--", where="post")
+        a.step(np.arange(len(mpc.controls) - 1), mpc.controls[:-1, i], "r--", where="post")
         a.set_ylabel(f"alpha_w{2 * i + 1} [rad/s^2]")
     ax[2].set_xlabel("t (steps of 2 s)")
     ax[0].set_title("Figure 3.3 (attitude, linearized model)")
@@ -64,4 +67,4 @@ def _figure(ctx, res):
 
 
 register(Study("attitude-linear", "3.4.1.2", "spacecraft attitude, two wheels, linear model: MILP, LP, MPC",
-               REFERENCE, run))
+               REFERENCE, run, MODES))

@@ -43,13 +43,15 @@ def closed_loop(model: GeoNSModel, policy, x0):
             return np.array(states), np.array(controls), t + 1, "exit"
     return np.array(states), np.array(controls), None, "inside G at the end of the coast"
 
+MODES = {"full": {"grid": "nominal", "reduced_grid": [15, 15, 11, 60]},
+         "quick": {"grid": [15, 15, 11, 60], "reduced_grid": [9, 9, 11, 30]}}
+
 
 def run(ctx: StudyRun) -> None:
-    quick = ctx.quick
+    cfg = ctx.config
     model = GeoNSModel(coast_steps=60_000)
     problem = model.problem()
-    grid = geo_ns_grid("nominal") if not quick else Grid([gd(-7400.0, 7400.0, 15), gd(-0.65, 0.65, 15),
-                                                           np.arange(11.0), gd(0.0, float(model.horizon), 60)])
+    grid = geo_ns_grid(cfg["grid"]) if isinstance(cfg["grid"], str) else _grid(model, cfg["grid"])
     ctx.settings.update(x0=X0.tolist(), grid=list(grid.shape), dt_s=DT, decision_steps=STEPS, eps=1e-3,
                         horizon_steps=model.horizon, i_th=30, epoch_utc="2015-09-03 05:00:00",
                         ephemeris="astropy builtin", interpolation="linear")
@@ -76,12 +78,12 @@ def run(ctx: StudyRun) -> None:
                      f"to the exit at step {tau}")
         ctx.metric(f"exit_{name}_within_horizon", tau is not None and tau <= model.horizon)
         runs[name] = (states, controls, r)
-    ctx.metric("equivalent_global_sweeps_vi_nominal", results["vi"].settings["equivalent_global_sweeps"])
-    _paths_agree(ctx, model, problem, quick)
+    ctx.metric("equivalent_global_sweeps_vi_nominal", results["vi"].info["equivalent_global_sweeps"])
+    _paths_agree(ctx, model, problem, cfg["reduced_grid"])
     ctx.note("dense grid 251 x 251 x 11 x 2500 not run: its 1.73e9 states need 13.9 GB for the values alone and "
              "104 GB for the conventional VI's successor operator (24 GB here); the matrix-free base-trajectory "
              "pass would fit but needs about 56 times the nominal grid's time")
-    if quick:
+    if ctx.quick:
         ctx.note("quick mode: a 15 x 15 x 11 x 60 grid replaces the nominal one (keys filled, numbers not comparable)")
     _figures(ctx, model, runs)
 
@@ -94,16 +96,21 @@ def _perturbation_orders(ctx):
     ctx.metric("max_accel_ns_m_s2", float(f"{np.abs(p['total'][:, 2]).max():.3g}"))
 
 
-def _paths_agree(ctx, model, problem, quick):
+
+def _grid(model, shape):
+    """A reduced grid of the nominal one's box: q_z x q_vz x the 11 fuel levels x q_t times."""
+    qz, qv, nf, qt = shape
+    return Grid([gd(-7400.0, 7400.0, qz), gd(-0.65, 0.65, qv), np.arange(float(nf)), gd(0.0, float(model.horizon), qt)])
+
+def _paths_agree(ctx, model, problem, shape):
     """The backward layer pass against global in-place sweeps on a reduced grid (both conventional VI)."""
     from ..dp import value_iteration
 
-    grid = Grid([gd(-7400.0, 7400.0, 9 if quick else 15), gd(-0.65, 0.65, 9 if quick else 15), np.arange(11.0),
-                 gd(0.0, float(model.horizon), 30 if quick else 60)])
+    grid = _grid(model, shape)
     lay = layered_value_iteration(problem, grid, 3, eps=1e-3)
     glob = value_iteration(problem, grid, initial=0.0, eps=1e-3, max_iter=50_000, sweep="inplace")
     ctx.metric("reduced_grid", list(grid.shape))
-    ctx.metric("reduced_layered_equivalent_sweeps", lay.settings["equivalent_global_sweeps"])
+    ctx.metric("reduced_layered_equivalent_sweeps", lay.info["equivalent_global_sweeps"])
     ctx.metric("reduced_global_inplace_sweeps", glob.iterations)
     ctx.metric("reduced_layered_s", round(lay.wall_time, 2))
     ctx.metric("reduced_global_inplace_s", round(glob.wall_time, 2))
@@ -149,4 +156,4 @@ def _figures(ctx, model, runs):
 
 
 register(Study("geo-ns", "2.6.3.2", "N-S GEO station keeping: base-trajectory VI against conventional VI",
-               REFERENCE, run))
+               REFERENCE, run, MODES))

@@ -18,14 +18,16 @@ REFERENCE = {"iterations_vi": 205, "iterations_best_zeta_0.95": 53, "iterations_
              "iterations_vi_inplace": None}
 X0 = np.array([2000.0, 2.5, 1.0])
 W0 = 2  # w_th = 0, w_d = 0
+MODES = {"full": {"delta_step": 0.0005, "printed_max_iter": 2000, "mc_runs": 1000},
+         "quick": {"delta_step": 0.002, "printed_max_iter": 200, "mc_runs": 100}}
 K0 = 1.9
 
 
 def run(ctx: StudyRun) -> None:
-    quick = ctx.quick
+    cfg = ctx.config
     problem, grid = glider_problem(), glider_grid()
     op = StochasticOperator(problem, grid)
-    deltas = np.round(np.arange(0.0, 0.0301, 0.002 if quick else 0.0005), 6)
+    deltas = np.round(np.arange(0.0, 0.0301, cfg["delta_step"]), 6)
     ctx.settings.update(grid=list(grid.shape), controls=len(problem.U), n_disturbances=len(problem.disturbance),
                         eps=0.01, initial=1.0, k0=K0, deltas=deltas.tolist(), sweep_named="jacobi",
                         reading="tau = 1 acts as tau = 0 when w_th = 0")
@@ -53,13 +55,13 @@ def run(ctx: StudyRun) -> None:
     ctx.note("in-place sweeps depend on the state order: (h, s, d, w) takes "
              f"{ctx.metrics['iterations_vi_inplace']}, (d, h, s, w) {dhs.iterations} sweeps")
     printed = stochastic_value_iteration(glider_problem(printed=True), grid, sweep="jacobi",
-                                         max_iter=200 if quick else 2000)
+                                         max_iter=cfg["printed_max_iter"])
     ctx.metric("printed_reading_status", printed.status)
     ctx.metric("printed_reading_max_value", round(float(printed.values.max()), 1))
     ctx.note(f"printed (4.68) (climbing a zero thermal holds h): VI {printed.status} after {printed.iterations} "
              f"sweeps, values grow by 1 per sweep (max {printed.values.max():.0f}); the reading tau = 0 when "
              "w_th = 0 is used")
-    runs = 100 if quick else 1000
+    runs = cfg["mc_runs"]
     mc = monte_carlo(problem, solution.policy(), X0, W0, runs=runs, seed=3, max_steps=100_000, record=3,
                      progress=ctx.progress)
     mc_metrics(ctx, mc, "mc_mean_exit_time", dt=problem.dt / 60.0, unit="_min")
@@ -85,4 +87,4 @@ def _figure_4_8(ctx, trajs, dt):
     ctx.save_figure(fig, "figure_4_8_trajectories")
 
 
-register(Study("glider", "4.6.2", "glider flight management, state-dependent chain", REFERENCE, run))
+register(Study("glider", "4.6.2", "glider flight management, state-dependent chain", REFERENCE, run, MODES))

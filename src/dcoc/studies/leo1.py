@@ -37,16 +37,24 @@ BEYOND_GRID = "zero"
 def _key_k(k: float) -> str:
     return f"{k:g}"
 
+MODES = {
+    "full": {"grid": [90, 30, 20, 10], "gains": np.arange(0.5, 3.01, 0.25).tolist(), "adaptive_k0": [0.5, 1.0, 1.5, 2.0],
+             "adaptive_deltas": np.round(np.arange(0.001, 0.0151, 0.001), 3).tolist(), "max_days": 400.0,
+             "fuel_per_week": True},
+    "quick": {"grid": [24, 10, 8, 6], "gains": [1.0, 2.75, 3.0], "adaptive_k0": [2.0], "adaptive_deltas": [0.013],
+              "max_days": 2.0, "fuel_per_week": False},
+}
+
 
 def run(ctx: StudyRun) -> None:
-    quick = ctx.quick
+    cfg = ctx.config
     problem = leo_problem()
-    grid = leo_grid((24, 10, 8, 6) if quick else (90, 30, 20, 10))
-    gains = (1.0, 2.75, 3.0) if quick else tuple(np.arange(0.5, 3.01, 0.25))
-    k0s = (2.0,) if quick else (0.5, 1.0, 1.5, 2.0)
-    deltas = (0.013,) if quick else tuple(np.round(np.arange(0.001, 0.0151, 0.001), 3))
+    grid = leo_grid(tuple(cfg["grid"]))
+    gains = tuple(cfg["gains"])
+    k0s = tuple(cfg["adaptive_k0"])
+    deltas = tuple(cfg["adaptive_deltas"])
     max_iter = 60_000
-    max_days = 2.0 if quick else 400.0
+    max_days = cfg["max_days"]
     op, op_msg = build_operator(problem, grid, beyond_grid=BEYOND_GRID)
     ctx.settings.update(grid=list(grid.shape), eps=1e-3, initial="exit-sets (V0 = 2 on H, V = 1 held on K0)",
                         sweep="jacobi", gains=[float(k) for k in gains], adaptive_k0=list(k0s),
@@ -99,7 +107,7 @@ def run(ctx: StudyRun) -> None:
         life = simulate(problem, policy, x0, cap, record_every=3600, progress=ctx.progress)
         first = simulate(problem, policy, x0, min(two_weeks, cap), record_every=1)
         runs[alt] = first
-        if alt == 300 and not quick:  # Section 2.6.1.3 prints 4.4 % of the fuel in week 1 and 2.8 % in week 2
+        if alt == 300 and cfg["fuel_per_week"]:  # Section 2.6.1.3 prints 4.4 % of the fuel in week 1 and 2.8 % in week 2
             fuel = x0[3] - 4.0
             week = int(7 * DAY / DT)
             m = first.states[:, 3]
@@ -118,7 +126,7 @@ def run(ctx: StudyRun) -> None:
             ctx.metric("uncontrolled_275km_minutes", round(unc.exit_time * DT / 60, 1))
         ctx.log(f"  {alt} km: lifetime {life.exit_time * DT / DAY:.1f} days "
                 f"({'censored' if life.censored else 'exited'}), uncontrolled {unc.exit_time * DT / DAY:.3f} days")
-    if quick:
+    if ctx.quick:
         ctx.note(f"quick mode: coarse grid {grid.shape} and lifetimes capped at {max_days:g} days "
                  "(censored values are lower bounds)")
     _figures(ctx, gains, results, k0s, deltas, adaptive, runs)
@@ -176,4 +184,4 @@ def _figures(ctx, gains, results, k0s, deltas, adaptive, runs):
         ctx.save_figure(fig, name)
 
 
-register(Study("leo1", "2.6.1", "LEO satellite station keeping 1", REFERENCE, run))
+register(Study("leo1", "2.6.1", "LEO satellite station keeping 1", REFERENCE, run, MODES))

@@ -17,12 +17,15 @@ REFERENCE = {"iterations_vi": 1690, "iterations_delta_0.00375_zeta_0.95": 488, "
              "iterations_delta_0.00375_zeta_0.95_jacobi": None}
 X0, W0 = np.array([0.0, 0.0]), int(np.argmin(np.abs(W)))
 
+MODES = {"full": {"delta_step": 0.00025, "mc_runs": 50, "mc_cap_steps": 30_000},
+         "quick": {"delta_step": 0.001, "mc_runs": 10, "mc_cap_steps": 2000}}
+
 
 def run(ctx: StudyRun) -> None:
-    quick = ctx.quick
+    cfg = ctx.config
     problem, grid = pendulum_problem(), pendulum_grid()
     op = StochasticOperator(problem, grid)
-    deltas = np.round(np.arange(0.0, 0.0051, 0.001 if quick else 0.00025), 6)
+    deltas = np.round(np.arange(0.0, 0.0051, cfg["delta_step"]), 6)
     ctx.settings.update(grid=list(grid.shape), controls=len(problem.U), eps=0.01, initial=1.0, gain=1.0,
                         deltas=deltas.tolist(), sweep_named="inplace (Gauss-Seidel, phi slowest, w fastest)")
     for sweep, sfx in (("inplace", ""), ("jacobi", "_jacobi")):
@@ -46,7 +49,7 @@ def run(ctx: StudyRun) -> None:
             solution = damped
     gap = np.max(np.abs(solution.values - conv.values)) / np.max(conv.values)
     ctx.metric("value_functions_agree_max_rel", round(float(gap), 6))
-    runs, cap = (10, 2000) if quick else (50, 30_000)
+    runs, cap = cfg["mc_runs"], cfg["mc_cap_steps"]
     mc = monte_carlo(problem, solution.policy(), X0, W0, runs=runs, seed=2, max_steps=cap, record=1,
                      progress=ctx.progress)
     mc_metrics(ctx, mc, "mc_mean_exit_time", dt=problem.dt, unit="_s")
@@ -76,4 +79,4 @@ def _figure_4_7(ctx, tr, dt):
     ctx.save_figure(fig, "figure_4_7")
 
 
-register(Study("pendulum", "4.6.1", "stochastic pendulum, adaptive VI with damping", REFERENCE, run))
+register(Study("pendulum", "4.6.1", "stochastic pendulum, adaptive VI with damping", REFERENCE, run, MODES))

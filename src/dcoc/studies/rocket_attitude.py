@@ -37,19 +37,23 @@ def _outcome(ctx, suffix, problem_plant, policy, value_fn, *, dv_key="delta_v_cr
     ctx.metric(f"{dv_key}{suffix}", round(float(value_fn(X0)) / tr.exit_time, 4))
     return tr
 
+MODES = {"full": {"grids": {name: list(GRIDS[name]) for name in ("sparse", "dense", "nominal")},
+                  "readings_grid": [11, 9, 16]},
+         "quick": {"grids": {"nominal": [7, 5, 8]}, "readings_grid": [5, 5, 6]}}
+
 
 def run(ctx: StudyRun) -> None:
-    quick = ctx.quick
+    cfg = ctx.config
     model = RocketAttitudeModel()
     problem = model.problem()
     ctx.settings.update(x0=X0.tolist(), dt_s=DT, burn_s=T_BURN, theta_limit=THETA_LIMIT, interpolation="linear",
                         solver="base-trajectory VI, exact per propellant level (stage_axis=4)",
                         i_th="8 for m >= 0.77 kg (no effect: every level is exact when computed)",
                         c_m=model.params.c_m)
-    names = ["nominal"] if quick else ["sparse", "dense", "nominal"]  # the nominal values stay for Table 2.10
+    names = list(cfg["grids"])  # the nominal grid last: its values stay for Table 2.10
     nominal = None
     for name in names:
-        n_w, n_th, n_t = GRIDS[name] if not quick else (7, 5, 8)
+        n_w, n_th, n_t = cfg["grids"][name]
         grid = rocket_grid(n_w, n_th, 160, n_t)
         need = grid.size * 8 * 1.15
         key = "" if name == "nominal" else f"_{name}"
@@ -63,7 +67,7 @@ def run(ctx: StudyRun) -> None:
         res = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=BURN_STEPS + 5, progress=ctx.progress)
         ctx.metric(f"grid_{name}", list(grid.shape))
         ctx.metric(f"tcomp_s_{name}", round(res.wall_time, 1))
-        ctx.metric(f"longest_base_trajectory_steps_{name}", res.settings["longest_base_trajectory"])
+        ctx.metric(f"longest_base_trajectory_steps_{name}", res.info["longest_base_trajectory"])
         tr = _outcome(ctx, key, problem, res.policy(), res.value_function())
         if name == "nominal":
             nominal = (res, tr)
@@ -74,8 +78,8 @@ def run(ctx: StudyRun) -> None:
     for label, scale in ROBUSTNESS:  # the nominal policy on plants with scaled disturbances (Table 2.10)
         plant = RocketAttitudeModel(RocketParameters(scale=scale)).problem()
         _outcome(ctx, f"_{label}", plant, policy, vf, dv_key="delta_v")
-    _readings(ctx, quick)
-    if quick:
+    _readings(ctx, cfg["readings_grid"])
+    if ctx.quick:
         for k in ("survival_s", "propellant_left_kg", "delta_v_criterion", "tcomp_s"):
             for name in ("sparse", "dense"):
                 ctx.metric(f"{k}_{name}", None)
@@ -84,9 +88,9 @@ def run(ctx: StudyRun) -> None:
     _figure(ctx, tr, vf)
 
 
-def _readings(ctx, quick):
+def _readings(ctx, shape):
     """The printed (2.79)-(2.80) against the form derived from (A.12) (model docstring), on one reduced grid."""
-    n_w, n_th, n_t = (5, 5, 6) if quick else (11, 9, 16)
+    n_w, n_th, n_t = shape
     grid = rocket_grid(n_w, n_th, 160, n_t)
     ctx.metric("readings_grid", list(grid.shape))
     for reading, tag in (("printed", "printed"), ("A.12", "a12")):
@@ -122,4 +126,4 @@ def _figure(ctx, tr, vf):
 
 
 register(Study("rocket-attitude", "2.6.4", "attitude control during a burn with time-varying mass and inertia",
-               REFERENCE, run))
+               REFERENCE, run, MODES))

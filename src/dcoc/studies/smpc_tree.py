@@ -16,13 +16,19 @@ from ._stochastic import mc_metrics
 REFERENCE = {"dp_reference_mean_exit": 32.41, "smpc_mean_exit_N100": None, "smpc_mean_exit_N300": None,
              "smpc_mean_exit_N500": None}
 
+MODES = {
+    "full": {"dp_grid_q": 301, "horizon": 300, "dp_runs": 1000, "t_max_s": 10.0,
+             "smpc_runs_per_N": {10: 200, 25: 200, 50: 200, 100: 200, 200: 60, 300: 40, 500: 20}},
+    "quick": {"dp_grid_q": 41, "horizon": 120, "dp_runs": 300, "t_max_s": 2.0,
+              "smpc_runs_per_N": {10: 5, 100: 3, 300: 2, 500: 2}},
+}
+
 
 def run(ctx: StudyRun) -> None:
-    quick = ctx.quick
-    q, horizon, dp_runs = (41, 120, 300) if quick else (301, 300, 1000)
-    plan = ({10: 5, 100: 3, 300: 2, 500: 2} if quick else {10: 200, 25: 200, 50: 200, 100: 200, 200: 60, 300: 40,
-                                                            500: 20})
-    t_max = 2.0 if quick else 10.0
+    cfg = ctx.config
+    q, horizon, dp_runs = cfg["dp_grid_q"], cfg["horizon"], cfg["dp_runs"]
+    plan = cfg["smpc_runs_per_N"]
+    t_max = cfg["t_max_s"]
     x0 = np.r_[S.X0, 0.0]
     ctx.settings.update(x0=S.X0.tolist(), w0=-1, dp_grid=[q, q], dp_controls=21, dp_horizon=horizon,
                         smpc_runs_per_N={str(k): v for k, v in plan.items()}, t_max_s=t_max, big_m=100, seed=5,
@@ -30,13 +36,13 @@ def run(ctx: StudyRun) -> None:
     dp = stochastic_backward_induction(S.problem_at, S.dp_grid(q), horizon, progress=ctx.progress)
     policies = {}
 
-    def dp_controller(X, W):
+    def dp_controller(X, t, W):
         out = np.empty((len(X), 1))
         for tv in np.unique(X[:, 2]):
             m = X[:, 2] == tv
             if tv not in policies:
                 policies[tv] = dp.policy(int(tv))
-            out[m] = policies[tv](X[m, :2], W[m])
+            out[m] = policies[tv](X[m, :2], w=W[m])
         return out
 
     mc = monte_carlo(S.plant(), dp_controller, x0, S.W0, runs=dp_runs, seed=5, max_steps=horizon,
@@ -99,7 +105,7 @@ def _figures(ctx, Ns, means, lo, hi, tmean, tworst, dp_mean, sample):
             a.axhline(2, color="r", ls="--")
             a.axhline(-2, color="r", ls="--")
             a.set_ylabel(name)
-        ax[1, 0].step(t[:-1], sample.controls[:, 0], where="post")
+        ax[1, 0].step(t[:-1], sample.controls[:-1, 0], where="post")
         ax[1, 0].set_ylabel("u")
         ax[1, 1].step(t, S.W_VALUES[sample.disturbances], where="post")
         ax[1, 1].set_ylabel("w")
@@ -107,4 +113,4 @@ def _figures(ctx, Ns, means, lo, hi, tmean, tworst, dp_mean, sample):
         ctx.save_figure(fig, "figure_5_2")
 
 
-register(Study("smpc-tree", "5.5.1", "tree-based SMPC, influence of the tree size", REFERENCE, run))
+register(Study("smpc-tree", "5.5.1", "tree-based SMPC, influence of the tree size", REFERENCE, run, MODES))

@@ -18,16 +18,19 @@ REFERENCE = {"exit_bt_nominal_1u": 627, "exit_vi_nominal_1u": 625, "exit_bt_dens
 CASES = (("1u", "nominal-1u", "nominal_1u", 150), ("1u", "dense-1u", "dense_1u", 600),
          ("2u", "nominal-2u", "nominal_2u", 100))
 
+MODES = {"full": {"coarse_grids": False, "steps_grid": [21, 21, 1001]},
+         "quick": {"coarse_grids": True, "steps_grid": [11, 11, 301]}}
+
 
 def run(ctx: StudyRun) -> None:
-    quick = ctx.quick
+    cfg = ctx.config
     ctx.settings.update(x0=X0.tolist(), eps=1e-3, vi_initial=0.0, interpolation="linear",
                         omega_reading="5 rad/s in sin(omega t dt)", i_th={c[2]: c[3] for c in CASES})
     curves = {}
     for controls, grid_name, key, i_th in CASES:
         problem = vdp2_problem(controls)
         grid = vdp2_grid(grid_name)
-        if quick and grid_name != "nominal-1u":
+        if cfg["coarse_grids"] and grid_name != "nominal-1u":
             grid = vdp2_grid("nominal-1u") if controls == "1u" else _coarse_2u()
         base = [0.0, 5.0] if controls == "1u" else None
         results = {}
@@ -53,14 +56,14 @@ def run(ctx: StudyRun) -> None:
             ctx.metric(f"status_{name}_{key}", r.status)
             vf = r.value_function()
             curves[(key, name)] = (tr.states, vf(tr.states))
-    _layered_against_global(ctx, quick)
-    if quick:
+    _layered_against_global(ctx, cfg["steps_grid"])
+    if ctx.quick:
         ctx.note("quick mode: the dense and two-control grids are replaced by coarse ones (keys filled, numbers "
                  "not comparable)")
     _figures(ctx, curves)
 
 
-def _layered_against_global(ctx, quick):
+def _layered_against_global(ctx, steps_grid):
     """Both solver paths for the time-augmented problem: on the nominal grid and on a grid of one time step per
     layer (where the backward layer pass needs about one sweep per layer)."""
     import numpy as np
@@ -68,12 +71,12 @@ def _layered_against_global(ctx, quick):
     from ..grid import Grid, gd
 
     problem = vdp2_problem("1u")
-    fine_t = Grid([gd(1.0, 2.0, 11 if quick else 21), gd(1.0, 2.0, 11 if quick else 21),
-                   np.arange(0.0, 301.0 if quick else 1001.0)])
+    q1, q2, nt = steps_grid
+    fine_t = Grid([gd(1.0, 2.0, q1), gd(1.0, 2.0, q2), np.arange(0.0, float(nt))])
     for label, grid in (("nominal_1u", vdp2_grid("nominal-1u")), ("steps_1u", fine_t)):
         lay = layered_value_iteration(problem, grid, 2, eps=1e-3)
         glob = value_iteration(problem, grid, initial=0.0, eps=1e-3, max_iter=20_000, sweep="inplace")
-        ctx.metric(f"layered_equivalent_sweeps_{label}", lay.settings["equivalent_global_sweeps"])
+        ctx.metric(f"layered_equivalent_sweeps_{label}", lay.info["equivalent_global_sweeps"])
         ctx.metric(f"global_inplace_sweeps_{label}", glob.iterations)
         ctx.metric(f"layered_s_{label}", round(lay.wall_time, 2))
         ctx.metric(f"global_inplace_s_{label}", round(glob.wall_time, 2))
@@ -111,4 +114,4 @@ def _figures(ctx, curves):
 
 
 register(Study("vdp2", "2.6.3.1", "van der Pol oscillator 2: base-trajectory VI against conventional VI",
-               REFERENCE, run))
+               REFERENCE, run, MODES))

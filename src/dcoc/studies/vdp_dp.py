@@ -16,6 +16,8 @@ REFERENCE = {f"exit_time_q{q}": v for q, v in zip(Q0, (52, 58, 59, 59, 59, 59))}
 REFERENCE["iterations_k1.5_q25"] = 77
 REFERENCE.update({f"exit_time_q{q}_mu1": None for q in Q0})
 REFERENCE.update(optimum_fine_dp=None, optimum_fine_dp_mu1=None)
+MODES = {"full": {"gains_q25": np.round(np.arange(0.2, 2.01, 0.05), 2).tolist(), "fine_grid_q": 400},
+         "quick": {"gains_q25": [0.5, 1.0, 1.5, 1.9, 1.95], "fine_grid_q": 100}}
 
 
 def _solve(problem, q0, gain=1.0, max_iter=3000):
@@ -23,9 +25,9 @@ def _solve(problem, q0, gain=1.0, max_iter=3000):
 
 
 def run(ctx: StudyRun) -> None:
-    quick = ctx.quick
-    gains = (0.5, 1.0, 1.5, 1.9, 1.95) if quick else tuple(np.round(np.arange(0.2, 2.01, 0.05), 2))
-    fine_q = 100 if quick else 400
+    cfg = ctx.config
+    gains = tuple(cfg["gains_q25"])
+    fine_q = cfg["fine_grid_q"]
     horizon = 120
     ctx.settings.update(eps=0.1, initial=1.0, sweep="jacobi", interpolation="linear", x0=X0.tolist(),
                         gains_q25=list(gains), fine_grid=[fine_q, fine_q], fine_horizon=horizon)
@@ -95,4 +97,4 @@ def _figures(ctx, gains, curves, trajectories):
     ctx.save_figure(fig, "figure_2_7")
 
 
-register(Study("vdp-dp", "2.6.2.1", "van der Pol oscillator 1, grid DP", REFERENCE, run))
+register(Study("vdp-dp", "2.6.2.1", "van der Pol oscillator 1, grid DP", REFERENCE, run, MODES))

@@ -15,16 +15,18 @@ REFERENCE = {"zero_control_exit": 15, "milp_direct_N45_exit": 44, "milp_iter_exi
              "lp_direct_N55_exit": 44, "lp_iter_alpha5_exit": 44, "lp_iter_alpha15_exit": 44,
              "lp_iter_alpha25_exit": 43, "mpc_mean_step_ms": 2, "mpc_worst_step_ms": 7}
 
+MODES = {"full": {"timing_repeats": 100, "mpc_runs": 100}, "quick": {"timing_repeats": 3, "mpc_runs": 3}}
+
 
 def run(ctx: StudyRun) -> None:
     model = vdp_linear_model()
-    repeats = 3 if ctx.quick else 100
+    repeats = ctx.config["timing_repeats"]
     ctx.settings.update(x0=X0.tolist(), big_m=100, q=1, feasibility_tol=model.feasibility_tol, solver="HiGHS",
                         repeats_for_times=repeats, mpc_alpha_lp=25, N_ub="inf",
                         times="worst and median wall time of each whole procedure over the repeats")
     best = open_loop_table(ctx, model, X0, milp_N=(45, 55, 75), lp_N=(45, 55, 75), milp_alphas=(5, 10, 15),
                            alpha_lp_for_milp=25, lp_alphas=(5, 15, 25), repeats=repeats, time_limit=60)
-    mpc = mpc_runs(ctx, model, X0, 25, runs=3 if ctx.quick else 100, extra_alphas=(5, 15, 35))
+    mpc = mpc_runs(ctx, model, X0, 25, runs=ctx.config["mpc_runs"], extra_alphas=(5, 15, 35))
     if ctx.metrics["mpc_exit"] != 44:
         ctx.note("LP (3.19) has many optimal solutions; which one HiGHS returns decides the MPC's exit time "
                  f"({ctx.metrics['mpc_exit']} with alpha_LP = 25; see mpc_exit_alpha* for other alpha_LP)")
@@ -43,7 +45,7 @@ def _figure(ctx, model, best, mpc):
     a1.set_ylabel("r2")
     a1.legend(fontsize=8)
     a2.step(np.arange(best.exit_time), best.controls[:best.exit_time, 0], "b", where="post", label="MILP-iter")
-    a2.step(np.arange(len(mpc.controls)), mpc.controls[:, 0], "r--", where="post", label="MPC")
+    a2.step(np.arange(len(mpc.controls) - 1), mpc.controls[:-1, 0], "r--", where="post", label="MPC")
     for v in (-12, 12):
         a2.axhline(v, color="k", ls="--")
     a2.set_xlabel("t")
@@ -53,4 +55,4 @@ def _figure(ctx, model, best, mpc):
     ctx.save_figure(fig, "figure_3_2")
 
 
-register(Study("vdp-linear", "3.4.1.1", "van der Pol, linear model: MILP, LP and LP-based MPC", REFERENCE, run))
+register(Study("vdp-linear", "3.4.1.1", "van der Pol, linear model: MILP, LP and LP-based MPC", REFERENCE, run, MODES))
