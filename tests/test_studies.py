@@ -54,6 +54,19 @@ def test_intro_reaches_the_optimum(tmp_path):
     assert res["metrics"]["exit_time_optimal"] == 17 == res["reference"]["exit_time_optimal"]
 
 
+def test_figures_are_redrawn_from_results_json(tmp_path, capsys):
+    res = run_study("intro", out=tmp_path, progress=False, log=lambda s: None)
+    png = tmp_path / "figure_1_1.png"
+    first = png.read_bytes()
+    png.unlink()
+    data = res["figure_data"]["figure_1_1"]["data"]
+    assert data["exit_time"] == 17 and len(data["dp_states"]) == 18  # what the figure shows is in the file
+    assert main(["plot", str(tmp_path)]) == 0
+    assert png.read_bytes() == first  # the same drawing, from the file alone
+    assert main(["plot", str(tmp_path / "nowhere")]) == 2
+    assert "run the study first" in capsys.readouterr().err
+
+
 def test_interrupted_run_leaves_no_results(tmp_path):
     def boom(ctx):
         ctx.metric("x", 1)

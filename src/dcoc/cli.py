@@ -1,5 +1,6 @@
 """The ``dcoc`` command: ``dcoc studies`` lists the case studies, ``dcoc run STUDY [--quick] [--out DIR]``
-reproduces one and writes DIR/results.json and PNG figures."""
+reproduces one and writes DIR/results.json and PNG figures, ``dcoc plot DIR`` redraws the figures of a run from its
+results.json without recomputing anything."""
 
 from __future__ import annotations
 
@@ -16,9 +17,20 @@ def main(argv=None) -> int:
     run.add_argument("--quick", action="store_true", help="smaller grids / fewer runs, finishes in seconds")
     run.add_argument("--out", default=None, help="output folder (default results/STUDY)")
     run.add_argument("--no-progress", action="store_true", help="no progress bars")
+    plot = sub.add_parser("plot", help="redraw the figures of a run from its results.json")
+    plot.add_argument("dir", help="the output folder of a run (holding results.json)")
     args = parser.parse_args(argv)
 
     from .studies import REGISTRY, run_study
+    from .studies._base import redraw
+
+    if args.command == "plot":
+        try:
+            redraw(args.dir)
+        except (FileNotFoundError, ValueError, KeyError) as exc:
+            print(f"dcoc: {exc}", file=sys.stderr)
+            return 2
+        return 0
 
     if args.command == "studies":
         width = max(len(s) for s in REGISTRY)

@@ -39,13 +39,20 @@ def greedy_operator(problem: Problem, grid: Grid, values, beyond_grid: str = "cl
 def jacobi_gain_limit(problem: Problem, grid: Grid, values, beyond_grid: str = "clamp", hold_k0: bool = True,
                       n_eigs: int = 4):
     """The largest k for which the linearized Jacobi iteration converges, and the eigenvalues of A_pi of
-    smallest real part it was computed from: k_max = sup {k : |1 - k + k lambda| < 1 for those lambda}."""
+    smallest real part it was computed from: k_max = sup {k : |1 - k + k lambda| < 1 for those lambda}.
+
+    Up to 2000 updated states the spectrum is computed densely. Above that ARPACK's 'SR' iteration gives an
+    estimate: on the 25^3 van der Pol grid (14,488 states) it returned 1.75-1.79 from random start vectors (what
+    earlier versions did, so the figure changed from run to run) and 1.64-1.66 with 80 Lanczos vectors; a fixed start
+    vector and 40 vectors make it reproducible, not exact."""
     A, _ = greedy_operator(problem, grid, values, beyond_grid, hold_k0)
     if A.shape[0] <= 2000:
         lam = np.linalg.eigvals(A.toarray())
         lam = lam[np.argsort(lam.real)[:n_eigs]]
-    else:
-        lam = eigs(A, k=n_eigs, which="SR", return_eigenvectors=False, maxiter=50_000, tol=1e-8)
+    else:  # ARPACK from a fixed start vector: an estimate, but the same one in every run
+        v0 = np.random.default_rng(0).random(A.shape[0])
+        lam = eigs(A, k=n_eigs, which="SR", return_eigenvectors=False, maxiter=50_000, tol=1e-8,
+                   ncv=max(2 * n_eigs + 1, 40), v0=v0)
     k_max = np.inf
     for lm in lam:
         # |1 - k (1 - lm)|^2 < 1  <=>  k < 2 Re(1 - lm) / |1 - lm|^2

@@ -36,11 +36,11 @@ def stencil_csr(block, size: int) -> list[sp.csr_matrix]:
     off = np.asarray(block.offsets, dtype=np.int64)
     w = corner_weights(block.frac, off.size)
     mats = []
-    for j in range(M):
+    for j in range(M):  # entries corner by corner (the summation order of duplicate entries is part of the result)
         rows = np.nonzero(b[:, j] >= 0)[0]
-        cols = (b[rows, j][:, None] + off[None, :]).reshape(-1)
-        vals = w[rows, j].reshape(-1)
-        mats.append(sp.csr_matrix((vals, (np.repeat(rows, off.size), cols)), shape=(S, size)))
+        cols = (b[rows, j][None, :] + off[:, None]).reshape(-1)
+        vals = w[rows, j].T.reshape(-1)
+        mats.append(sp.csr_matrix((vals, (np.tile(rows, off.size), cols)), shape=(S, size)))
     return mats
 
 

@@ -131,9 +131,8 @@ class RowBuilder:
                              shape=(self.r, n_vars))
 
 
-def build_program(model: LinearDCOC, x0, N: int, tau_lb: int = 1, kind: str = "milp", *, t0: int = 0,
-                  big_m: float = 100.0, q=None, weight: float = 0.0) -> Program:
-    """The program ``kind`` for horizon N from x0 at time t0 (x0 in the caller's units)."""
+def _check_program_args(N, tau_lb, kind, big_m, weight) -> int:
+    """The argument errors of :func:`build_program`; returns tau_lb (1 for the recovery LP)."""
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     if int(N) != N or N < 1:
@@ -146,6 +145,13 @@ def build_program(model: LinearDCOC, x0, N: int, tau_lb: int = 1, kind: str = "m
         raise ValueError(f"big_m must be > 0, got {big_m}")
     if weight < 0:
         raise ValueError(f"weight must be >= 0, got {weight}")
+    return tau_lb
+
+
+def _columns(model: LinearDCOC, N: int, tau_lb: int, kind: str, q, weight: float):
+    """The variables [x_1..x_N, u_0..u_{N-1}, e_{tau_lb}..e_N, zeta_0..zeta_{N-1}]: their offsets, costs (3.14a) /
+    (3.35a), bounds and integrality. Returns (offsets (xo, uo, eo, zo), sizes (nu, ne, nv), has_zeta, c, col_lo,
+    col_hi, integ)."""
     n, p = model.n, model.p
     has_zeta = model._Babs is not None or weight > 0
     K = N - tau_lb + 1
@@ -174,11 +180,14 @@ def build_program(model: LinearDCOC, x0, N: int, tau_lb: int = 1, kind: str = "m
         col_lo[eo:eo + ne] = 0.0
     if has_zeta:
         col_lo[zo:] = 0.0
-    steps = [model.step_data(t0 + t) for t in range(N + 1)]
-    x0h = model.normalize(np.asarray(x0, dtype=float))
-    rb = RowBuilder()
+    return (xo, uo, eo, zo), (nu, ne, nv), has_zeta, c, col_lo, col_hi, integ
+
+
+def _dynamics_rows(rb: RowBuilder, steps, N: int, n: int, p: int, offsets, x0h) -> np.ndarray:
+    """x_{t+1} - A_t x_t - B_t u_t - B_abs,t zeta_t = d_t (+ A_0 x0 at t = 0), t-major: row t n + i. Returns the
+    row indices (N, n)."""
+    xo, uo, _, zo = offsets
     add = rb.add
-    # dynamics, t-major: row t n + i:  x_{t+1} - A_t x_t - B_t u_t - B_abs,t zeta_t = d_t (+ A_0 x0 at t = 0)
     T = np.arange(N)
     As = np.stack([steps[t].A for t in range(N)])
     Bs = np.stack([steps[t].B for t in range(N)])
@@ -195,11 +204,14 @@ def build_program(model: LinearDCOC, x0, N: int, tau_lb: int = 1, kind: str = "m
     rhs = np.stack([steps[t].d for t in range(N)])
     rhs[0] += steps[0].A @ x0h
     rb.bounds(rhs, rhs)
-    for t in range(N):
-        rb.controls(steps[t].Cc, steps[t].bc, uo + t * p, col_lo, col_hi)
-    if has_zeta:
-        rb.absolute(uo, zo, nu)
-    # state constraints of t = 1..N
+    return dyn_rows
+
+
+def _state_rows(rb: RowBuilder, steps, N: int, n: int, tau_lb: int, offsets, e_coef: float) -> np.ndarray:
+    """C_t x_t - M e_t <= b_t for t = 1..N (the e_t term from tau_lb on; M = big_m for the MILP, 1 for the LPs).
+    Returns the first row of each t (N + 1 entries, the last one past the block)."""
+    xo, _, eo, _ = offsets
+    add = rb.add
     ms = np.array([steps[t].Cs.shape[0] for t in range(1, N + 1)])
     state_rows = np.concatenate([[rb.r], rb.r + np.cumsum(ms)]).astype(np.int64)
     if np.all(ms == ms[0]):
@@ -210,17 +222,36 @@ def build_program(model: LinearDCOC, x0, N: int, tau_lb: int = 1, kind: str = "m
         for t in range(1, N + 1):
             i, j = np.nonzero(steps[t].Cs)
             add(state_rows[t - 1] + i, xo + (t - 1) * n + j, steps[t].Cs[i, j])
-    e_coef = -(big_m if kind == "milp" else 1.0)
     for k, t in enumerate(range(tau_lb, N + 1)):
         m = ms[t - 1]
         add(state_rows[t - 1] + np.arange(m), np.full(m, eo + k), np.full(m, e_coef))
     rb.bounds(-np.inf, np.concatenate([steps[t].bs for t in range(1, N + 1)]))
+    return state_rows
+
+
+def build_program(model: LinearDCOC, x0, N: int, tau_lb: int = 1, kind: str = "milp", *, t0: int = 0,
+                  big_m: float = 100.0, q=None, weight: float = 0.0) -> Program:
+    """The program ``kind`` for horizon N from x0 at time t0 (x0 in the caller's units)."""
+    tau_lb = _check_program_args(N, tau_lb, kind, big_m, weight)
+    n, p = model.n, model.p
+    offsets, (nu, ne, nv), has_zeta, c, col_lo, col_hi, integ = _columns(model, N, tau_lb, kind, q, weight)
+    _, uo, eo, zo = offsets
+    K = ne
+    steps = [model.step_data(t0 + t) for t in range(N + 1)]
+    x0h = model.normalize(np.asarray(x0, dtype=float))
+    rb = RowBuilder()
+    dyn_rows = _dynamics_rows(rb, steps, N, n, p, offsets, x0h)
+    for t in range(N):
+        rb.controls(steps[t].Cc, steps[t].bc, uo + t * p, col_lo, col_hi)
+    if has_zeta:
+        rb.absolute(uo, zo, nu)
+    state_rows = _state_rows(rb, steps, N, n, tau_lb, offsets, -(big_m if kind == "milp" else 1.0))
     mono_start = -1
     if kind != "recovery" and K > 1:  # e_{t-1} - e_t <= 0
         mono_start = rb.r
         k = np.arange(K - 1)
-        add(rb.r + k, eo + k, np.ones(K - 1))
-        add(rb.r + k, eo + k + 1, -np.ones(K - 1))
+        rb.add(rb.r + k, eo + k, np.ones(K - 1))
+        rb.add(rb.r + k, eo + k + 1, -np.ones(K - 1))
         rb.bounds(-np.inf, np.zeros(K - 1))
     A = rb.matrix(nv)
     rlo, rhi = np.concatenate(rb.lo), np.concatenate(rb.hi)

@@ -31,19 +31,10 @@ class TreeProgram(Program):
         return sol[s:s + self.n_inner * self.p].reshape(-1, self.p)
 
 
-def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t0: int = 0, kind: str = "milp",
-                       E=None, big_m: float = 100.0, beta: float = 0.0) -> TreeProgram:
-    if kind not in ("milp", "lp"):
-        raise ValueError(f"kind must be 'milp' or 'lp', got {kind!r}")
-    if tree.N < 1:
-        raise ValueError("the tree needs at least one node besides the root")
-    if beta < 0:
-        raise ValueError(f"beta must be >= 0, got {beta}")
-    n, p, N = model.n, model.p, tree.N
-    Wv = np.asarray(w_values, dtype=float).reshape(-1, 1) if np.ndim(w_values) == 1 else np.asarray(w_values, float)
-    E = np.eye(n) if E is None else np.asarray(E, dtype=float).reshape(n, -1)
-    if E.shape[1] != Wv.shape[1]:
-        raise ValueError(f"E must have shape (n, q) = ({n}, {Wv.shape[1]}), got {E.shape}")
+def _tree_columns(tree: ScenarioTree, n: int, p: int, kind: str, beta: float):
+    """The variables [x_eta (eta = 1..N), u_eta of the inner nodes, delta_eta (eta = 1..N), g >= |u| (beta > 0)]:
+    the inner nodes and their slots, the offsets, costs (5.27a) / (5.41a), bounds and integrality."""
+    N = tree.N
     inner = np.nonzero(~tree.is_leaf)[0]  # nodes with controls; the root is inner (N >= 1)
     slot = np.full(N + 1, -1, dtype=np.int64)
     slot[inner] = np.arange(inner.size)
@@ -65,9 +56,14 @@ def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t
         integ[do:do + N] = True
     if has_g:
         col_lo[go:] = 0.0
-    x0h = model.normalize(np.asarray(x0, dtype=float))
-    O = model.O
-    rb = RowBuilder()
+    return inner, slot, (xo, uo, do, go), has_g, nv, c, col_lo, col_hi, integ
+
+
+def _tree_dynamics_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, t0: int, x0h, Wv, E, slot, offsets):
+    """x_eta - A x_pre(eta) - B u_pre(eta) = d + E w_pre(eta) (normalized; + A x0 where the parent is the root),
+    one block of n rows per node eta = 1..N. Returns the row indices (N, n)."""
+    n, p, N = model.n, model.p, tree.N
+    xo, uo, _, _ = offsets
     add = rb.add
     eta = np.arange(1, N + 1)
     pre = tree.parent[1:]
@@ -88,32 +84,63 @@ def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t
         ii, jj = np.nonzero(s.B)
         add(dyn[sel][:, ii], uo + slot[pr][:, None] * p + jj[None, :],
             np.broadcast_to(-s.B[ii, jj], (sel.size, ii.size)))
-        rhs[sel] = s.d + (Wv[tree.w[pr]] @ E.T) * O
+        rhs[sel] = s.d + (Wv[tree.w[pr]] @ E.T) * model.O
         rhs[sel[~nonroot]] += s.A @ x0h
     rb.bounds(rhs, rhs)
-    for k in range(ni):  # controls of the inner nodes
-        s = model.step_data(int(t0 + tree.depth[inner[k]]))
-        rb.controls(s.Cc, s.bc, uo + k * p, col_lo, col_hi)
-    if has_g:
-        rb.absolute(uo, go, ni * p)
+    return dyn
+
+
+def _tree_state_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, t0: int, offsets, coef: float) -> None:
+    """C x_eta - M delta_eta <= b for every node eta = 1..N (M = big_m for the MILP, 1 for the LP)."""
+    n = model.n
+    xo, _, do, _ = offsets
+    eta = np.arange(1, tree.N + 1)
     t_node = t0 + tree.depth[eta]
-    coef = -(big_m if kind == "milp" else 1.0)
     for t in np.unique(t_node):
         s = model.step_data(int(t))
         sel = eta[t_node == t]
         m = s.Cs.shape[0]
         ii, jj = np.nonzero(s.Cs)
         rr = rb.r + np.arange(sel.size)[:, None] * m
-        add(rr + ii[None, :], xo + (sel[:, None] - 1) * n + jj[None, :],
-            np.broadcast_to(s.Cs[ii, jj], (sel.size, ii.size)))
-        add(rr + np.arange(m)[None, :], np.broadcast_to(do + sel[:, None] - 1, (sel.size, m)),
-            np.full((sel.size, m), coef))
+        rb.add(rr + ii[None, :], xo + (sel[:, None] - 1) * n + jj[None, :],
+               np.broadcast_to(s.Cs[ii, jj], (sel.size, ii.size)))
+        rb.add(rr + np.arange(m)[None, :], np.broadcast_to(do + sel[:, None] - 1, (sel.size, m)),
+               np.full((sel.size, m), coef))
         rb.bounds(-np.inf, np.tile(s.bs, sel.size))
+
+
+def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t0: int = 0, kind: str = "milp",
+                       E=None, big_m: float = 100.0, beta: float = 0.0) -> TreeProgram:
+    if kind not in ("milp", "lp"):
+        raise ValueError(f"kind must be 'milp' or 'lp', got {kind!r}")
+    if tree.N < 1:
+        raise ValueError("the tree needs at least one node besides the root")
+    if beta < 0:
+        raise ValueError(f"beta must be >= 0, got {beta}")
+    n, p, N = model.n, model.p, tree.N
+    Wv = np.asarray(w_values, dtype=float).reshape(-1, 1) if np.ndim(w_values) == 1 else np.asarray(w_values, float)
+    E = np.eye(n) if E is None else np.asarray(E, dtype=float).reshape(n, -1)
+    if E.shape[1] != Wv.shape[1]:
+        raise ValueError(f"E must have shape (n, q) = ({n}, {Wv.shape[1]}), got {E.shape}")
+    inner, slot, offsets, has_g, nv, c, col_lo, col_hi, integ = _tree_columns(tree, n, p, kind, beta)
+    _, uo, do, go = offsets
+    ni = inner.size
+    rb = RowBuilder()
+    dyn = _tree_dynamics_rows(rb, model, tree, t0, model.normalize(np.asarray(x0, dtype=float)), Wv, E, slot,
+                              offsets)
+    for k in range(ni):  # controls of the inner nodes
+        s = model.step_data(int(t0 + tree.depth[inner[k]]))
+        rb.controls(s.Cc, s.bc, uo + k * p, col_lo, col_hi)
+    if has_g:
+        rb.absolute(uo, go, ni * p)
+    _tree_state_rows(rb, model, tree, t0, offsets, -(big_m if kind == "milp" else 1.0))
+    eta = np.arange(1, N + 1)
+    pre = tree.parent[1:]
     nr = np.nonzero(pre > 0)[0]  # delta_pre - delta_eta <= 0
     if nr.size:
         k = np.arange(nr.size)
-        add(rb.r + k, do + pre[nr] - 1, np.ones(nr.size))
-        add(rb.r + k, do + eta[nr] - 1, -np.ones(nr.size))
+        rb.add(rb.r + k, do + pre[nr] - 1, np.ones(nr.size))
+        rb.add(rb.r + k, do + eta[nr] - 1, -np.ones(nr.size))
         rb.bounds(-np.inf, np.zeros(nr.size))
     A = rb.matrix(nv)
     prog = TreeProgram(kind, N, 1, c, A, np.concatenate(rb.lo), np.concatenate(rb.hi), col_lo, col_hi, integ, n, p,

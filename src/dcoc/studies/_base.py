@@ -14,7 +14,7 @@ from typing import Callable, Mapping
 
 from .._version import __version__
 
-__all__ = ["Study", "StudyRun", "REGISTRY", "register", "run_study", "format_table"]
+__all__ = ["Study", "StudyRun", "REGISTRY", "register", "run_study", "redraw", "format_table"]
 
 
 @dataclass
@@ -29,6 +29,7 @@ class StudyRun:
     settings: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
     figures: list = field(default_factory=list)
+    figure_data: dict = field(default_factory=dict)
     log: Callable[[str], None] = print
 
     def metric(self, key: str, value) -> None:
@@ -37,16 +38,13 @@ class StudyRun:
     def note(self, text: str) -> None:
         self.notes.append(text)
 
-    def save_figure(self, fig, name: str) -> None:
-        """Save a matplotlib figure as PNG atomically."""
-        path = self.out / f"{name}.png"
-        tmp = self.out / f".{name}.tmp.png"
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        os.replace(tmp, path)
-        self.figures.append(path.name)
-        from ._plot import plt
-
-        plt.close(fig)
+    def figure(self, name: str, draw: Callable[[dict], object], **data) -> None:
+        """Record the data of figure ``name`` (plain JSON) in results.json and draw it from that record with
+        ``draw(data) -> matplotlib Figure``: the same path ``dcoc plot DIR`` takes to redraw it without recomputing."""
+        plain = json.loads(json.dumps(_plain(data), allow_nan=False))
+        self.figure_data[name] = {"draw": _draw_name(draw), "data": plain}
+        save_figure(draw(plain), self.out, name)
+        self.figures.append(f"{name}.png")
 
 
 @dataclass
@@ -76,6 +74,47 @@ class Study:
 REGISTRY: dict[str, Study] = {}
 
 
+def save_figure(fig, out: Path, name: str) -> None:
+    """Save a matplotlib figure as DIR/name.png atomically and close it."""
+    from ._plot import plt
+
+    tmp = out / f".{name}.tmp.png"
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    os.replace(tmp, out / f"{name}.png")
+    plt.close(fig)
+
+
+def _draw_name(draw) -> str:
+    name = f"{draw.__module__}:{draw.__qualname__}"
+    if not draw.__module__.startswith("dcoc.studies.") or "<" in draw.__qualname__:
+        raise ValueError(f"a figure's draw function must be a module-level function of dcoc.studies, got {name}")
+    return name
+
+
+def _resolve_draw(name: str):
+    import importlib
+
+    module, _, qual = name.partition(":")
+    if not module.startswith("dcoc.studies.") or not qual.isidentifier():
+        raise ValueError(f"results.json names an unknown draw function {name!r}")
+    return getattr(importlib.import_module(module), qual)
+
+
+def redraw(out: str | os.PathLike, log: Callable[[str], None] = print) -> list[str]:
+    """Draw every figure of the run in ``out`` again from its results.json (nothing is recomputed)."""
+    out = Path(out)
+    path = out / "results.json"
+    if not path.exists():
+        raise FileNotFoundError(f"{path} does not exist: run the study first (dcoc run STUDY --out {out})")
+    results = json.loads(path.read_text())
+    drawn = []
+    for name, rec in results.get("figure_data", {}).items():
+        save_figure(_resolve_draw(rec["draw"])(rec["data"]), out, name)
+        drawn.append(f"{name}.png")
+    log(f"redrew {len(drawn)} figure(s) of {results.get('study')} in {out}")
+    return drawn
+
+
 def register(study: Study) -> Study:
     REGISTRY[study.id] = study
     return study
@@ -83,12 +122,12 @@ def register(study: Study) -> Study:
 
 def _plain(v):
     """JSON-ready numbers (NaN and inf become null)."""
-    if hasattr(v, "item"):
-        v = v.item()
+    if hasattr(v, "tolist"):  # NumPy arrays and scalars
+        v = v.tolist()
     if isinstance(v, float) and not math.isfinite(v):
         return None
     if isinstance(v, dict):
-        return {k: _plain(x) for k, x in v.items()}
+        return {str(k): _plain(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
         return [_plain(x) for x in v]
     return v
@@ -144,6 +183,7 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
         "settings": _plain(run.settings),
         "notes": run.notes,
         "figures": run.figures,
+        "figure_data": run.figure_data,
         "wall_time_s": round(wall, 3),
     }
     tmp = out / ".results.json.tmp"

@@ -38,16 +38,21 @@ def best(deltas, iters):
 
 
 def plot_curves(ctx, deltas, curves: dict, title: str, name: str, ylabel="iterations to max|e| <= 0.01"):
+    """Iterations against delta, one curve per damping (Figures 4.6, 4.8, 4.9)."""
+    ctx.figure(name, draw_curves, deltas=deltas, curves=curves, title=title, ylabel=ylabel)
+
+
+def draw_curves(d):
     from ._plot import plt
 
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
-    for (label, it), mk in zip(curves.items(), ("ko", "rx", "go", "bs")):
-        ax.plot(deltas, [np.nan if v is None else v for v in it], mk, mfc="none", label=label)
+    for (label, it), mk in zip(d["curves"].items(), ("ko", "rx", "go", "bs")):
+        ax.plot(d["deltas"], np.asarray(it, dtype=float), mk, mfc="none", label=label)
     ax.set_xlabel("learning rate delta")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    ax.set_ylabel(d["ylabel"])
+    ax.set_title(d["title"])
     ax.legend(fontsize=8)
-    ctx.save_figure(fig, name)
+    return fig
 
 
 def mc_metrics(ctx, mc, prefix: str, dt: float | None = None, unit: str = "") -> None:

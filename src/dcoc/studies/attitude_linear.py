@@ -46,24 +46,31 @@ def run(ctx: StudyRun) -> None:
 
 
 def _figure(ctx, res):
+    model, best, mpc = res
+    ctx.figure("figure_3_3", draw_figure_3_3, milp_states=model.trajectory(X0, best.controls[:best.exit_time]),
+               milp_controls=best.controls[:best.exit_time], milp_exit=best.exit_time, mpc_states=mpc.states,
+               mpc_controls=mpc.controls[:-1], mpc_exit=mpc.exit_time)
+
+
+def draw_figure_3_3(d):
     from ._plot import plt
 
-    model, best, mpc = res
-    traj = model.trajectory(X0, best.controls[:best.exit_time])
+    traj, mpc = np.asarray(d["milp_states"], dtype=float), np.asarray(d["mpc_states"], dtype=float)
+    mu, pu = np.asarray(d["milp_controls"], dtype=float), np.asarray(d["mpc_controls"], dtype=float)
     fig, ax = plt.subplots(3, 1, figsize=(6, 7.5), sharex=True)
-    ax[0].plot(np.arange(len(traj)), traj[:, 1] / DEG, "b", label=f"MILP-iter (tau = {best.exit_time})")
-    ax[0].plot(np.arange(len(mpc.states)), mpc.states[:, 1] / DEG, "r--", label=f"MPC (tau = {mpc.exit_time})")
+    ax[0].plot(np.arange(len(traj)), traj[:, 1] / DEG, "b", label=f"MILP-iter (tau = {d['milp_exit']})")
+    ax[0].plot(np.arange(len(mpc)), mpc[:, 1] / DEG, "r--", label=f"MPC (tau = {d['mpc_exit']})")
     for v in (44.995, 45.005):
         ax[0].axhline(v, color="k", ls="--")
     ax[0].set_ylabel("theta [deg]")
     ax[0].legend(fontsize=8)
     for i, a in enumerate(ax[1:]):
-        a.step(np.arange(best.exit_time), best.controls[:best.exit_time, i], "b", where="post")
-        a.step(np.arange(len(mpc.controls) - 1), mpc.controls[:-1, i], "r--", where="post")
+        a.step(np.arange(len(mu)), mu[:, i], "b", where="post")
+        a.step(np.arange(len(pu)), pu[:, i], "r--", where="post")
         a.set_ylabel(f"alpha_w{2 * i + 1} [rad/s^2]")
     ax[2].set_xlabel("t (steps of 2 s)")
     ax[0].set_title("Figure 3.3 (attitude, linearized model)")
-    ctx.save_figure(fig, "figure_3_3")
+    return fig
 
 
 register(Study("attitude-linear", "3.4.1.2", "spacecraft attitude, two wheels, linear model: MILP, LP, MPC",

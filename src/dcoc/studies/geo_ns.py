@@ -124,14 +124,27 @@ def _paths_agree(ctx, model, problem, shape):
 
 
 def _figures(ctx, model, runs):
+    """Figures 2.12-2.13 from the runs sampled at the decision instants (every STEPS steps of DT): the controls are
+    held between them, so they are kept exactly; the states are drawn at that sampling."""
+    labels = {"bt": "base-trajectory VI", "vi": "conventional VI"}
+    data = {}
+    for name, (states, controls, r) in runs.items():
+        k = np.arange(0, len(states), STEPS)
+        data[labels[name]] = {"days": k * DT / DAY, "states": states[k, :3], "values": r.value_function()(states[k]),
+                              "control_days": np.arange(0, len(controls), STEPS) * DT / DAY,
+                              "controls": controls[::STEPS] * 1e6}
+    ctx.figure("figure_2_12", draw_figure_2_12, runs=data)
+    ctx.figure("figure_2_13", draw_figure_2_13, runs=data)
+
+
+def draw_figure_2_12(d):
     from ._plot import plt
 
-    labels = {"bt": "base-trajectory VI", "vi": "conventional VI"}
     fig, axs = plt.subplots(3, 1, figsize=(6, 8), sharex=True)
-    for name, (states, _, _) in runs.items():
-        days = np.arange(len(states)) * DT / DAY
+    for label, run in d["runs"].items():
+        states = np.asarray(run["states"], dtype=float)
         for ax, col, scale in zip(axs, range(3), (1e-3, 1.0, 1.0)):
-            ax.plot(days, states[:, col] * scale, lw=0.8, label=labels[name])
+            ax.plot(run["days"], states[:, col] * scale, lw=0.8, label=label)
     for ax, lab, lim in zip(axs, ("r [km]", "v [m/s]", "fuel"), (7.4, 0.65, None)):
         ax.set_ylabel(lab)
         if lim:
@@ -140,19 +153,22 @@ def _figures(ctx, model, runs):
     axs[0].legend(fontsize=7)
     axs[-1].set_xlabel("time [days]")
     axs[0].set_title("Figure 2.12 (N-S GEO station keeping, x0 = [0, 0, 10, 0])")
-    ctx.save_figure(fig, "figure_2_12")
+    return fig
+
+
+def draw_figure_2_13(d):
+    from ._plot import plt
+
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
-    for name, (states, controls, r) in runs.items():
-        days = np.arange(len(controls)) * DT / DAY
-        a1.step(days, controls * 1e6, where="post", lw=0.8, label=labels[name])
-        k = np.arange(0, len(states), STEPS)
-        a2.plot(k * DT / DAY, r.value_function()(states[k]), lw=0.8, label=labels[name])
+    for label, run in d["runs"].items():
+        a1.step(run["control_days"], run["controls"], where="post", lw=0.8, label=label)
+        a2.plot(run["days"], run["values"], lw=0.8, label=label)
     a1.set_ylabel("u [1e-6 m/s^2]")
     a2.set_ylabel("F_dis along the run [1000-s steps]")
     a2.set_xlabel("time [days]")
     a1.legend(fontsize=7)
     a1.set_title("Figure 2.13 (N-S GEO station keeping)")
-    ctx.save_figure(fig, "figure_2_13")
+    return fig
 
 
 register(Study("geo-ns", "2.6.3.2", "N-S GEO station keeping: base-trajectory VI against conventional VI",

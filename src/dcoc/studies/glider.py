@@ -71,20 +71,25 @@ def run(ctx: StudyRun) -> None:
 
 
 def _figure_4_8(ctx, trajs, dt):
+    ctx.figure("figure_4_8_trajectories", draw_figure_4_8, runs=[tr.states[:, :2] for tr in trajs], dt=dt)
+
+
+def draw_figure_4_8(d):
     from ._plot import plt
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 6))
-    for tr in trajs:
-        t = np.arange(tr.states.shape[0]) * dt / 60.0
-        a1.plot(t, tr.states[:, 0], lw=0.8)
-        a2.plot(t, tr.states[:, 1], lw=0.8)
+    for states in d["runs"]:
+        states = np.asarray(states, dtype=float)
+        t = np.arange(states.shape[0]) * d["dt"] / 60.0
+        a1.plot(t, states[:, 0], lw=0.8)
+        a2.plot(t, states[:, 1], lw=0.8)
     for a, lo, hi, name in ((a1, 1000, 3000, "h [ft]"), (a2, 0, 5, "s [miles]")):
         a.axhline(lo, color="r", ls=":")
         a.axhline(hi, color="r", ls=":")
         a.set_ylabel(name)
     a2.set_xlabel("t [min]")
     a1.set_title("Figure 4.8 middle and bottom (glider sample trajectories)")
-    ctx.save_figure(fig, "figure_4_8_trajectories")
+    return fig
 
 
 register(Study("glider", "4.6.2", "glider flight management, state-dependent chain", REFERENCE, run, MODES))

@@ -27,9 +27,6 @@ def run(ctx: StudyRun) -> None:
     ctx.metric("milp_status", milp.status)
     ctx.settings.update(milp="Algorithm 3.2, alpha_MILP = alpha_LP = 5, u in [0, 1] continuous")
 
-    from ._plot import plt
-
-    fig, ax = plt.subplots(figsize=(5, 3.5))
     x = X0.copy()
     pts = [x]
     for u in bang:
@@ -37,15 +34,23 @@ def run(ctx: StudyRun) -> None:
         pts.append(x)
         if not problem.in_G(x):
             break
-    pts = np.array(pts)
+    ctx.figure("figure_1_1", draw_figure_1_1, bang_states=np.array(pts), dp_states=traj.states,
+               exit_time=traj.exit_time)
+
+
+def draw_figure_1_1(d):
+    from ._plot import plt
+
+    pts, dp = np.asarray(d["bang_states"], dtype=float), np.asarray(d["dp_states"], dtype=float)
+    fig, ax = plt.subplots(figsize=(5, 3.5))
     ax.plot(pts[:, 0], pts[:, 1], "k.-", label="u = 0, ..., 0, 1, ..., 1")
-    ax.plot(traj.states[:, 0], traj.states[:, 1], "bo--", mfc="none", ms=7, label="greedy DP policy")
+    ax.plot(dp[:, 0], dp[:, 1], "bo--", mfc="none", ms=7, label="greedy DP policy")
     ax.plot([-3, 3, 3, -3, -3], [0, 0, 1, 1, 0], "r--", label="G")
     ax.set_xlabel("r1")
     ax.set_ylabel("r2")
     ax.legend(fontsize=8)
-    ax.set_title(f"Example (1.1): exit time {traj.exit_time}")
-    ctx.save_figure(fig, "figure_1_1")
+    ax.set_title(f"Example (1.1): exit time {d['exit_time']}")
+    return fig
 
 
 register(Study("intro", "1.1", "example (1.1)", {"exit_time_optimal": 17, "exit_time_milp": 17}, run))

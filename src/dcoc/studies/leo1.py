@@ -133,55 +133,75 @@ def run(ctx: StudyRun) -> None:
 
 
 def _figures(ctx, gains, results, k0s, deltas, adaptive, runs):
+    def its(r):
+        return r.iterations if r.success else None
+
+    ctx.figure("figure_2_2", draw_figure_2_2, gains=gains, iterations=[its(results[float(k)]) for k in gains],
+               delta_v={f"{k:g}": results[k].delta_v[:400] for k in (0.5, 1.0, 2.75) if k in results})
+    ctx.figure("figure_2_3", draw_figure_2_3, deltas=deltas,
+               iterations={f"{k0:g}": [its(adaptive[(k0, float(d))]) for d in deltas] for k0 in k0s},
+               delta_v={f"k0 = {k[0]:g}, delta = {k[1]:g}": adaptive[k].delta_v for k in ((2.0, 0.013), (1.5, 0.005))
+                        if k in adaptive} | {"conventional VI": results[1.0].delta_v[:5000]})
+    for alt, name in ((300, "figure_2_4"), (275, "figure_2_5")):
+        tr = runs[alt]
+        step = max(1, tr.t.size // 20000)
+        u = np.nan_to_num(tr.controls[:-1, 0])
+        ctx.figure(name, draw_lifetime, alt_km=alt, days=tr.t[::step] * DT / DAY,
+                   altitude_km=(tr.states[::step, 0] - R_E) / 1e3, day_per_record=(tr.t[1] - tr.t[0]) * DT / DAY,
+                   thrust_on=np.nonzero(u)[0], steps=u.size)
+
+
+def draw_figure_2_2(d):
     from ._plot import plt
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 6))
-    a1.plot(gains, [results[float(k)].iterations if results[float(k)].success else np.nan for k in gains], "o-")
+    a1.plot(d["gains"], np.asarray(d["iterations"], dtype=float), "o-")
     a1.set_xlabel("k")
     a1.set_ylabel("iterations")
     a1.set_title("Figure 2.2: proportional feedback VI")
-    for k in (0.5, 1.0, 2.75):
-        if k in results:
-            dv = results[k].delta_v[:400]
-            a2.plot(np.arange(1, dv.size + 1), dv, label=f"k = {k:g}")
+    for k, dv in d["delta_v"].items():
+        a2.plot(np.arange(1, len(dv) + 1), dv, label=f"k = {k}")
     a2.set_xlabel("n")
     a2.set_ylabel("Delta V_n (2.68)")
     a2.legend()
-    ctx.save_figure(fig, "figure_2_2")
+    return fig
+
+
+def draw_figure_2_3(d):
+    from ._plot import plt
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 6))
-    for k0 in k0s:
-        a1.plot(deltas, [adaptive[(k0, float(d))].iterations if adaptive[(k0, float(d))].success else np.nan
-                         for d in deltas], "o-", label=f"k0 = {k0:g}")
+    for k0, it in d["iterations"].items():
+        a1.plot(d["deltas"], np.asarray(it, dtype=float), "o-", label=f"k0 = {k0}")
     a1.set_xlabel("delta")
     a1.set_ylabel("iterations")
     a1.legend()
     a1.set_title("Figure 2.3: adaptive proportional feedback VI")
-    for key in ((2.0, 0.013), (1.5, 0.005)):
-        if key in adaptive:
-            dv = adaptive[key].delta_v
-            a2.plot(np.arange(1, dv.size + 1), dv, label=f"k0 = {key[0]:g}, delta = {key[1]:g}")
-    dv = results[1.0].delta_v[:5000]
-    a2.plot(np.arange(1, dv.size + 1), dv, label="conventional VI")
+    for label, dv in d["delta_v"].items():
+        a2.plot(np.arange(1, len(dv) + 1), dv, label=label)
     a2.set_xlabel("n")
     a2.set_ylabel("Delta V_n")
     a2.legend(fontsize=8)
-    ctx.save_figure(fig, "figure_2_3")
+    return fig
 
-    for alt, name in ((300, "figure_2_4"), (275, "figure_2_5")):
-        tr = runs[alt]
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 5), sharex=True)
-        days = tr.t * DT / DAY
-        step = max(1, tr.t.size // 20000)
-        a1.plot(days[::step], (tr.states[::step, 0] - R_E) / 1e3, lw=0.6)
-        a1.axhline(ALT_MIN / 1e3, color="b")
-        a1.axhline(ALT_MAX / 1e3, color="b")
-        a1.set_ylabel("altitude (km)")
-        a1.set_title(f"initial circular orbit at {alt} km")
-        a2.plot(days[:-1], np.nan_to_num(tr.controls[:-1, 0]) / F_T, lw=0.6)
-        a2.set_ylabel("u / F_t")
-        a2.set_xlabel("time (days)")
-        ctx.save_figure(fig, name)
+
+def draw_lifetime(d):
+    """Figures 2.4-2.5: altitude and thrust of a closed-loop run (the thrust is bang-bang: 0 or F_t, stored as the
+    recorded steps where it is on)."""
+    from ._plot import plt
+
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 5), sharex=True)
+    a1.plot(d["days"], d["altitude_km"], lw=0.6)
+    a1.axhline(ALT_MIN / 1e3, color="b")
+    a1.axhline(ALT_MAX / 1e3, color="b")
+    a1.set_ylabel("altitude (km)")
+    a1.set_title(f"initial circular orbit at {d['alt_km']} km")
+    u = np.zeros(d["steps"])
+    u[np.asarray(d["thrust_on"], dtype=np.int64)] = 1.0
+    a2.plot(np.arange(d["steps"]) * d["day_per_record"], u, lw=0.6)
+    a2.set_ylabel("u / F_t")
+    a2.set_xlabel("time (days)")
+    return fig
 
 
 register(Study("leo1", "2.6.1", "LEO satellite station keeping 1", REFERENCE, run, MODES))

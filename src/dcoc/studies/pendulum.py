@@ -59,24 +59,31 @@ def run(ctx: StudyRun) -> None:
 
 
 def _figure_4_7(ctx, tr, dt):
+    ctx.figure("figure_4_7", draw_figure_4_7, states=tr.states, controls=tr.controls[:-1, 0], dt=dt,
+               censored=tr.censored, exit_time=tr.exit_time)
+
+
+def draw_figure_4_7(d):
     from ._plot import plt
 
-    t = np.arange(tr.states.shape[0]) * dt
+    dt = d["dt"]
+    states, controls = np.asarray(d["states"], dtype=float), np.asarray(d["controls"], dtype=float)
+    t = np.arange(states.shape[0]) * dt
     fig, ax = plt.subplots(3, 1, figsize=(6, 7))
     for a, i, name, lim in ((ax[0], 0, "phi [rad]", 0.4), (ax[1], 1, "omega [rad/s]", 1.2)):
-        a.plot(t, tr.states[:, i], lw=0.5)
+        a.plot(t, states[:, i], lw=0.5)
         a.axhline(lim, color="r", ls="--")
         a.axhline(-lim, color="r", ls="--")
         a.set_ylabel(name)
-    k = min(len(tr.controls), int(round(25 / dt)))
-    ax[2].step(t[:k], tr.controls[:k, 0], where="post", lw=0.8)
+    k = min(len(controls), int(round(25 / dt)))
+    ax[2].step(t[:k], controls[:k], where="post", lw=0.8)
     ax[2].axhline(1, color="r", ls="--")
     ax[2].axhline(-1, color="r", ls="--")
     ax[2].set_ylabel("M_u [N m]")
     ax[2].set_xlabel("t [s]")
-    state = "censored" if tr.censored else "exit"
-    ax[0].set_title(f"Figure 4.7 (pendulum sample, {state} at {tr.exit_time * dt:.1f} s)")
-    ctx.save_figure(fig, "figure_4_7")
+    state = "censored" if d["censored"] else "exit"
+    ax[0].set_title(f"Figure 4.7 (pendulum sample, {state} at {d['exit_time'] * dt:.1f} s)")
+    return fig
 
 
 register(Study("pendulum", "4.6.1", "stochastic pendulum, adaptive VI with damping", REFERENCE, run, MODES))

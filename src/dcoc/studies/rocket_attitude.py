@@ -100,29 +100,35 @@ def _readings(ctx, shape):
 
 
 def _figure(ctx, tr, vf):
+    ctx.figure("figure_2_15", draw_figure_2_15, states=tr.states, controls=tr.controls[:-1],
+               values_s=vf(tr.states) * DT)
+
+
+def draw_figure_2_15(d):
     from ._plot import plt
 
+    states, controls = np.asarray(d["states"], dtype=float), np.asarray(d["controls"], dtype=float)
     fig, axs = plt.subplots(2, 2, figsize=(9, 7))
     th = np.linspace(0, 2 * np.pi, 200)
     axs[0, 0].plot(THETA_LIMIT * np.cos(th), THETA_LIMIT * np.sin(th), "r-", lw=0.8)
-    axs[0, 0].plot(tr.states[:, 2], tr.states[:, 3], lw=0.8)
+    axs[0, 0].plot(states[:, 2], states[:, 3], lw=0.8)
     axs[0, 0].set_aspect("equal")
     axs[0, 0].set_xlabel("theta1")
     axs[0, 0].set_ylabel("theta2")
-    t = tr.states[:, 5]
-    axs[0, 1].plot(t, tr.states[:, 4])
+    t = states[:, 5]
+    axs[0, 1].plot(t, states[:, 4])
     axs[0, 1].set_xlabel("t [s]")
     axs[0, 1].set_ylabel("propellant m [kg]")
-    axs[1, 0].step(t[:-1], tr.controls[:-1, 0], where="post", lw=0.8, label="u1")
-    axs[1, 0].step(t[:-1], tr.controls[:-1, 1], where="post", lw=0.8, label="u2")
+    axs[1, 0].step(t[:-1], controls[:, 0], where="post", lw=0.8, label="u1")
+    axs[1, 0].step(t[:-1], controls[:, 1], where="post", lw=0.8, label="u2")
     axs[1, 0].set_xlabel("t [s]")
     axs[1, 0].set_ylabel("control moment [Nm]")
     axs[1, 0].legend(fontsize=7)
-    axs[1, 1].plot(t, vf(tr.states) * DT)
+    axs[1, 1].plot(t, d["values_s"])
     axs[1, 1].set_xlabel("t [s]")
     axs[1, 1].set_ylabel("F_dis along the run [s]")
     fig.suptitle("Figure 2.15 (spacecraft attitude control, nominal disturbances)")
-    ctx.save_figure(fig, "figure_2_15")
+    return fig
 
 
 register(Study("rocket-attitude", "2.6.4", "attitude control during a burn with time-varying mass and inertia",

@@ -76,41 +76,60 @@ def run(ctx: StudyRun) -> None:
 
 
 def _figures(ctx, Ns, means, lo, hi, tmean, tworst, dp_mean, sample):
+    ctx.figure("figure_5_3", draw_figure_5_3, N=Ns, means=means, lo=lo, hi=hi, dp_mean=dp_mean)
+    ctx.figure("figure_5_4", draw_figure_5_4, N=Ns, mean_ms=tmean, worst_ms=tworst)
+    if sample is not None:
+        ctx.figure("figure_5_2", draw_figure_5_2, states=sample.states, controls=sample.controls[:-1, 0],
+                   w=S.W_VALUES[sample.disturbances], exit_time=sample.exit_time)
+
+
+def draw_figure_5_3(d):
     from ._plot import plt
 
+    means = np.asarray(d["means"], dtype=float)
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
-    ax.errorbar(Ns, means, yerr=[np.subtract(means, lo), np.subtract(hi, means)], fmt="ko", capsize=3,
-                label="SMPC (95 % interval)")
-    ax.axhline(dp_mean, color="b", ls="--", label=f"DP reference {dp_mean:.2f}")
+    ax.errorbar(d["N"], means, yerr=[means - np.asarray(d["lo"]), np.asarray(d["hi"]) - means], fmt="ko",
+                capsize=3, label="SMPC (95 % interval)")
+    ax.axhline(d["dp_mean"], color="b", ls="--", label=f"DP reference {d['dp_mean']:.2f}")
     ax.set_xlabel("N")
     ax.set_ylabel("mean first exit time")
     ax.legend(fontsize=8)
     ax.set_title("Figure 5.3")
-    ctx.save_figure(fig, "figure_5_3")
+    return fig
+
+
+def draw_figure_5_4(d):
+    from ._plot import plt
+
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4))
-    a1.plot(Ns, tmean, "ko-")
-    a2.plot(Ns, tworst, "ro-")
+    a1.plot(d["N"], d["mean_ms"], "ko-")
+    a2.plot(d["N"], d["worst_ms"], "ro-")
     a1.set_ylabel("mean time per step [ms]")
     a2.set_ylabel("worst time per step [ms]")
     for a in (a1, a2):
         a.set_xlabel("N")
         a.set_yscale("log")
     fig.suptitle("Figure 5.4")
-    ctx.save_figure(fig, "figure_5_4")
-    if sample is not None:
-        fig, ax = plt.subplots(2, 2, figsize=(9, 5.5))
-        t = np.arange(sample.states.shape[0])
-        for a, i, name in ((ax[0, 0], 0, "r1"), (ax[0, 1], 1, "r2")):
-            a.plot(t, sample.states[:, i], "k.-")
-            a.axhline(2, color="r", ls="--")
-            a.axhline(-2, color="r", ls="--")
-            a.set_ylabel(name)
-        ax[1, 0].step(t[:-1], sample.controls[:-1, 0], where="post")
-        ax[1, 0].set_ylabel("u")
-        ax[1, 1].step(t, S.W_VALUES[sample.disturbances], where="post")
-        ax[1, 1].set_ylabel("w")
-        fig.suptitle(f"Figure 5.2 (SMPC, N = 100, exit at {sample.exit_time})")
-        ctx.save_figure(fig, "figure_5_2")
+    return fig
+
+
+def draw_figure_5_2(d):
+    from ._plot import plt
+
+    states = np.asarray(d["states"], dtype=float)
+    fig, ax = plt.subplots(2, 2, figsize=(9, 5.5))
+    t = np.arange(states.shape[0])
+    for a, i, name in ((ax[0, 0], 0, "r1"), (ax[0, 1], 1, "r2")):
+        a.plot(t, states[:, i], "k.-")
+        a.axhline(2, color="r", ls="--")
+        a.axhline(-2, color="r", ls="--")
+        a.set_ylabel(name)
+    ax[1, 0].step(t[:-1], d["controls"], where="post")
+    ax[1, 0].set_ylabel("u")
+    ax[1, 1].step(t, d["w"], where="post")
+    ax[1, 1].set_ylabel("w")
+    fig.suptitle(f"Figure 5.2 (SMPC, N = 100, exit at {d['exit_time']})")
+    return fig
 
 
 register(Study("smpc-tree", "5.5.1", "tree-based SMPC, influence of the tree size", REFERENCE, run, MODES))

@@ -93,24 +93,31 @@ def _coarse_2u():
 
 
 def _figures(ctx, curves):
+    for tag, fig_name in (("1u", "figure_2_10"), ("2u", "figure_2_11")):
+        runs = [{"label": f"{'base-trajectory' if name == 'bt' else 'conventional'} VI, {key.split('_')[0]}",
+                 "states": states[:, :3], "values": values}
+                for (key, name), (states, values) in curves.items() if key.endswith(tag)]
+        ctx.figure(fig_name, draw_trajectories, runs=runs,
+                   title=f"{fig_name.replace('_', ' ').title()} (VDP 2, {tag})")
+
+
+def draw_trajectories(d):
+    """Figures 2.10-2.11: the closed-loop trajectories and F_dis along them."""
     from ._plot import plt
 
-    for tag, fig_name in (("1u", "figure_2_10"), ("2u", "figure_2_11")):
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(5.5, 7))
-        for (key, name), (states, values) in curves.items():
-            if not key.endswith(tag):
-                continue
-            label = f"{'base-trajectory' if name == 'bt' else 'conventional'} VI, {key.split('_')[0]}"
-            a1.plot(states[:, 0], states[:, 1], lw=0.8, label=f"{label} (tau = {len(states) - 1})")
-            a2.plot(states[:, 2], values, lw=0.8, label=label)
-        a1.plot([1, 2, 2, 1, 1], [1, 1, 2, 2, 1], "k--")
-        a1.set_xlabel("r1")
-        a1.set_ylabel("r2")
-        a1.legend(fontsize=7)
-        a2.set_xlabel("t [steps]")
-        a2.set_ylabel("F_dis along the trajectory")
-        a1.set_title(f"{fig_name.replace('_', ' ').title()} (VDP 2, {tag})")
-        ctx.save_figure(fig, fig_name)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(5.5, 7))
+    for run in d["runs"]:
+        states = np.asarray(run["states"], dtype=float)
+        a1.plot(states[:, 0], states[:, 1], lw=0.8, label=f"{run['label']} (tau = {len(states) - 1})")
+        a2.plot(states[:, 2], run["values"], lw=0.8, label=run["label"])
+    a1.plot([1, 2, 2, 1, 1], [1, 1, 2, 2, 1], "k--")
+    a1.set_xlabel("r1")
+    a1.set_ylabel("r2")
+    a1.legend(fontsize=7)
+    a2.set_xlabel("t [steps]")
+    a2.set_ylabel("F_dis along the trajectory")
+    a1.set_title(d["title"])
+    return fig
 
 
 register(Study("vdp2", "2.6.3.1", "van der Pol oscillator 2: base-trajectory VI against conventional VI",

@@ -73,20 +73,34 @@ def run(ctx: StudyRun) -> None:
 
 
 def _figures(ctx, gains, curves, trajectories):
+    ctx.figure("figure_2_6", draw_figure_2_6, gains=gains, curves={f"{mu:g}": it for mu, it in curves.items()})
+    ctx.figure("figure_2_7", draw_figure_2_7, runs={f"{mu:g}": {"states": tr.states, "t": tr.t,
+                                                                 "controls": tr.controls[:-1, 0],
+                                                                 "exit_time": tr.exit_time}
+                                                   for mu, tr in trajectories.items()})
+
+
+def draw_figure_2_6(d):
     from ._plot import plt
 
     fig, ax = plt.subplots(figsize=(5, 3.5))
-    for mu, it in curves.items():
-        ax.plot(gains, [np.nan if v is None else v for v in it], "o-", label=f"mu = {mu:g}")
+    for mu, it in d["curves"].items():
+        ax.plot(d["gains"], np.asarray(it, dtype=float), "o-", label=f"mu = {mu}")
     ax.set_xlabel("gain k")
     ax.set_ylabel("iterations to max|e| <= 0.1")
     ax.set_title("Figure 2.6 (DP, q0 = 25)")
     ax.legend()
-    ctx.save_figure(fig, "figure_2_6")
+    return fig
+
+
+def draw_figure_2_7(d):
+    from ._plot import plt
+
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(5, 6))
-    for mu, tr in trajectories.items():
-        a1.plot(tr.states[:, 0], tr.states[:, 1], ".-", label=f"mu = {mu:g}, tau = {tr.exit_time}")
-        a2.step(tr.t[:-1], tr.controls[:-1, 0], where="post", label=f"mu = {mu:g}")
+    for mu, tr in d["runs"].items():
+        states = np.asarray(tr["states"], dtype=float)
+        a1.plot(states[:, 0], states[:, 1], ".-", label=f"mu = {mu}, tau = {tr['exit_time']}")
+        a2.step(tr["t"][:-1], tr["controls"], where="post", label=f"mu = {mu}")
     a1.plot([1, 3, 3, 1, 1], [1, 1, 3, 3, 1], "r--")
     a1.set_xlabel("r1")
     a1.set_ylabel("r2")
@@ -94,7 +108,7 @@ def _figures(ctx, gains, curves, trajectories):
     a2.set_xlabel("t")
     a2.set_ylabel("u")
     a1.set_title("Figure 2.7 (DP, q0 = 25)")
-    ctx.save_figure(fig, "figure_2_7")
+    return fig
 
 
 register(Study("vdp-dp", "2.6.2.1", "van der Pol oscillator 1, grid DP", REFERENCE, run, MODES))

@@ -34,25 +34,31 @@ def run(ctx: StudyRun) -> None:
 
 
 def _figure(ctx, model, best, mpc):
+    ctx.figure("figure_3_2", draw_figure_3_2, milp_states=model.trajectory(X0, best.controls[:best.exit_time]),
+               milp_controls=best.controls[:best.exit_time, 0], milp_exit=best.exit_time, mpc_states=mpc.states,
+               mpc_controls=mpc.controls[:-1, 0], mpc_exit=mpc.exit_time)
+
+
+def draw_figure_3_2(d):
     from ._plot import plt
 
-    traj = model.trajectory(X0, best.controls[:best.exit_time])
+    traj, mpc = np.asarray(d["milp_states"], dtype=float), np.asarray(d["mpc_states"], dtype=float)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(5.5, 6.5))
-    a1.plot(traj[:, 0], traj[:, 1], "b.-", label=f"MILP-iter (tau = {best.exit_time})")
-    a1.plot(mpc.states[:, 0], mpc.states[:, 1], "r.--", label=f"MPC (tau = {mpc.exit_time})")
+    a1.plot(traj[:, 0], traj[:, 1], "b.-", label=f"MILP-iter (tau = {d['milp_exit']})")
+    a1.plot(mpc[:, 0], mpc[:, 1], "r.--", label=f"MPC (tau = {d['mpc_exit']})")
     a1.plot([1, 2, 2, 1, 1], [1, 1, 3, 3, 1], "k--")
     a1.set_xlabel("r1")
     a1.set_ylabel("r2")
     a1.legend(fontsize=8)
-    a2.step(np.arange(best.exit_time), best.controls[:best.exit_time, 0], "b", where="post", label="MILP-iter")
-    a2.step(np.arange(len(mpc.controls) - 1), mpc.controls[:-1, 0], "r--", where="post", label="MPC")
+    a2.step(np.arange(len(d["milp_controls"])), d["milp_controls"], "b", where="post", label="MILP-iter")
+    a2.step(np.arange(len(d["mpc_controls"])), d["mpc_controls"], "r--", where="post", label="MPC")
     for v in (-12, 12):
         a2.axhline(v, color="k", ls="--")
     a2.set_xlabel("t")
     a2.set_ylabel("u")
     a2.legend(fontsize=8)
     a1.set_title("Figure 3.2 (VDP, linear model)")
-    ctx.save_figure(fig, "figure_3_2")
+    return fig
 
 
 register(Study("vdp-linear", "3.4.1.1", "van der Pol, linear model: MILP, LP and LP-based MPC", REFERENCE, run, MODES))
