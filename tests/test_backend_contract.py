@@ -9,7 +9,8 @@ import pytest
 from dcoc import (Box, FiniteControls, Grid, MarkovChain, ModeModel, Problem, StochasticProblem, kernels,
                   value_iteration)
 from dcoc.dp import GainRule
-from dcoc.interpolation import GridArrays, method_code
+from dcoc.interpolation import method_code
+from dcoc.kernels.common import GridArrays
 from dcoc.kernels import get_backend
 from dcoc.operator import StencilOperator
 from dcoc.sets import polytope_form

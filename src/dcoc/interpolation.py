@@ -9,12 +9,11 @@ interpn with a zero extrapolation value): the approximate problem is then posed 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from . import kernels
 from .grid import Grid
+from .kernels.common import GridArrays
 from .sets import ConstraintSet
 
 __all__ = ["METHODS", "GridArrays", "locate", "ValueFunction"]
@@ -36,28 +35,6 @@ def method_code(method: str) -> int:
         return METHODS[method]
     except KeyError:
         raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}") from None
-
-
-@dataclass(frozen=True)
-class GridArrays:
-    """A grid as flat arrays for the compiled kernels."""
-
-    ndim: int
-    axes: np.ndarray
-    starts: np.ndarray
-    lens: np.ndarray
-    strides: np.ndarray
-    uniform: np.ndarray
-    spacing: np.ndarray
-    offsets: np.ndarray
-
-    @classmethod
-    def from_grid(cls, grid: Grid) -> "GridArrays":
-        lens = np.array(grid.shape, dtype=np.int64)
-        starts = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
-        return cls(grid.ndim, np.concatenate(grid.axes).astype(np.float64), starts, lens,
-                   grid.strides.astype(np.int64), grid.uniform.astype(np.bool_), grid.spacing.astype(np.float64),
-                   kernels.corner_offsets(grid.strides, grid.shape))
 
 
 def locate(grid: Grid, points: np.ndarray):

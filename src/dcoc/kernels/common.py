@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["METHOD_LINEAR", "METHOD_NEAREST", "METHOD_CUBIC", "GAIN_CONSTANT", "GAIN_ADAPTIVE", "GAIN_DAMPED",
-           "GainState", "corner_offsets"]
+           "GainState", "GridArrays", "corner_offsets"]
 
 METHOD_LINEAR, METHOD_NEAREST, METHOD_CUBIC = 0, 1, 2
 GAIN_CONSTANT, GAIN_ADAPTIVE, GAIN_DAMPED = 0, 1, 2
@@ -51,3 +51,26 @@ class GainState:
     def unit(cls, size: int) -> "GainState":
         """k = 1 everywhere: the conventional iteration, and the Bellman backup."""
         return cls(np.ones(size), np.zeros(1))
+
+
+@dataclass(frozen=True)
+class GridArrays:
+    """A grid as flat arrays for the kernels: the axes concatenated (``starts``, ``lens``), strides, which axes are
+    uniform and their spacing, and the corner offsets of a cell."""
+
+    ndim: int
+    axes: np.ndarray
+    starts: np.ndarray
+    lens: np.ndarray
+    strides: np.ndarray
+    uniform: np.ndarray
+    spacing: np.ndarray
+    offsets: np.ndarray
+
+    @classmethod
+    def from_grid(cls, grid) -> "GridArrays":
+        lens = np.array(grid.shape, dtype=np.int64)
+        starts = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
+        return cls(grid.ndim, np.concatenate(grid.axes).astype(np.float64), starts, lens,
+                   grid.strides.astype(np.int64), grid.uniform.astype(np.bool_), grid.spacing.astype(np.float64),
+                   corner_offsets(grid.strides, grid.shape))

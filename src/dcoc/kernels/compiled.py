@@ -10,7 +10,8 @@ import numpy as np
 from . import base_trajectory as _bt
 from . import cpu as _cpu
 from . import stochastic as _st
-from .reference import BACKEND as _REFERENCE
+from .common import GridArrays
+from .reference import lockstep_level
 
 __all__ = ["NumbaBackend", "BACKEND", "jit"]
 
@@ -44,12 +45,12 @@ class NumbaBackend:
         """The compiled form of :meth:`dcoc.kernels.reference.ReferenceBackend.staged_level` (one compiled loop
         per base trajectory, successors interpolated on the fly) when the problem has ``jit_dynamics`` and G a
         compiled membership test; the NumPy form otherwise."""
-        from ..interpolation import GridArrays
         from ..sets import Predicate, polytope_form
 
         G = problem.G
         if problem.jit_dynamics is None or not self.can_compile_set(G):
-            return _REFERENCE.staged_level(problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps)
+            return lockstep_level(problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps,
+                                  self.interpolate)
         if isinstance(G, Predicate):
             if beyond_grid == "zero":
                 raise ValueError("beyond_grid='zero' with a Predicate G is not compiled; use 'clamp'")

@@ -13,9 +13,10 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .common import GAIN_ADAPTIVE, GAIN_DAMPED, METHOD_CUBIC, METHOD_NEAREST, GainState
+from .common import (GAIN_ADAPTIVE, GAIN_DAMPED, METHOD_CUBIC, METHOD_LINEAR, METHOD_NEAREST, GainState,
+                     GridArrays)
 
-__all__ = ["ReferenceBackend", "BACKEND"]
+__all__ = ["ReferenceBackend", "BACKEND", "lockstep_level", "stencil_csr", "corner_weights"]
 
 
 def corner_weights(frac: np.ndarray, n_corners: int) -> np.ndarray:
@@ -77,6 +78,41 @@ def _finish(V_read, V_write, active, s0, S, e, dv):
     if V_write is not V_read:
         V_write[idle] = V_read[idle]
     return _summary(e, dv)
+
+
+def lockstep_level(problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps, interpolate):
+    """One level of the exact per-level base-trajectory pass, all trajectories advanced together: for each start,
+    the max over its base trajectory's states x_k (k = 0, 1, ..) and the switching controls of k + 1 + F(f(x_k, u_j)),
+    and the base exit time; F the linear interpolant of V (by ``interpolate``) in G (and the grid box for
+    ``beyond_grid='zero'``), 0 elsewhere. Returns (best, the longest base trajectory)."""
+    ga = GridArrays.from_grid(grid)
+
+    def F(Y):
+        inside = problem.in_G(Y)
+        if beyond_grid == "zero":
+            inside &= np.all((Y >= grid.lower) & (Y <= grid.upper), axis=-1)
+        out = np.zeros(Y.shape[0])
+        if inside.any():
+            out[inside] = interpolate(V, ga, Y[inside], METHOD_LINEAR)
+        return out
+
+    x = np.array(pts, dtype=float)
+    alive = np.arange(x.shape[0])
+    best = np.zeros(x.shape[0])
+    for k in range(max_steps + 1):
+        if alive.size == 0:
+            return best, k
+        if k == max_steps:
+            raise ValueError(f"{alive.size} base trajectories are still in G after max_steps = {max_steps} "
+                             "(Assumption 2.4 needs a finite exit time)")
+        for u in U_switch:
+            Y = np.asarray(problem.step(x, np.broadcast_to(u, (x.shape[0], problem.p))), dtype=float)
+            best[alive] = np.maximum(best[alive], k + 1.0 + F(Y))
+        x = np.asarray(problem.step(x, np.broadcast_to(base_control, (x.shape[0], problem.p))), dtype=float)
+        stay = problem.in_G(x)
+        best[alive[~stay]] = np.maximum(best[alive[~stay]], k + 1.0)
+        alive, x = alive[stay], x[stay]
+    return best, max_steps
 
 
 class ReferenceBackend:
@@ -262,29 +298,9 @@ class ReferenceBackend:
         return float(err.max()) if S else 0.0
 
     def staged_level(self, problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps):
-        """One level of the exact per-level base-trajectory pass, all trajectories advanced together: for each
-        start, max over its base trajectory's states x_k (k = 0, 1, ..) and the switching controls of
-        k + 1 + F(f(x_k, u_j)), and the base exit time. Returns (best, the longest base trajectory)."""
-        from ..interpolation import ValueFunction
-
-        F = ValueFunction(grid, V, problem.G, beyond_grid=beyond_grid, backend=self)
-        x = np.array(pts, dtype=float)
-        alive = np.arange(x.shape[0])
-        best = np.zeros(x.shape[0])
-        for k in range(max_steps + 1):
-            if alive.size == 0:
-                return best, k
-            if k == max_steps:
-                raise ValueError(f"{alive.size} base trajectories are still in G after max_steps = {max_steps} "
-                                 "(Assumption 2.4 needs a finite exit time)")
-            for u in U_switch:
-                Y = np.asarray(problem.step(x, np.broadcast_to(u, (x.shape[0], problem.p))), dtype=float)
-                best[alive] = np.maximum(best[alive], k + 1.0 + F(Y))
-            x = np.asarray(problem.step(x, np.broadcast_to(base_control, (x.shape[0], problem.p))), dtype=float)
-            stay = problem.in_G(x)
-            best[alive[~stay]] = np.maximum(best[alive[~stay]], k + 1.0)
-            alive, x = alive[stay], x[stay]
-        return best, max_steps
+        """One level of the exact per-level base-trajectory pass (see :func:`lockstep_level`)."""
+        return lockstep_level(problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps,
+                              self.interpolate)
 
     # -- threads and compilation ------------------------------------------------------------------------------
     def set_threads(self, n: int) -> None:
