@@ -81,7 +81,7 @@ def main():
     m_j, m_c, m_r = peak_mb(jacobi), peak_mb(csr), peak_mb(reference)
     csr_mb = sum(m.data.nbytes + m.indices.nbytes + m.indptr.nbytes for m in mats) / 2**20
 
-    bytes_sweep = blk.base.nbytes + blk.frac.nbytes + 3 * V.nbytes + K.nbytes + active.nbytes
+    bytes_sweep = blk.base.nbytes + blk.frac.nbytes + 3 * V.nbytes + gain.K.nbytes + active.nbytes
     big = np.ones(50_000_000)
     dst = np.empty_like(big)
     t_copy = median_time(lambda: np.copyto(dst, big), 5)

@@ -45,7 +45,7 @@ def _state(rng, rule, size):
 
 
 def _one_sweep(op, backend, V0, sweep, active, gain):
-    """One sweep of ``op`` on ``backend`` from copies of V0 and the gains: (the written values, (max |e|, dv), gains)."""
+    """One sweep of ``op`` on ``backend`` from copies of V0 and the gains: (written values, (max |e|, dv), gains)."""
     V = V0.copy()
     W = V if sweep == "inplace" else np.full_like(V, -7.0)
     gs = kernels.GainState(gain.K.copy(), gain.e_prev.copy(), gain.mode, gain.delta, gain.zeta, gain.kmin, gain.kmax)

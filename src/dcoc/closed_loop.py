@@ -23,7 +23,7 @@ one for the mode theta_t (unused without modes), one for the next disturbance w_
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -89,32 +89,42 @@ class FunctionPlant:
 
 
 class _Deterministic:
+    """x' = f(x, u[, t]) of a :class:`dcoc.Problem`, vectorized over the runs."""
+
     stochastic = False
 
     def __init__(self, plant):
         self.plant = plant
         self.n, self.p = plant.n, plant.p
+        self.constant_yield = plant.constant_yield
 
     def in_G(self, X, T):
-        if isinstance(self.plant, FunctionPlant):
-            return np.array([bool(self.plant.in_G(x, int(t))) for x, t in zip(X, T)], dtype=bool)
         return self.plant.in_G(X)
 
     def advance(self, X, U, T, W, r):
-        if isinstance(self.plant, FunctionPlant):
-            Y = np.array([np.asarray(self.plant.step(x, u, int(t)), dtype=float) for x, u, t in zip(X, U, T)])
-            return Y.reshape(X.shape), W, None
         return self.plant.step(X, U, T), W, None
 
     def yields(self, X, U):
-        if isinstance(self.plant, FunctionPlant):
-            return np.ones(X.shape[0]) if self.plant.yield_fn is None else self.plant.yield_fn(X, U)
         return self.plant.yield_value(X, U)
 
-    @property
-    def constant_yield(self):
-        return 1.0 if isinstance(self.plant, FunctionPlant) and self.plant.yield_fn is None else \
-            getattr(self.plant, "constant_yield", None)
+
+class _Function(_Deterministic):
+    """A :class:`FunctionPlant`, one run state at a time."""
+
+    def __init__(self, plant: FunctionPlant):
+        self.plant = plant
+        self.n, self.p = plant.n, plant.p
+        self.constant_yield = 1.0 if plant.yield_fn is None else None
+
+    def in_G(self, X, T):
+        return np.array([bool(self.plant.in_G(x, int(t))) for x, t in zip(X, T)], dtype=bool)
+
+    def advance(self, X, U, T, W, r):
+        Y = np.array([np.asarray(self.plant.step(x, u, int(t)), dtype=float) for x, u, t in zip(X, U, T)])
+        return Y.reshape(X.shape), W, None
+
+    def yields(self, X, U):
+        return np.asarray(self.plant.yield_fn(X, U), dtype=float)
 
 
 class _Markov(_Deterministic):
@@ -140,9 +150,12 @@ class _Markov(_Deterministic):
 
 
 def _plant(plant):
+    """The engine's adapter of a plant (made once per run_closed_loop)."""
     if isinstance(plant, StochasticProblem):
         return _Markov(plant)
-    if isinstance(plant, (Problem, FunctionPlant)):
+    if isinstance(plant, FunctionPlant):
+        return _Function(plant)
+    if isinstance(plant, Problem):
         return _Deterministic(plant)
     raise TypeError(f"plant must be a dcoc.Problem, a dcoc.StochasticProblem or a FunctionPlant, "
                     f"got {type(plant).__name__}")
@@ -204,8 +217,8 @@ def run_closed_loop(plant, controller, X0, W0=None, *, max_steps: int, t0: int =
 
     record : the runs (indices) to keep as :class:`Trajectory` (None: all). ``time_steps`` times every
     controller call (a run's ``step_times``). With ``initial_check`` a run that starts outside G ends at once
-    (tau = 0); without, the first step is taken regardless (an MPC that recovers from outside G). Returns (exit times (N,), censored (N,), total yields (N,),
-    {run: Trajectory}, wall time)."""
+    (tau = 0); without, the first step is taken regardless (an MPC that recovers from outside G). Returns
+    (exit times (N,), censored (N,), total yields (N,), {run: Trajectory}, wall time)."""
     P = _plant(plant)
     X = np.array(X0, dtype=float).reshape(-1, P.n)
     N = X.shape[0]
@@ -322,5 +335,3 @@ def _run_message(status, tau) -> str:
         return f"left G after {int(tau)} steps"
     return f"still in G after {int(tau)} steps (censored: the exit time is a lower bound)"
 
-
-_ = field

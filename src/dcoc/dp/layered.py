@@ -37,6 +37,29 @@ def _permuted_set(G, perm, inv):
     return Predicate(lambda x: G.contains(x[..., inv]), G.ndim)
 
 
+def _time_first(problem: Problem, grid: Grid, time_axis: int):
+    """The problem and grid with the time component moved to the first (slowest) axis, and the inverse permutation;
+    refuses dynamics that do not increase the time."""
+    n = problem.n
+    perm = [time_axis] + [i for i in range(n) if i != time_axis]
+    inv = np.argsort(perm)
+    f = problem.dynamics
+
+    def fp(x, u):
+        return f(x[..., inv], u)[..., perm]
+
+    pgrid = Grid([grid.axes[i] for i in perm])
+    Gp = _permuted_set(problem.G, perm, inv)
+    pproblem = Problem(fp, Gp, problem.U, problem._yield if problem._yield is not None else problem.constant_yield,
+                       name=f"{problem.name} (time first)")
+    probe = pgrid.points()[:: max(1, pgrid.size // 1000)]
+    rises = [np.asarray(fp(probe, np.broadcast_to(u, (len(probe), problem.p))))[:, 0] > probe[:, 0]
+             for u in problem.U.points]
+    if not np.all(rises):
+        raise ValueError("the dynamics do not increase the time component: use value_iteration instead")
+    return pproblem, pgrid, inv
+
+
 def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settings: LayeredSettings | None = None,
                             *, progress: bool = False, callback=None, **overrides) -> VIResult:
     """Conventional VI (k = 1) layer by layer from the last time layer back to the first.
@@ -55,22 +78,7 @@ def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settin
     if grid.ndim != n:
         raise ValueError(f"grid has {grid.ndim} axes but the problem's state has dimension {n}")
     t_start = time.perf_counter()
-    perm = [time_axis] + [i for i in range(n) if i != time_axis]
-    inv = np.argsort(perm)
-    f = problem.dynamics
-
-    def fp(x, u):
-        return f(x[..., inv], u)[..., perm]
-
-    pgrid = Grid([grid.axes[i] for i in perm])
-    Gp = _permuted_set(problem.G, perm, inv)
-    pproblem = Problem(fp, Gp, problem.U, problem._yield if problem._yield is not None else problem.constant_yield,
-                       name=f"{problem.name} (time first)")
-    probe = pgrid.points()[:: max(1, pgrid.size // 1000)]
-    rises = [np.asarray(fp(probe, np.broadcast_to(u, (len(probe), problem.p))))[:, 0] > probe[:, 0]
-             for u in problem.U.points]
-    if not np.all(rises):
-        raise ValueError("the dynamics do not increase the time component: use value_iteration instead")
+    pproblem, pgrid, inv = _time_first(problem, grid, int(time_axis))
     op = StencilOperator(pproblem, pgrid, beyond_grid=settings.beyond_grid)
     blk = op.block
     L = pgrid.shape[0]

@@ -14,7 +14,7 @@ import functools
 import numpy as np
 from numba import njit, prange
 
-from .common import GainState, corner_offsets  # noqa: F401
+from .common import GainState
 
 
 @njit(inline="always")

@@ -1,4 +1,5 @@
-"""Numba kernel (the ``numba`` backend) of one stochastic sweep, (4.34) with (4.35), (4.48) or (4.49), on a grid times W.
+"""Numba kernel (the ``numba`` backend) of one stochastic sweep, (4.34) with (4.35), (4.48) or (4.49), on a grid
+times W.
 
 The flat state index is s |W| + w (grid state s in C order, the disturbance index fastest). For each (s, w, u_j)
 and branch p (a hybrid mode, Section 4.5.2; one branch without modes) the successor f(x_s, u_j, w, p) is stored as

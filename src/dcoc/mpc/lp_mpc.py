@@ -11,7 +11,6 @@ when N outgrows it. It needs A_t, B_t, G and U constant in t (d_t may vary); oth
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np

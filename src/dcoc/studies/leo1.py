@@ -8,7 +8,7 @@ import numpy as np
 
 from ..dp import jacobi_gain_limit, value_iteration
 from ..interpolation import ValueFunction
-from ..models.leo import (ALT_MAX, ALT_MIN, DT, F_T, R_E, circular_orbit, drag_compensation_days, leo_grid,
+from ..models.leo import (ALT_MAX, ALT_MIN, DT, R_E, circular_orbit, drag_compensation_days, leo_grid,
                           leo_problem)
 from ..operator import build_operator
 from ..policy import GreedyPolicy
@@ -38,7 +38,8 @@ def _key_k(k: float) -> str:
     return f"{k:g}"
 
 MODES = {
-    "full": {"grid": [90, 30, 20, 10], "gains": np.arange(0.5, 3.01, 0.25).tolist(), "adaptive_k0": [0.5, 1.0, 1.5, 2.0],
+    "full": {"grid": [90, 30, 20, 10], "gains": np.arange(0.5, 3.01, 0.25).tolist(),
+             "adaptive_k0": [0.5, 1.0, 1.5, 2.0],
              "adaptive_deltas": np.round(np.arange(0.001, 0.0151, 0.001), 3).tolist(), "max_days": 400.0,
              "fuel_per_week": True},
     "quick": {"grid": [24, 10, 8, 6], "gains": [1.0, 2.75, 3.0], "adaptive_k0": [2.0], "adaptive_deltas": [0.013],
@@ -107,7 +108,8 @@ def run(ctx: StudyRun) -> None:
         life = simulate(problem, policy, x0, cap, record_every=3600, progress=ctx.progress)
         first = simulate(problem, policy, x0, min(two_weeks, cap), record_every=1)
         runs[alt] = first
-        if alt == 300 and cfg["fuel_per_week"]:  # Section 2.6.1.3 prints 4.4 % of the fuel in week 1 and 2.8 % in week 2
+        # Section 2.6.1.3 prints 4.4 % of the fuel in week 1 and 2.8 % in week 2
+        if alt == 300 and cfg["fuel_per_week"]:
             fuel = x0[3] - 4.0
             week = int(7 * DAY / DT)
             m = first.states[:, 3]

@@ -4,6 +4,8 @@ the Delta V criterion (2.74) and Figures 2.10-2.11."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..dp import value_iteration
 from ..dp.base_trajectory import base_trajectory_vi
 from ..dp.layered import layered_value_iteration
@@ -66,8 +68,6 @@ def run(ctx: StudyRun) -> None:
 def _layered_against_global(ctx, steps_grid):
     """Both solver paths for the time-augmented problem: on the nominal grid and on a grid of one time step per
     layer (where the backward layer pass needs about one sweep per layer)."""
-    import numpy as np
-
     from ..grid import Grid, gd
 
     problem = vdp2_problem("1u")
@@ -103,17 +103,14 @@ def _figures(ctx, curves):
 
 def draw_trajectories(d):
     """Figures 2.10-2.11: the closed-loop trajectories and F_dis along them."""
-    from ._plot import plt
+    from ._plot import finish_phase_plane, plt
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(5.5, 7))
     for run in d["runs"]:
         states = np.asarray(run["states"], dtype=float)
         a1.plot(states[:, 0], states[:, 1], lw=0.8, label=f"{run['label']} (tau = {len(states) - 1})")
         a2.plot(states[:, 2], run["values"], lw=0.8, label=run["label"])
-    a1.plot([1, 2, 2, 1, 1], [1, 1, 2, 2, 1], "k--")
-    a1.set_xlabel("r1")
-    a1.set_ylabel("r2")
-    a1.legend(fontsize=7)
+    finish_phase_plane(a1, (1, 1), (2, 2), "k--", fontsize=7)
     a2.set_xlabel("t [steps]")
     a2.set_ylabel("F_dis along the trajectory")
     a1.set_title(d["title"])

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dp import backward_induction, jacobi_gain_limit, value_iteration
+from ..dp import VISettings, backward_induction, jacobi_gain_limit, value_iteration
 from ..models.vdp import X0, vdp_fine_grid, vdp_grid, vdp_problem, vdp_time_varying
 from ..simulation import delta_v_dis, simulate
 from ._base import Study, StudyRun, register
@@ -20,8 +20,11 @@ MODES = {"full": {"gains_q25": np.round(np.arange(0.2, 2.01, 0.05), 2).tolist(),
          "quick": {"gains_q25": [0.5, 1.0, 1.5, 1.9, 1.95], "fine_grid_q": 100}}
 
 
-def _solve(problem, q0, gain=1.0, max_iter=3000):
-    return value_iteration(problem, vdp_grid(q0), gain=gain, initial=1.0, eps=0.1, max_iter=max_iter)
+VI = VISettings(initial=1.0, eps=0.1, max_iter=3000)  # Section 2.6.2.1: V0 = 1, stop at max |e| <= 0.1
+
+
+def _solve(problem, q0, gain=1.0):
+    return value_iteration(problem, vdp_grid(q0), VI, gain=gain)
 
 
 def run(ctx: StudyRun) -> None:
@@ -29,8 +32,8 @@ def run(ctx: StudyRun) -> None:
     gains = tuple(cfg["gains_q25"])
     fine_q = cfg["fine_grid_q"]
     horizon = 120
-    ctx.settings.update(eps=0.1, initial=1.0, sweep="jacobi", interpolation="linear", x0=X0.tolist(),
-                        gains_q25=list(gains), fine_grid=[fine_q, fine_q], fine_horizon=horizon)
+    ctx.settings.update(vi=VI.record(), interpolation="linear", x0=X0.tolist(), gains_q25=list(gains),
+                        fine_grid=[fine_q, fine_q], fine_horizon=horizon)
     trajectories = {}
     curves = {}
     for mu, suffix in ((2.0, ""), (1.0, "_mu1")):
@@ -94,17 +97,14 @@ def draw_figure_2_6(d):
 
 
 def draw_figure_2_7(d):
-    from ._plot import plt
+    from ._plot import finish_phase_plane, plt
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(5, 6))
     for mu, tr in d["runs"].items():
         states = np.asarray(tr["states"], dtype=float)
         a1.plot(states[:, 0], states[:, 1], ".-", label=f"mu = {mu}, tau = {tr['exit_time']}")
         a2.step(tr["t"][:-1], tr["controls"], where="post", label=f"mu = {mu}")
-    a1.plot([1, 3, 3, 1, 1], [1, 1, 3, 3, 1], "r--")
-    a1.set_xlabel("r1")
-    a1.set_ylabel("r2")
-    a1.legend(fontsize=8)
+    finish_phase_plane(a1, (1, 1), (3, 3), "r--")
     a2.set_xlabel("t")
     a2.set_ylabel("u")
     a1.set_title("Figure 2.7 (DP, q0 = 25)")

@@ -40,16 +40,13 @@ def _figure(ctx, model, best, mpc):
 
 
 def draw_figure_3_2(d):
-    from ._plot import plt
+    from ._plot import finish_phase_plane, plt
 
     traj, mpc = np.asarray(d["milp_states"], dtype=float), np.asarray(d["mpc_states"], dtype=float)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(5.5, 6.5))
     a1.plot(traj[:, 0], traj[:, 1], "b.-", label=f"MILP-iter (tau = {d['milp_exit']})")
     a1.plot(mpc[:, 0], mpc[:, 1], "r.--", label=f"MPC (tau = {d['mpc_exit']})")
-    a1.plot([1, 2, 2, 1, 1], [1, 1, 3, 3, 1], "k--")
-    a1.set_xlabel("r1")
-    a1.set_ylabel("r2")
-    a1.legend(fontsize=8)
+    finish_phase_plane(a1, (1, 1), (2, 3), "k--")
     a2.step(np.arange(len(d["milp_controls"])), d["milp_controls"], "b", where="post", label="MILP-iter")
     a2.step(np.arange(len(d["mpc_controls"])), d["mpc_controls"], "r--", where="post", label="MPC")
     for v in (-12, 12):
