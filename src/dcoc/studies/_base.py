@@ -12,6 +12,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Callable, Mapping
 
+import numpy as np
+
 from .._version import __version__
 
 __all__ = ["Study", "StudyRun", "REGISTRY", "register", "run_study", "redraw", "format_table"]
@@ -41,7 +43,7 @@ class StudyRun:
     def figure(self, name: str, draw: Callable[[dict], object], **data) -> None:
         """Record the data of figure ``name`` (plain JSON) in results.json and draw it from that record with
         ``draw(data) -> matplotlib Figure``: the same path ``dcoc plot DIR`` takes to redraw it without recomputing."""
-        plain = json.loads(json.dumps(_plain(data), allow_nan=False))
+        plain = json.loads(json.dumps(_plain(_seven_digits(data)), allow_nan=False))
         self.figure_data[name] = {"draw": _draw_name(draw), "data": plain}
         save_figure(draw(plain), self.out, name)
         self.figures.append(f"{name}.png")
@@ -118,6 +120,19 @@ def redraw(out: str | os.PathLike, log: Callable[[str], None] = print) -> list[s
 def register(study: Study) -> Study:
     REGISTRY[study.id] = study
     return study
+
+
+def _seven_digits(v):
+    """Figure data with float arrays kept to 7 significant digits (what a drawing can show; it keeps results.json
+    small)."""
+    if isinstance(v, dict):
+        return {k: _seven_digits(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_seven_digits(x) for x in v]
+    a = np.asarray(v) if hasattr(v, "dtype") else None
+    if a is not None and a.dtype.kind == "f" and a.ndim:
+        return np.array([float(f"{x:.7g}") for x in a.ravel()]).reshape(a.shape)
+    return v
 
 
 def _plain(v):
