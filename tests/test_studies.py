@@ -88,3 +88,15 @@ def test_cli_lists_and_rejects(capsys):
         assert sid in out
     assert main(["run", "no-such-study"]) == 2
     assert "unknown study" in capsys.readouterr().err
+
+
+def test_compare_finds_changed_metrics(tmp_path, capsys):
+    a, b = tmp_path / "a", tmp_path / "b"
+    run_study("intro", out=a, progress=False, log=lambda s: None)
+    run_study("intro", out=b, progress=False, log=lambda s: None)
+    assert main(["compare", str(a), str(b)]) == 0  # wall times differ, nothing else
+    res = json.loads((b / "results.json").read_text())
+    res["metrics"]["exit_time_optimal"] = 16
+    (b / "results.json").write_text(json.dumps(res))
+    assert main(["compare", str(a), str(b)]) == 1
+    assert "exit_time_optimal: 17 -> 16" in capsys.readouterr().out

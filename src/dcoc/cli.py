@@ -1,6 +1,6 @@
 """The ``dcoc`` command: ``dcoc studies`` lists the case studies, ``dcoc run STUDY [--quick] [--out DIR]``
 reproduces one and writes DIR/results.json and PNG figures, ``dcoc plot DIR`` redraws the figures of a run from its
-results.json without recomputing anything."""
+results.json without recomputing anything, ``dcoc compare A B`` compares the metrics of two runs key by key."""
 
 from __future__ import annotations
 
@@ -19,10 +19,26 @@ def main(argv=None) -> int:
     run.add_argument("--no-progress", action="store_true", help="no progress bars")
     plot = sub.add_parser("plot", help="redraw the figures of a run from its results.json")
     plot.add_argument("dir", help="the output folder of a run (holding results.json)")
+    cmp_ = sub.add_parser("compare", help="compare the metrics of two runs (or two folders of runs) key by key")
+    cmp_.add_argument("a")
+    cmp_.add_argument("b")
+    cmp_.add_argument("--ignore", default=None, help="regular expression of keys to count apart (default: timings)")
     args = parser.parse_args(argv)
 
     from .studies import REGISTRY, run_study
-    from .studies._base import redraw
+    from .studies._base import TIMING_KEYS, compare_runs, redraw
+
+    if args.command == "compare":
+        try:
+            result = compare_runs(args.a, args.b, args.ignore or TIMING_KEYS)
+        except (FileNotFoundError, KeyError, ValueError) as exc:
+            print(f"dcoc: {exc}", file=sys.stderr)
+            return 2
+        for sid, r in result.items():
+            print(f"{sid}: {r['keys']} keys, {len(r['differ'])} differ, {r['ignored']} timing keys differ")
+            for k, x, y in r["differ"]:
+                print(f"   {k}: {str(x)[:70]} -> {str(y)[:70]}")
+        return 1 if any(r["differ"] for r in result.values()) else 0
 
     if args.command == "plot":
         try:

@@ -114,6 +114,8 @@ class _Operator:
 
     def sweep(self, backend, V_read, V_write, active, gain, nchunks: int = 8):
         """One sweep of (2.24) under the gain rule over all blocks; (max |e|, the signed Delta V of (2.68))."""
+        if self.kind == "stencil":  # one block: no accumulation over blocks
+            return backend.sweep(V_read, V_write, 0, self.block, active, gain, nchunks)
         emax, dv, dv_abs = 0.0, 0.0, -1.0
         for s0, blk in self.blocks():
             e, d = backend.sweep(V_read, V_write, s0, blk, active, gain, nchunks)

@@ -10,6 +10,7 @@ solver that wrote it, its settings, and the shape, dtype and finiteness of every
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from dataclasses import dataclass
@@ -36,7 +37,7 @@ class Tolerance:
     unit: str = "iterations"
 
     def __call__(self, n: int, e: float):
-        if not np.isfinite(e):
+        if not math.isfinite(e):
             return Status.DIVERGED, f"non-finite values at iteration {n}"
         if e > self.threshold:
             return Status.DIVERGED, (f"max |e_n| grew to {e:.3g} at iteration {n}, beyond {self.threshold:.3g} "
@@ -59,7 +60,7 @@ class Passes:
     message: str
 
     def __call__(self, n: int, e: float):
-        if not np.isfinite(e):
+        if not math.isfinite(e):
             return Status.DIVERGED, f"non-finite values at step {n}"
         if n >= self.total:
             return Status.CONVERGED, self.message
@@ -85,8 +86,9 @@ class Monitor:
         self.last = time.perf_counter()
 
     def after(self, n: int, emax: float) -> None:
-        self.bar.update(1)
-        self.bar.set_postfix_str(f"max|e|={emax:.3g}", refresh=False)
+        if not self.bar.disable:
+            self.bar.update(1)
+            self.bar.set_postfix_str(f"max|e|={emax:.3g}", refresh=False)
         if self.callback is not None:
             self.callback(n, emax)
         if self.checkpoint is not None and time.perf_counter() - self.last > self.every:

@@ -47,6 +47,10 @@ class GainState:
     kmin: float = -np.inf
     kmax: float = np.inf
 
+    def __post_init__(self):  # plain Python scalars: the compiled kernels see one signature
+        self.mode, self.delta, self.zeta = int(self.mode), float(self.delta), float(self.zeta)
+        self.kmin, self.kmax = float(self.kmin), float(self.kmax)
+
     @classmethod
     def unit(cls, size: int) -> "GainState":
         """k = 1 everywhere: the conventional iteration, and the Bellman backup."""

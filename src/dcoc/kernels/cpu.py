@@ -170,8 +170,7 @@ def sweep(V_read, V_write, s0, block, active, gain: GainState, nchunks: int = 8)
     (max |e_n| over active states, the signed Delta V of (2.68))."""
     gy, use_gy, gconst = _yield_args(block.gy, block.gconst)
     parallel, serial, _ = _sweep_kernels(block.frac.shape[2])
-    g = (gain.K, gain.e_prev, int(gain.mode), float(gain.delta), float(gain.zeta), float(gain.kmin),
-         float(gain.kmax))
+    g = (gain.K, gain.e_prev, gain.mode, gain.delta, gain.zeta, gain.kmin, gain.kmax)
     if V_write is V_read or block.base.size < PARALLEL_MIN_PAIRS:
         emax, dvs = serial(V_read, V_write, s0, block.base, block.frac, gy, use_gy, gconst, block.offsets, active,
                            *g)

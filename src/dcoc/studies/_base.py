@@ -16,7 +16,7 @@ import numpy as np
 
 from .._version import __version__
 
-__all__ = ["Study", "StudyRun", "REGISTRY", "register", "run_study", "redraw", "format_table"]
+__all__ = ["Study", "StudyRun", "REGISTRY", "register", "run_study", "redraw", "compare_runs", "format_table"]
 
 
 @dataclass
@@ -115,6 +115,33 @@ def redraw(out: str | os.PathLike, log: Callable[[str], None] = print) -> list[s
         drawn.append(f"{name}.png")
     log(f"redrew {len(drawn)} figure(s) of {results.get('study')} in {out}")
     return drawn
+
+
+TIMING_KEYS = r"(tcomp|_s$|_s_|solve_s|_ms|wall|build_s|fallbacks)"
+
+
+def compare_runs(a: str | os.PathLike, b: str | os.PathLike, ignore: str = TIMING_KEYS) -> dict:
+    """Compare the metrics of two runs (folders with results.json, or folders of such folders) key by key. Keys
+    matching the regular expression ``ignore`` (wall times and what depends on them, such as LP fallbacks under a
+    solver time limit) are counted apart. Returns {study: {"keys": n, "differ": [(key, a, b)], "ignored": n}}."""
+    import re
+
+    pattern = re.compile(ignore)
+    a, b = Path(a), Path(b)
+    pairs = [(a / "results.json", b / "results.json")] if (a / "results.json").exists() else \
+        [(f, b / f.parent.name / "results.json") for f in sorted(a.glob("*/results.json"))]
+    out = {}
+    for fa, fb in pairs:
+        if not fb.exists():
+            raise FileNotFoundError(f"{fb} does not exist (it is in {fa.parent})")
+        ra, rb = json.loads(fa.read_text()), json.loads(fb.read_text())
+        ma, mb = ra["metrics"], rb["metrics"]
+        keys = sorted(set(ma) | set(mb))
+        diff = [(k, ma.get(k, "missing"), mb.get(k, "missing")) for k in keys
+                if ma.get(k, "missing") != mb.get(k, "missing")]
+        out[ra["study"]] = {"keys": len(keys), "differ": [d for d in diff if not pattern.search(d[0])],
+                            "ignored": sum(1 for d in diff if pattern.search(d[0]))}
+    return out
 
 
 def register(study: Study) -> Study:
