@@ -144,3 +144,27 @@ def test_intro_example_by_milp():
                    [1.0, 0.0])
     assert zero_control_exit_time(m, X0) == 7
     assert milp_iter(m, X0, 5).exit_time == 17
+
+
+def test_milp_iter_with_integer_controls_starts_from_an_admissible_bound():
+    """The relaxed LP holds u = 0.5 and the state in G for 6 steps; no control in {0, 1} survives one step. The
+    MILP phase must not start from the LP's exit time (it used to report 'infeasible' with exit time 0)."""
+    from dcoc.mathprog import milp_iter, solve_direct
+
+    m = LinearDCOC(np.eye(2), [[-2.0], [-1.0]], Box([0, 0], [0.5, 3]), Box([0], [1]), [1.0, 0.0],
+                   integer_controls=True)
+    assert solve_direct(m, [0, 3], 5, "milp").exit_time == 1
+    res = milp_iter(m, [0, 3], 3, alpha_lp=3)
+    assert res.success and res.exit_time == 1
+
+
+@pytest.mark.parametrize("N", [11, 12, 20, 40])
+def test_big_m_follows_unstable_dynamics(N):
+    """x' = 1.5 x + u + 2, G = U = [-1, 1]: the best is 2 steps for every horizon; a fixed M = 100 made N >= 12
+    'infeasible' (the states after the exit grow like 1.5^t)."""
+    from dcoc.mathprog import solve_direct
+
+    m = LinearDCOC([[1.5]], [[1.0]], Box([-1], [1]), Box([-1], [1]), [2.0])
+    brute = max(m.exit_time([0.0], [u], max_steps=3) for u in np.linspace(-1, 1, 201))
+    res = solve_direct(m, [0.0], N, "milp")
+    assert brute == 2 and res.success and res.exit_time == 2

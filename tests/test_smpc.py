@@ -92,3 +92,36 @@ def test_bad_inputs():
         build_tree(np.eye(2), 0, 3)
     with pytest.raises(ValueError, match="t_max"):
         SMPCController(_tiny()[1], chain, 5, t_max=0)
+
+
+@pytest.mark.parametrize("N,w0,x0", [(2, 0, 0.0), (4, 1, 0.1), (6, 0, -0.1)])
+def test_tree_milp_keeps_integer_controls_where_integrality_binds(N, w0, x0):
+    """Disturbances of +-0.7 in G = [-0.25, 0.25]: a continuous u = -0.7 would cancel them, no integer u can. The
+    MILP must reach the integer optimum found by enumeration (issue: it used to return objective 0 with u = -0.7)."""
+    chain = MarkovChain([0.7, -0.7], [[0.6, 0.4], [0.3, 0.7]])
+    model = LinearDCOC([[1.0]], [[1.0]], Box([-0.25], [0.25]), Box([-1.0], [1.0]), integer_controls=True)
+    tree = build_tree(chain, w0, N)
+    inner = np.nonzero(~tree.is_leaf)[0]
+    best = min(_tree_value(tree, model, chain, x0, dict(zip(inner, us)))
+               for us in itertools.product([-1.0, 0.0, 1.0], repeat=inner.size))
+    prog = build_tree_program(model, tree, [x0], chain.values, kind="milp")
+    out = HighsSolver().solve(prog)
+    assert best > 0  # integrality binds: the relaxation reaches 0
+    assert out.success and out.objective == pytest.approx(best, abs=1e-9)
+    u0 = prog.root_control(out.x)
+    assert np.allclose(u0, np.round(u0))
+    lp = HighsSolver().solve(build_tree_program(model, tree, [x0], chain.values, kind="lp"))
+    assert lp.objective == pytest.approx(0.0, abs=1e-9)
+
+
+def test_tree_big_m_follows_unstable_dynamics():
+    """x' = 1.5 x + u + 2 + w on G = U = [-1, 1]: after an exit the node states grow like 1.5^depth. The per-node M
+    keeps the MILP feasible and equal to one with an M far above every reachable state (M = 100 made it infeasible)."""
+    chain = MarkovChain([-0.05, 0.05], [[0.97, 0.03], [0.03, 0.97]])
+    model = LinearDCOC([[1.5]], [[1.0]], Box([-1.0], [1.0]), Box([-1.0], [1.0]), [2.0])
+    tree = build_tree(chain, 0, 24)
+    assert tree.depth.max() >= 15
+    derived = HighsSolver().solve(build_tree_program(model, tree, [0.0], chain.values, kind="milp"))
+    huge = HighsSolver().solve(build_tree_program(model, tree, [0.0], chain.values, kind="milp", big_m=1e7))
+    assert derived.status == "optimal" and huge.status == "optimal"
+    assert derived.objective == pytest.approx(huge.objective, abs=1e-7)

@@ -116,6 +116,7 @@ class LinearDCOC:
         self._Babs = None if B_abs is None else _as_fn(B_abs, "B_abs", check((n, p)))
         self._G = _halfspaces(G, n, "G")
         self._U = _halfspaces(U, p, "U")
+        self._U_constant = not (callable(U) and not isinstance(U, (Box, Polytope)))
         # A, B, B_abs, G and U the same at every t (d_t may still vary): what a kept solver model needs
         self.constant_structure = not any(callable(v) and not isinstance(v, (Box, Polytope))
                                           for v in (A, B, B_abs, G, U))
@@ -171,6 +172,45 @@ class LinearDCOC:
         if len(self._cache) < 100_000:
             self._cache[t] = s
         return s
+
+    def control_box(self, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """The bounding box (lower, upper) of U_t (one LP per bound; inf where U_t is unbounded), cached per t."""
+        key = ("u-box", 0 if self._U_constant else t)
+        box = self._cache.get(key)
+        if box is None:
+            from scipy.optimize import linprog
+
+            Cc, bc = self._U(t)
+            lo, hi = np.full(self.p, -np.inf), np.full(self.p, np.inf)
+            for i in range(self.p):
+                for sign, out in ((1.0, lo), (-1.0, hi)):
+                    c = np.zeros(self.p)
+                    c[i] = sign
+                    res = linprog(c, A_ub=Cc, b_ub=bc, bounds=[(None, None)] * self.p, method="highs")
+                    if res.status == 0:
+                        out[i] = res.x[i]
+            box = (lo, hi)
+            self._cache[key] = box
+        return box
+
+    def reach_step(self, c: np.ndarray, r: np.ndarray, t: int):
+        """One step of interval arithmetic in normalized coordinates: the box (center c, radius r; arrays (..., n))
+        holding every x_hat_{t+1} reachable from the box at t with admissible controls (and zeta = |u|)."""
+        s = self.step_data(t)
+        ul, uh = self.control_box(t)
+        uc, ur = (ul + uh) / 2, (uh - ul) / 2
+        c1 = c @ s.A.T + s.B @ uc + s.d
+        r1 = r @ np.abs(s.A).T + np.abs(s.B) @ ur
+        if s.B_abs is not None:
+            z = np.maximum(np.abs(ul), np.abs(uh)) / 2
+            c1 = c1 + s.B_abs @ z
+            r1 = r1 + np.abs(s.B_abs) @ z
+        return c1, r1
+
+    def row_excess(self, c: np.ndarray, r: np.ndarray, t: int) -> np.ndarray:
+        """An upper bound of C_s,t x_hat - b_s,t (normalized rows) over the box (c, r): (..., rows of G_t)."""
+        s = self.step_data(t)
+        return c @ s.Cs.T + r @ np.abs(s.Cs).T - s.bs
 
     def normalize(self, x) -> np.ndarray:
         return np.asarray(x, dtype=float) * self.O + self.o

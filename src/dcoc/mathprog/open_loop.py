@@ -130,16 +130,36 @@ def lp_iter(model: LinearDCOC, x0, alpha_lp: int, *, tau_lb: int | None = None, 
     return _iterate("lp", model, x0, alpha_lp, tau_lb, t0, 100.0, q, weight, time_limit, max_programs, "lp-iter")
 
 
+def _admissible_lower_bound(model: LinearDCOC, x0, t0: int, lp: OpenLoopResult) -> int:
+    """tau_lb for the MILP phase of Algorithm 3.2: the exit time of a sequence admissible for the MILP. With
+    continuous controls the LP-iter sequence is admissible. With ``integer_controls`` it is not (a relaxed control
+    such as u = 0.5 in U = {0, 1} can hold the state in G far longer than any integer one), so the bound is the best
+    of the rounded LP sequence (where it lies in U) and u = 0 (where 0 is in U), and 1 without either."""
+    if not model.integer_controls:
+        if lp.exit_time < 1:
+            raise RuntimeError(f"Algorithm 3.1 found no admissible sequence: {lp.message}")
+        return lp.exit_time
+    candidates = [1]
+    if model.zero_control_admissible:
+        candidates.append(zero_control_exit_time(model, x0, t0))
+    U = np.round(lp.controls)
+    if U.size and all(model.check_control(u, t0 + t) for t, u in enumerate(U)):
+        tau = model.exit_time(x0, U, t0)  # u = 0 after the sequence: admissible only where 0 is in U
+        if tau <= len(U) or model.zero_control_admissible:
+            candidates.append(tau)
+    return max(1, min(max(candidates), 10 ** 9))
+
+
 def milp_iter(model: LinearDCOC, x0, alpha_milp: int, *, alpha_lp: int = 25, t0: int = 0, big_m: float = 100.0,
               weight: float = 0.0, time_limit: float | None = None, max_programs: int = 10_000) -> OpenLoopResult:
     """Algorithm 3.2: tau_lb from Algorithm 3.1 (LP-iter with alpha_LP), then MILP (3.14) over N = tau_lb +
-    alpha_MILP. The exit time of the LP-iter solution is the lower bound (it is admissible)."""
+    alpha_MILP. The exit time of the LP-iter solution is the lower bound where it is admissible (continuous
+    controls); for integer controls see :func:`_admissible_lower_bound`."""
     t_start = time.perf_counter()
     x0 = model.check_x0(x0, t0)
     lp = lp_iter(model, x0, alpha_lp, t0=t0, weight=weight, time_limit=time_limit, max_programs=max_programs)
-    if lp.exit_time < 1:
-        raise RuntimeError(f"Algorithm 3.1 found no admissible sequence: {lp.message}")
-    res = _iterate("milp", model, x0, alpha_milp, lp.exit_time, t0, big_m, None, weight, time_limit, max_programs,
+    tau_lb = _admissible_lower_bound(model, x0, t0, lp)
+    res = _iterate("milp", model, x0, alpha_milp, tau_lb, t0, big_m, None, weight, time_limit, max_programs,
                    "milp-iter")
     res.history = [dict(h, program="lp") for h in lp.history] + [dict(h, program="milp") for h in res.history]
     res.solve_time += lp.solve_time

@@ -207,9 +207,25 @@ def _dynamics_rows(rb: RowBuilder, steps, N: int, n: int, p: int, offsets, x0h) 
     return dyn_rows
 
 
-def _state_rows(rb: RowBuilder, steps, N: int, n: int, tau_lb: int, offsets, e_coef: float) -> np.ndarray:
-    """C_t x_t - M e_t <= b_t for t = 1..N (the e_t term from tau_lb on; M = big_m for the MILP, 1 for the LPs).
-    Returns the first row of each t (N + 1 entries, the last one past the block)."""
+def exit_big_m(model: LinearDCOC, x0h, t0: int, N: int, big_m: float) -> list[np.ndarray]:
+    """The big-M of each row of G_t, t = 1..N, in the MILP's C_t x_t - M e_t <= b_t: at least ``big_m``, and above
+    every value C_t x_t - b_t takes on a trajectory of admissible controls from x0 (interval arithmetic,
+    :meth:`LinearDCOC.reach_step`), so that no admissible control sequence is cut off (Assumptions 3.1-3.2; with
+    unstable dynamics the states after an exit grow geometrically and a constant M makes feasible problems
+    infeasible). Where U is unbounded no bound exists and ``big_m`` is used."""
+    c, r = np.asarray(x0h, dtype=float), np.zeros(model.n)
+    out = []
+    for t in range(N):
+        c, r = model.reach_step(c, r, t0 + t)
+        excess = model.row_excess(c, r, t0 + t + 1)
+        out.append(np.where(np.isfinite(excess), np.maximum(big_m, excess + 1.0), big_m))
+    return out
+
+
+def _state_rows(rb: RowBuilder, steps, N: int, n: int, tau_lb: int, offsets, e_coef) -> np.ndarray:
+    """C_t x_t - M e_t <= b_t for t = 1..N (the e_t term from tau_lb on; ``e_coef`` is -1 for the LPs or, for the
+    MILP, the rows' -M of :func:`exit_big_m`, one array per t). Returns the first row of each t (N + 1 entries, the
+    last one past the block)."""
     xo, _, eo, _ = offsets
     add = rb.add
     ms = np.array([steps[t].Cs.shape[0] for t in range(1, N + 1)])
@@ -224,7 +240,8 @@ def _state_rows(rb: RowBuilder, steps, N: int, n: int, tau_lb: int, offsets, e_c
             add(state_rows[t - 1] + i, xo + (t - 1) * n + j, steps[t].Cs[i, j])
     for k, t in enumerate(range(tau_lb, N + 1)):
         m = ms[t - 1]
-        add(state_rows[t - 1] + np.arange(m), np.full(m, eo + k), np.full(m, e_coef))
+        coef = np.full(m, e_coef) if np.ndim(e_coef) == 0 else -e_coef[t - 1]
+        add(state_rows[t - 1] + np.arange(m), np.full(m, eo + k), coef)
     rb.bounds(-np.inf, np.concatenate([steps[t].bs for t in range(1, N + 1)]))
     return state_rows
 
@@ -245,7 +262,8 @@ def build_program(model: LinearDCOC, x0, N: int, tau_lb: int = 1, kind: str = "m
         rb.controls(steps[t].Cc, steps[t].bc, uo + t * p, col_lo, col_hi)
     if has_zeta:
         rb.absolute(uo, zo, nu)
-    state_rows = _state_rows(rb, steps, N, n, tau_lb, offsets, -(big_m if kind == "milp" else 1.0))
+    e_coef = exit_big_m(model, x0h, t0, N, big_m) if kind == "milp" else -1.0
+    state_rows = _state_rows(rb, steps, N, n, tau_lb, offsets, e_coef)
     mono_start = -1
     if kind != "recovery" and K > 1:  # e_{t-1} - e_t <= 0
         mono_start = rb.r

@@ -31,7 +31,7 @@ class TreeProgram(Program):
         return sol[s:s + self.n_inner * self.p].reshape(-1, self.p)
 
 
-def _tree_columns(tree: ScenarioTree, n: int, p: int, kind: str, beta: float):
+def _tree_columns(tree: ScenarioTree, n: int, p: int, kind: str, beta: float, integer_controls: bool = False):
     """The variables [x_eta (eta = 1..N), u_eta of the inner nodes, delta_eta (eta = 1..N), g >= |u| (beta > 0)]:
     the inner nodes and their slots, the offsets, costs (5.27a) / (5.41a), bounds and integrality."""
     N = tree.N
@@ -54,6 +54,7 @@ def _tree_columns(tree: ScenarioTree, n: int, p: int, kind: str, beta: float):
     if kind == "milp":
         col_hi[do:do + N] = 1.0
         integ[do:do + N] = True
+        integ[uo:do] = integer_controls  # a finite U stays integral in the MILP (the LP relaxes it)
     if has_g:
         col_lo[go:] = 0.0
     return inner, slot, (xo, uo, do, go), has_g, nv, c, col_lo, col_hi, integ
@@ -90,8 +91,33 @@ def _tree_dynamics_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, t
     return dyn
 
 
-def _tree_state_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, t0: int, offsets, coef: float) -> None:
-    """C x_eta - M delta_eta <= b for every node eta = 1..N (M = big_m for the MILP, 1 for the LP)."""
+def tree_big_m(model: LinearDCOC, tree: ScenarioTree, t0: int, x0h, Wv, E, big_m: float) -> dict:
+    """The big-M of the rows of every node (eta -> array over the rows of G at its time): at least ``big_m`` and above
+    every value C x_eta - b takes along the node's path with admissible controls (interval arithmetic through
+    :meth:`LinearDCOC.reach_step`, the path's disturbances added), as :func:`dcoc.mathprog.programs.exit_big_m` does
+    for the open-loop MILP."""
+    n = model.n
+    c = np.zeros((tree.N + 1, n))
+    r = np.zeros((tree.N + 1, n))
+    c[0] = x0h
+    out = {}
+    depth = tree.depth
+    for k in range(1, int(depth.max()) + 1 if tree.N else 1):
+        sel = np.nonzero(depth == k)[0]
+        pre = tree.parent[sel]
+        t = int(t0 + k - 1)
+        cs, rs = model.reach_step(c[pre], r[pre], t)
+        c[sel] = cs + (Wv[tree.w[pre]] @ E.T) * model.O
+        r[sel] = rs
+        excess = model.row_excess(c[sel], r[sel], t + 1)
+        M = np.where(np.isfinite(excess), np.maximum(big_m, excess + 1.0), big_m)
+        out.update(zip(sel.tolist(), M))
+    return out
+
+
+def _tree_state_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, t0: int, offsets, big_m) -> None:
+    """C x_eta - M delta_eta <= b for every node eta = 1..N (``big_m``: None for the LP, where M = 1, or the
+    per-node M of :func:`tree_big_m` for the MILP)."""
     n = model.n
     xo, _, do, _ = offsets
     eta = np.arange(1, tree.N + 1)
@@ -104,8 +130,8 @@ def _tree_state_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, t0: 
         rr = rb.r + np.arange(sel.size)[:, None] * m
         rb.add(rr + ii[None, :], xo + (sel[:, None] - 1) * n + jj[None, :],
                np.broadcast_to(s.Cs[ii, jj], (sel.size, ii.size)))
-        rb.add(rr + np.arange(m)[None, :], np.broadcast_to(do + sel[:, None] - 1, (sel.size, m)),
-               np.full((sel.size, m), coef))
+        coef = -np.ones((sel.size, m)) if big_m is None else -np.stack([big_m[int(e)] for e in sel])
+        rb.add(rr + np.arange(m)[None, :], np.broadcast_to(do + sel[:, None] - 1, (sel.size, m)), coef)
         rb.bounds(-np.inf, np.tile(s.bs, sel.size))
 
 
@@ -122,18 +148,20 @@ def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t
     E = np.eye(n) if E is None else np.asarray(E, dtype=float).reshape(n, -1)
     if E.shape[1] != Wv.shape[1]:
         raise ValueError(f"E must have shape (n, q) = ({n}, {Wv.shape[1]}), got {E.shape}")
-    inner, slot, offsets, has_g, nv, c, col_lo, col_hi, integ = _tree_columns(tree, n, p, kind, beta)
+    inner, slot, offsets, has_g, nv, c, col_lo, col_hi, integ = _tree_columns(tree, n, p, kind, beta,
+                                                                              model.integer_controls)
     _, uo, do, go = offsets
     ni = inner.size
     rb = RowBuilder()
-    dyn = _tree_dynamics_rows(rb, model, tree, t0, model.normalize(np.asarray(x0, dtype=float)), Wv, E, slot,
-                              offsets)
+    x0h = model.normalize(np.asarray(x0, dtype=float))
+    dyn = _tree_dynamics_rows(rb, model, tree, t0, x0h, Wv, E, slot, offsets)
     for k in range(ni):  # controls of the inner nodes
         s = model.step_data(int(t0 + tree.depth[inner[k]]))
         rb.controls(s.Cc, s.bc, uo + k * p, col_lo, col_hi)
     if has_g:
         rb.absolute(uo, go, ni * p)
-    _tree_state_rows(rb, model, tree, t0, offsets, -(big_m if kind == "milp" else 1.0))
+    _tree_state_rows(rb, model, tree, t0, offsets,
+                     tree_big_m(model, tree, t0, x0h, Wv, E, big_m) if kind == "milp" else None)
     eta = np.arange(1, N + 1)
     pre = tree.parent[1:]
     nr = np.nonzero(pre > 0)[0]  # delta_pre - delta_eta <= 0
