@@ -84,7 +84,7 @@ def test_problem_type_errors():
 def test_grid_errors():
     with pytest.raises(ValueError, match="a <= b"):
         gd(1, 0, 3)
-    with pytest.raises(ValueError, match="integer q"):
+    with pytest.raises(ValueError, match="q .the number of points of gd. must be an integer"):
         gd(0, 1, 2.5)
     with pytest.raises(ValueError, match="strictly increasing"):
         Grid([[0, 1, 1]])

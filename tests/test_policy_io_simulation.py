@@ -25,7 +25,7 @@ def test_save_load_round_trip(tmp_path, drift, drift_grid):
     x = np.array([[2.5], [7.0]])
     np.testing.assert_array_equal(pol(x), res.policy()(x))
     grid, values, header = load_solution(path)
-    assert grid == drift_grid and header["format_version"] == 1
+    assert grid == drift_grid and header["format_version"] == 2
 
 
 def test_load_refuses_other_problem(tmp_path, drift, drift_grid):

@@ -10,7 +10,7 @@ from .dp import (BaseTrajectorySettings, RunOptions, StochasticVISettings, VISet
                  stochastic_value_iteration, value_iteration)
 from .grid import Grid, gd, lhs
 from .interpolation import ValueFunction
-from .io import read_solution, save_solution
+from .io import SolutionFileError, read_solution, save_solution
 from .policy import GreedyPolicy, StochasticGreedyPolicy, load_solution
 from .problem import Problem, StochasticProblem
 from .sets import Box, BoxControls, FiniteControls, Polytope, Predicate, control_product
@@ -25,5 +25,5 @@ __all__ = [
     "exit_time", "delta_v_dis", "save_solution", "read_solution", "load_solution", "StateDependentChain",
     "ModeModel", "nearest_neighbor", "monte_carlo", "MonteCarloResult", "StochasticGreedyPolicy", "SolveResult",
     "Status", "Trajectory", "FunctionPlant", "run_closed_loop", "VISettings", "StochasticVISettings",
-    "BaseTrajectorySettings", "RunOptions",
+    "BaseTrajectorySettings", "RunOptions", "SolutionFileError",
 ]

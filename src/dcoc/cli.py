@@ -15,7 +15,7 @@ def main(argv=None) -> int:
     run = sub.add_parser("run", help="run a case study")
     run.add_argument("study", help="study id (see 'dcoc studies')")
     run.add_argument("--quick", action="store_true", help="smaller grids / fewer runs, finishes in seconds")
-    run.add_argument("--out", default=None, help="output folder (default results/STUDY)")
+    run.add_argument("--out", default=None, help="output folder (default results/STUDY, results/STUDY-quick)")
     run.add_argument("--no-progress", action="store_true", help="no progress bars")
     plot = sub.add_parser("plot", help="redraw the figures of a run from its results.json")
     plot.add_argument("dir", help="the output folder of a run (holding results.json)")
@@ -61,6 +61,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("dcoc: interrupted; no results file was written", file=sys.stderr)
         return 130
+    except NotADirectoryError as exc:
+        print(f"dcoc: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -11,6 +11,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .validation import check_int
 __all__ = ["gd", "Grid", "lhs"]
 
 
@@ -20,8 +21,7 @@ def gd(a: float, b: float, q: int) -> np.ndarray:
         raise ValueError(f"gd needs finite bounds, got a={a}, b={b}")
     if a > b:
         raise ValueError(f"gd needs a <= b, got a={a} > b={b}")
-    if int(q) != q or q < 1:
-        raise ValueError(f"gd needs an integer q >= 1, got q={q}")
+    q = check_int(q, "q (the number of points of gd)", 1)
     if q == 1:
         return np.array([float(a)])
     if a == b:
@@ -98,7 +98,7 @@ def lhs(n_samples: int, lower, upper, seed=None) -> np.ndarray:
         raise ValueError("lower and upper must be 1-D of one length")
     if np.any(lower > upper) or not (np.isfinite(lower).all() and np.isfinite(upper).all()):
         raise ValueError("lhs needs finite bounds with lower <= upper")
-    if int(n_samples) != n_samples or n_samples < 1:
+    if check_int(n_samples, "n_samples", 1) != n_samples:
         raise ValueError(f"n_samples must be a positive integer, got {n_samples}")
     rng = np.random.default_rng(seed)
     n, d = int(n_samples), lower.size

@@ -13,10 +13,16 @@ from ._version import __version__
 from .grid import Grid
 from .problem import Problem
 
-__all__ = ["save_solution", "read_solution", "FORMAT", "FORMAT_VERSION"]
+__all__ = ["save_solution", "read_solution", "SolutionFileError", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "dcoc-value-function"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the problem fingerprint digests f, g and G at 64 states for every control
+
+
+class SolutionFileError(ValueError):
+    """A solution or checkpoint file that cannot be used: unreadable, truncated, damaged, of another format or
+    version, with non-finite values, or written for another problem, solver or settings. The message names the
+    file and the reason."""
 
 
 def save_solution(path, problem: Problem, grid: Grid, values, meta: dict | None = None) -> None:
@@ -34,30 +40,43 @@ def save_solution(path, problem: Problem, grid: Grid, values, meta: dict | None 
 
 
 def read_solution(path, problem: Problem | None = None):
-    """Read a saved solution: (grid, values, header). With ``problem``, refuse a file written for another one."""
+    """Read a saved solution: (grid, values, header). With ``problem``, refuse a file written for another one.
+    Every failure is a :class:`SolutionFileError` naming the file and the reason."""
     path = Path(path)
     try:
-        z = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{path} is not a dcoc solution file: {exc}") from exc
-    with z:
-        if "header" not in z.files:
-            raise ValueError(f"{path} is not a dcoc solution file (no header)")
-        header = json.loads(str(z["header"]))
-        if header.get("format") != FORMAT:
-            raise ValueError(f"{path} is not a dcoc solution file (format {header.get('format')!r})")
-        if header.get("format_version") != FORMAT_VERSION:
-            raise ValueError(f"{path} has format version {header.get('format_version')}, this dcoc "
-                             f"({__version__}) reads version {FORMAT_VERSION}; re-solve or use dcoc "
-                             f"{header.get('dcoc_version')}")
-        naxes = sum(1 for k in z.files if k.startswith("axis"))
-        grid = Grid([z[f"axis{i}"] for i in range(naxes)])
-        values = z["values"].copy()
+        with np.load(path, allow_pickle=False) as z:
+            if "header" not in z.files:
+                raise SolutionFileError(f"{path} is not a dcoc solution file (no header)")
+            header = json.loads(str(z["header"]))
+            if not isinstance(header, dict) or header.get("format") != FORMAT:
+                raise SolutionFileError(f"{path} is not a dcoc solution file (format "
+                                        f"{header.get('format') if isinstance(header, dict) else None!r})")
+            if header.get("format_version") != FORMAT_VERSION:
+                raise SolutionFileError(f"{path} has format version {header.get('format_version')}, this dcoc "
+                                        f"({__version__}) reads version {FORMAT_VERSION}; re-solve or use dcoc "
+                                        f"{header.get('dcoc_version')}")
+            naxes = sum(1 for k in z.files if k.startswith("axis"))
+            axes = [np.asarray(z[f"axis{i}"], dtype=float) for i in range(naxes)]
+            values = np.asarray(z["values"]).copy()
+    except SolutionFileError:
+        raise
+    except Exception as exc:  # truncated, flipped or forged files fail in many ways inside zipfile / zlib / json
+        raise SolutionFileError(f"{path} cannot be read as a dcoc solution file: {type(exc).__name__}: {exc}") \
+            from None
+    try:
+        grid = Grid(axes)
+    except (TypeError, ValueError) as exc:
+        raise SolutionFileError(f"{path} holds an invalid grid: {exc}") from None
+    if values.dtype != np.float64 or values.ndim != 1 or values.size % grid.size:
+        raise SolutionFileError(f"{path}: values must be float64, a multiple of the grid's {grid.size} states, "
+                                f"got {values.dtype} {values.shape}")
+    if not np.isfinite(values).all():
+        raise SolutionFileError(f"{path}: the values hold NaN or inf")
     if problem is not None:
-        mine = problem.fingerprint()
-        theirs = header["problem"]
-        diff = [k for k in mine if mine[k] != theirs.get(k)]
+        from .problem import fingerprint_differences
+
+        diff = fingerprint_differences(problem.fingerprint(), header.get("problem", {}))
         if diff:
-            raise ValueError(f"{path} was solved for a different problem ({theirs.get('name')!r}); "
-                             f"differences in: {', '.join(diff)}")
+            raise SolutionFileError(f"{path} was solved for a different problem "
+                                    f"({header.get('problem', {}).get('name')!r}); differences in: {', '.join(diff)}")
     return grid, values, header

@@ -16,6 +16,7 @@ import numpy as np
 from .closed_loop import Trajectory, run_closed_loop
 from .problem import StochasticProblem
 from .result import SolveResult
+from .validation import check_int
 
 __all__ = ["monte_carlo", "MonteCarloResult", "Trajectory"]
 
@@ -72,7 +73,7 @@ class MonteCarloResult(SolveResult):
         return f"MonteCarloResult(runs={self.runs}, mean exit time {self.mean:.4g} [{lo:.4g}, {hi:.4g}]{c})"
 
 
-def monte_carlo(problem: StochasticProblem, controller, x0, w0, *, runs: int = 1000, seed: int = 0,
+def monte_carlo(problem: StochasticProblem, controller, x0, w0, *, runs: int = 1000, seed: int | None = 0,
                 max_steps: int = 1_000_000, record: int = 1, progress: bool = False) -> MonteCarloResult:
     """Simulate ``runs`` closed loops x_{t+1} = f(x_t, u_t, w_t, theta_t), u_t = controller(x_t, t, w_t), until each
     leaves G or ``max_steps`` steps are done.
@@ -86,9 +87,12 @@ def monte_carlo(problem: StochasticProblem, controller, x0, w0, *, runs: int = 1
         raise TypeError(f"problem must be a dcoc.StochasticProblem, got {type(problem).__name__}")
     if not callable(controller):
         raise TypeError("controller must be callable as controller(x, t, w)")
-    for name, v, lo in (("runs", runs, 1), ("max_steps", max_steps, 1), ("record", record, 0)):
-        if isinstance(v, bool) or int(v) != v or v < lo:
-            raise ValueError(f"{name} must be an integer >= {lo}, got {v}")
+    runs, max_steps, record = (check_int(v, name, lo) for name, v, lo in
+                               (("runs", runs, 1), ("max_steps", max_steps, 1), ("record", record, 0)))
+    if seed is None:  # fresh entropy, reported in the result so that the runs can be repeated
+        seed = int(np.random.SeedSequence().entropy)
+    elif isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0 or None (fresh entropy), got {seed!r}")
     nW = len(problem.disturbance)
     X = np.array(np.broadcast_to(np.asarray(x0, dtype=float), (runs, problem.n)))
     if not problem.in_G(X).all():

@@ -12,7 +12,39 @@ import numpy as np
 from .disturbances import MarkovChain, ModeModel, StateDependentChain
 from .sets import ConstraintSet, as_constraint_set, as_controls
 
-__all__ = ["Problem", "StochasticProblem"]
+__all__ = ["Problem", "StochasticProblem", "fingerprint_differences"]
+
+
+def _probe_fractions(count: int, n: int) -> np.ndarray:
+    """A fixed Halton sequence in [0, 1)^n (bases: the first n primes), the same on every machine."""
+    primes, k = [], 2
+    while len(primes) < n:
+        if all(k % q for q in primes):
+            primes.append(k)
+        k += 1
+    out = np.zeros((count, n))
+    for j, base in enumerate(primes):
+        for i in range(count):
+            f, r, m = 1.0, 0.0, i + 1
+            while m:
+                f /= base
+                r += f * (m % base)
+                m //= base
+            out[i, j] = r
+    return out
+
+
+def _digest(values) -> str:
+    """A SHA-256 digest of numbers rounded to 10 significant digits (NaN and inf kept as such)."""
+    import hashlib
+
+    text = ",".join(f"{v:.10g}" for v in np.asarray(values, dtype=float).ravel())
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+def fingerprint_differences(mine: dict, theirs: dict) -> list[str]:
+    """The keys in which two problem fingerprints differ (what a refusal names)."""
+    return [k for k in sorted(set(mine) | set(theirs)) if mine.get(k) != theirs.get(k)]
 
 
 class Problem:
@@ -140,9 +172,16 @@ class Problem:
                 raise ValueError(f"jit_dynamics disagrees with dynamics at probe state {x[i]}: {out} vs {ref[i]}")
 
     def fingerprint(self) -> dict:
-        """What identifies this problem in a saved solution: sets, controls and f on probe points."""
-        x, u = self._probe, self._probe_controls()
-        fx = np.asarray(self._probe_step(x, u), dtype=float)
+        """What identifies this problem in a saved solution or a checkpoint: its sets and controls, and digests of
+        f, g and the membership of G at 64 fixed quasi-random states in G's bounding box for (up to 32 of) the
+        controls, to 10 significant digits. Two problems with the same name but other dynamics, yield or G
+        differ here; :func:`fingerprint_differences` says where."""
+        lo, hi = self._probe_box()
+        X = lo + (hi - lo) * _probe_fractions(64, self.n)
+        U = self.U.points[np.unique(np.linspace(0, len(self.U) - 1, min(32, len(self.U))).round().astype(int))]
+        XX, UU = np.repeat(X, len(U), axis=0), np.tile(U, (len(X), 1))
+        fx = np.asarray(self._probe_step(XX, UU), dtype=float)
+        gx = self.yield_value(XX, UU)
         return {
             "name": self.name,
             "n": self.n,
@@ -150,8 +189,16 @@ class Problem:
             "time_varying": self.time_varying,
             "G": self.G.describe(),
             "U": self.U.points.tolist(),
-            "probe_successors": [float(f"{v:.10g}") for v in fx.ravel()],
+            "dynamics": _digest(fx),
+            "yield": _digest(gx),
+            "G_membership": _digest(self.G.contains(X).astype(float)),
         }
+
+    def _probe_box(self):
+        lo, hi = self.G.bounds()
+        lo = np.where(np.isfinite(lo), lo, np.where(np.isfinite(hi), hi - 1.0, 0.0))
+        hi = np.where(np.isfinite(hi), hi, lo + 1.0)
+        return lo, hi
 
     def __repr__(self) -> str:
         return f"Problem({self.name!r}, n={self.n}, p={self.p}, |U|={len(self.U)}, G={self.G!r})"

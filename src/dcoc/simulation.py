@@ -12,6 +12,7 @@ import numpy as np
 
 from .closed_loop import Trajectory, run_closed_loop
 from .problem import Problem
+from .validation import check_int
 
 __all__ = ["Trajectory", "simulate", "exit_time", "delta_v_dis"]
 
@@ -26,9 +27,7 @@ def _check_x0(problem: Problem, x0) -> np.ndarray:
 
 
 def _check_count(value, name, low):
-    if isinstance(value, bool) or int(value) != value or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value}")
-    return int(value)
+    return check_int(value, name, low)
 
 
 def simulate(problem: Problem, controller, x0, max_steps: int, *, t0: int = 0, record_every: int = 1,

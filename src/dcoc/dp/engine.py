@@ -17,6 +17,8 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+
+from ..io import SolutionFileError
 from ..progress import bar
 from ..result import Status
 
@@ -95,9 +97,10 @@ class Monitor:
             self.final(n)
             self.last = time.perf_counter()
 
-    def final(self, n: int) -> None:
+    def final(self, n: int, status=None) -> None:
         if self.checkpoint is not None:
-            write_checkpoint(self.checkpoint, self.state(), n, self.errs, self.dvs, self.meta)
+            meta = self.meta if status is None else {**self.meta, "status": str(status)}
+            write_checkpoint(self.checkpoint, self.state(), n, self.errs, self.dvs, meta)
 
     def __enter__(self):
         return self
@@ -128,8 +131,39 @@ def iterate(step: Callable[[], tuple], stop, *, n0: int, max_iter: int, monitor:
         except KeyboardInterrupt:
             status, message = Status.INTERRUPTED, f"interrupted after {n} iterations; the last completed iterate " \
                                                   "is kept"
-        monitor.final(n)
+        monitor.final(n, status)
     return status, message, n
+
+
+def check_checkpoint_path(path) -> None:
+    """Refuse, before any work, a checkpoint path that cannot be written; remove the temporary files that killed
+    runs left beside it (``PATH.tmp-PID.npz`` of processes no longer alive)."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"checkpoint must be a path (str or os.PathLike), got {type(path).__name__}")
+    folder = os.path.dirname(os.path.abspath(os.fspath(path)))
+    if not os.path.isdir(folder):
+        raise ValueError(f"checkpoint {path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"checkpoint {path}: the folder {folder} is not writable")
+    import glob
+
+    for tmp in glob.glob(glob.escape(os.fspath(path)) + ".tmp-*.npz"):
+        pid = tmp.rsplit(".tmp-", 1)[1][:-4]
+        if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
+            try:
+                os.remove(tmp)
+            except OSError:
+                pass
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def write_checkpoint(path, arrays: dict, n: int, errs, dvs, meta: dict) -> None:
@@ -140,45 +174,51 @@ def write_checkpoint(path, arrays: dict, n: int, errs, dvs, meta: dict) -> None:
 
 
 def read_checkpoint(path, meta: dict, expected: dict, resumable=()):
-    """The arrays, n, errs and dvs of a checkpoint written with ``meta`` (solver, settings, problem, grid) whose
-    arrays have the shapes of ``expected`` (name -> template array). Refuses anything else with a ValueError."""
+    """The arrays, n, errs, dvs and the stored status of a checkpoint written with ``meta`` (solver, settings,
+    problem fingerprint, grid) whose arrays have the shapes of ``expected`` (name -> template array). Refuses
+    anything else with a :class:`dcoc.io.SolutionFileError` (a ValueError) naming the file and the reason."""
     try:
-        z = np.load(path, allow_pickle=False)
-    except Exception as exc:
-        raise ValueError(f"checkpoint {path} cannot be read: {exc}") from None
-    with z:
-        try:
+        with np.load(path, allow_pickle=False) as z:
             got = json.loads(str(z["meta"]))
             n, errs, dvs = z["n"], z["errs"], z["dvs"]
             arrays = {k: z[f"a_{k}"] for k in expected}
-        except (KeyError, ValueError) as exc:
-            raise ValueError(f"checkpoint {path} is not a dcoc checkpoint of this solver: {exc}") from None
+    except Exception as exc:  # truncated or damaged files fail in many ways inside zipfile / zlib / json
+        raise SolutionFileError(f"checkpoint {path} cannot be read as a dcoc checkpoint of this solver: "
+                                f"{type(exc).__name__}: {exc}") from None
+    bad = SolutionFileError
     if not isinstance(got, dict) or got.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"checkpoint {path} has format {got.get('format') if isinstance(got, dict) else None}, "
-                         f"expected {CHECKPOINT_FORMAT}")
+        raise bad(f"checkpoint {path} has format {got.get('format') if isinstance(got, dict) else None}, "
+                  f"expected {CHECKPOINT_FORMAT}")
     if got.get("solver") != meta["solver"]:
-        raise ValueError(f"checkpoint {path} was written by {got.get('solver')}, not by {meta['solver']}")
+        raise bad(f"checkpoint {path} was written by {got.get('solver')}, not by {meta['solver']}")
     for key in ("problem", "grid_shape", "states"):
         if got.get(key) != meta.get(key):
-            raise ValueError(f"checkpoint {path} is for {key} {got.get(key)!r}, this run has {meta.get(key)!r}")
+            raise bad(f"checkpoint {path} is for {key} {got.get(key)!r}, this run has {meta.get(key)!r}")
+    if meta.get("fingerprint") is not None:
+        from ..problem import fingerprint_differences
+
+        diff = fingerprint_differences(meta["fingerprint"], got.get("fingerprint") or {})
+        if diff:
+            raise bad(f"checkpoint {path} was written for another problem named {meta['problem']!r}; differences in: "
+                      f"{', '.join(diff)}")
     mine, theirs = meta.get("settings", {}), got.get("settings", {})
     mismatch = sorted(k for k in set(mine) | set(theirs) if k not in resumable and mine.get(k) != theirs.get(k))
     if mismatch:
-        raise ValueError(f"checkpoint {path} was written with other settings: {mismatch}")
+        raise bad(f"checkpoint {path} was written with other settings: {mismatch}")
     if n.shape != () or not np.issubdtype(n.dtype, np.integer) or n < 0:
-        raise ValueError(f"checkpoint {path} holds no valid iteration count")
+        raise bad(f"checkpoint {path} holds no valid iteration count")
     n = int(n)
     for name, arr in (("errs", errs), ("dvs", dvs)):
         if arr.ndim != 1 or arr.size != n or arr.dtype != np.float64:
-            raise ValueError(f"checkpoint {path}: {name} must be {n} float64 values, got {arr.dtype} {arr.shape}")
+            raise bad(f"checkpoint {path}: {name} must be {n} float64 values, got {arr.dtype} {arr.shape}")
     for k, tmpl in expected.items():
         a = arrays[k]
         if a.shape != tmpl.shape or a.dtype != tmpl.dtype:
-            raise ValueError(f"checkpoint {path}: array {k} has {a.dtype} {a.shape}, expected {tmpl.dtype} "
-                             f"{tmpl.shape}")
+            raise bad(f"checkpoint {path}: array {k} has {a.dtype} {a.shape}, expected {tmpl.dtype} {tmpl.shape}")
         if a.dtype.kind == "f" and not np.isfinite(a).all():
-            raise ValueError(f"checkpoint {path}: array {k} holds NaN or inf")
-    return {k: np.ascontiguousarray(v).copy() for k, v in arrays.items()}, n, list(errs), list(dvs)
+            raise bad(f"checkpoint {path}: array {k} holds NaN or inf")
+    arrays = {k: np.ascontiguousarray(v).copy() for k, v in arrays.items()}
+    return arrays, n, list(errs), list(dvs), got.get("status")
 
 
 def operator_iteration(op, V, active, settings, options, *, backend, meta: dict, desc: str):
@@ -190,10 +230,14 @@ def operator_iteration(op, V, active, settings, options, *, backend, meta: dict,
     meta = {**meta, "settings": settings.record(), "states": int(V.size)}
     n0, errs, dvs = 0, [], []
     if options.resume and os.path.exists(options.checkpoint):
-        arrays, n0, errs, dvs = read_checkpoint(options.checkpoint, meta,
-                                                {"V": V, "K": gain.K, "e_prev": gain.e_prev},
-                                                resumable=settings.RESUMABLE)
+        arrays, n0, errs, dvs, done = read_checkpoint(options.checkpoint, meta,
+                                                      {"V": V, "K": gain.K, "e_prev": gain.e_prev},
+                                                      resumable=settings.RESUMABLE)
         V, gain.K, gain.e_prev = arrays["V"], arrays["K"], arrays["e_prev"]
+        if done == Status.CONVERGED and errs and errs[-1] <= settings.eps:  # a finished solve: return it as it is
+            return V, gain, Status.CONVERGED, (f"resumed a finished solve: max |e_n| = {errs[-1]:.3g} <= eps = "
+                                               f"{settings.eps:g} after {n0} iterations"), n0, np.asarray(errs), \
+                np.asarray(dvs)
     it = {"V": V, "other": V.copy() if settings.sweep == "jacobi" else V}
     nchunks = 4 * max(1, backend.threads())
 

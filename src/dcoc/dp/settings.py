@@ -4,33 +4,16 @@ a settings object is what results, studies and checkpoints record."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from ..validation import check_int, check_number
 __all__ = ["VISettings", "StochasticVISettings", "BaseTrajectorySettings", "LayeredSettings", "RunOptions",
            "apply_overrides", "prepare_run", "check_number"]
 
 
-def check_number(value, name, low=None, low_inclusive=True, allow_inf=False) -> float:
-    """``value`` as a float, or a TypeError / ValueError that names ``name`` and what was expected."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a number, got {type(value).__name__}") from None
-    if math.isnan(v) or (not allow_inf and not math.isfinite(v)):
-        raise ValueError(f"{name} must be finite, got {value}")
-    if low is not None and (v < low or (v == low and not low_inclusive)):
-        raise ValueError(f"{name} must be {'>=' if low_inclusive else '>'} {low}, got {value}")
-    return v
 
-
-def _check_int(value, name, low) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer, float)) or int(value) != value \
-            or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-    return int(value)
 
 
 def _check_choice(value, name, choices):
@@ -69,7 +52,7 @@ class _Iterative:
 
     def __post_init__(self):
         object.__setattr__(self, "eps", check_number(self.eps, "eps", low=0.0, low_inclusive=False))
-        object.__setattr__(self, "max_iter", _check_int(self.max_iter, "max_iter", 1))
+        object.__setattr__(self, "max_iter", check_int(self.max_iter, "max_iter", 1))
         if self.divergence_threshold is not None:
             object.__setattr__(self, "divergence_threshold", check_number(
                 self.divergence_threshold, "divergence_threshold", low=0.0, low_inclusive=False, allow_inf=True))
@@ -202,9 +185,9 @@ class BaseTrajectorySettings(_Iterative):
     def __post_init__(self):
         super().__post_init__()
         if self.i_th is not None:
-            object.__setattr__(self, "i_th", _check_int(self.i_th, "i_th", 0))
-        object.__setattr__(self, "max_steps", _check_int(self.max_steps, "max_steps", 1))
-        object.__setattr__(self, "chunk", _check_int(self.chunk, "chunk", 1))
+            object.__setattr__(self, "i_th", check_int(self.i_th, "i_th", 0))
+        object.__setattr__(self, "max_steps", check_int(self.max_steps, "max_steps", 1))
+        object.__setattr__(self, "chunk", check_int(self.chunk, "chunk", 1))
 
     def record(self) -> dict:
         out = super().record()
@@ -243,11 +226,15 @@ class RunOptions:
     def __post_init__(self):
         if self.resume and self.checkpoint is None:
             raise ValueError("resume=True needs a checkpoint path")
+        if self.checkpoint is not None:
+            from .engine import check_checkpoint_path
+
+            check_checkpoint_path(self.checkpoint)
         if self.callback is not None and not callable(self.callback):
             raise TypeError(f"callback must be callable as callback(n, max_error), got {type(self.callback).__name__}")
         check_number(self.checkpoint_every, "checkpoint_every", low=0.0)
         if self.threads is not None:
-            _check_int(self.threads, "threads", 1)
+            check_int(self.threads, "threads", 1)
 
 
 def apply_overrides(cls, settings, overrides: dict, where: str):

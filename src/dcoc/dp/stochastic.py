@@ -49,7 +49,8 @@ def stochastic_value_iteration(problem: StochasticProblem, grid: Grid, settings:
     in_g = op.value_in_G
     V = np.where(in_g, settings.initial, 0.0)
     meta = {"solver": "stochastic_value_iteration", "problem": problem.name, "grid_shape": list(grid.shape),
-            "n_disturbances": op.n_disturbances, "n_modes": problem.n_modes}
+            "n_disturbances": op.n_disturbances, "n_modes": problem.n_modes,
+            "fingerprint": problem.fingerprint() if options.checkpoint is not None else None}
     V, gain, status, message, n, errs, dvs = operator_iteration(
         op, V, in_g, settings, options, backend=backend, meta=meta,
         desc=f"stochastic VI {settings.gain_rule().describe()}")
@@ -58,4 +59,5 @@ def stochastic_value_iteration(problem: StochasticProblem, grid: Grid, settings:
     return StochasticVIResult(problem=problem, grid=grid, values=V, status=status, message=message, nit=n,
                               max_error=errs, delta_v=dvs, wall_time=time.perf_counter() - t0,
                               gains=gain.K.copy() if settings.gain_rule().adaptive else None, settings=record,
-                              info={"solver": "stochastic_value_iteration", **meta})
+                              info={"solver": "stochastic_value_iteration",
+                                    **{k: v for k, v in meta.items() if k != "fingerprint"}})

@@ -109,7 +109,8 @@ def value_iteration(problem: Problem, grid: Grid, settings: VISettings | None = 
     if not settings.holds_k0:
         held[:] = False
     active = op.in_G & ~held
-    meta = {"solver": "value_iteration", "problem": problem.name, "grid_shape": list(grid.shape)}
+    meta = {"solver": "value_iteration", "problem": problem.name, "grid_shape": list(grid.shape),
+            "fingerprint": problem.fingerprint() if options.checkpoint is not None else None}
     V, gain, status, message, n, errs, dvs = operator_iteration(
         op, V, active, settings, options, backend=backend, meta=meta,
         desc=f"VI {settings.gain_rule().describe()}")

@@ -206,7 +206,9 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
     if study_id not in REGISTRY:
         raise KeyError(f"unknown study {study_id!r}; known: {', '.join(sorted(REGISTRY))}")
     study = REGISTRY[study_id]
-    out = Path(out) if out is not None else Path("results") / study_id
+    out = Path(out) if out is not None else Path("results") / (f"{study_id}-quick" if quick else study_id)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"--out {out} is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
     run = StudyRun(quick=quick, out=out, progress=progress, log=log, config=study.config(quick))
     run.settings["config"] = dict(run.config)

@@ -1,0 +1,136 @@
+"""Regression tests of issue 18's items that the redesign's engine and file layer close: checkpoints and solution
+files refused for another solver or problem (with what differs), one error type for damaged files, finished solves
+returned as they are, stale temporary files removed, paths and seeds checked before the work."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dcoc import (Box, FiniteControls, Grid, MarkovChain, Problem, SolutionFileError, StochasticProblem, gd,
+                  load_solution, monte_carlo, stochastic_value_iteration, value_iteration)
+
+
+def _walk(name="walk", step=1.0):
+    chain = MarkovChain(np.array([-step, step]), np.array([[0.6, 0.4], [0.3, 0.7]]))
+    return StochasticProblem(lambda x, u, w: x + w, Box([0.0], [8.0]), FiniteControls([[0.0]]), chain, name=name)
+
+
+def test_item0_deterministic_checkpoint_on_a_large_grid_is_refused_not_a_crash(tmp_path):
+    """The reproduction of item 0, in a subprocess so that a segfault is caught."""
+    code = f"""
+import numpy as np
+from dcoc import *
+g = Grid([gd(0, 1, 200_001)])
+det = Problem(lambda x, u: x + 0.3 - 0.3 * u, Box([0.0], [1.0]), FiniteControls([[0.0], [1.0]]), name="same")
+value_iteration(det, g, sweep="inplace", initial=0.0, max_iter=3, checkpoint={str(tmp_path / 'ck.npz')!r})
+chain = MarkovChain(np.array([0.0, 0.1]), np.array([[0.5, 0.5], [0.5, 0.5]]))
+sto = StochasticProblem(lambda x, u, w: x + w - 0.3 * u, Box([0.0], [1.0]), FiniteControls([[0.0], [1.0]]), chain,
+                        name="same")
+try:
+    stochastic_value_iteration(sto, g, checkpoint={str(tmp_path / 'ck.npz')!r}, resume=True, max_iter=3)
+except SolutionFileError as exc:
+    print("refused:", exc)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "refused:" in out.stdout and "written by value_iteration" in out.stdout
+
+
+def test_item4_checkpoint_of_another_problem_with_the_same_name_is_refused(tmp_path):
+    g, ck = Grid([np.arange(9.0)]), tmp_path / "ck.npz"
+    stochastic_value_iteration(_walk("w"), g, max_iter=5, checkpoint=ck)
+    with pytest.raises(SolutionFileError, match="another problem named 'w'; differences in: .*dynamics"):
+        stochastic_value_iteration(_walk("w", step=2.0), g, checkpoint=ck, resume=True)
+
+
+def test_item4_solution_of_another_yield_is_refused(tmp_path):
+    f = (lambda x, u: x + 1.0 - u)
+    a = Problem(f, Box([0.0], [10.0]), FiniteControls([[0.0], [0.5]]), name="p")
+    b = Problem(f, Box([0.0], [10.0]), FiniteControls([[0.0], [0.5]]), lambda x, u: 1.0 + u[..., 0], name="p")
+    res = value_iteration(a, Grid([np.arange(11.0)]), initial=0.0)
+    res.save(tmp_path / "a.npz")
+    with pytest.raises(SolutionFileError, match="differences in: yield"):
+        load_solution(tmp_path / "a.npz", b)
+    assert load_solution(tmp_path / "a.npz", a) is not None
+
+
+def test_item5_a_finished_solve_resumes_as_it_is(drift, drift_grid, tmp_path):
+    ck = tmp_path / "ck.npz"
+    first = value_iteration(drift, drift_grid, initial=1.0, eps=1e-6, checkpoint=ck)
+    again = [value_iteration(drift, drift_grid, initial=1.0, eps=1e-6, checkpoint=ck, resume=True) for _ in range(3)]
+    assert first.success and all(r.success and r.iterations == first.iterations for r in again)
+    for r in again:
+        np.testing.assert_array_equal(r.values, first.values)
+    finer = value_iteration(drift, drift_grid, initial=1.0, eps=1e-12, checkpoint=ck, resume=True)
+    assert finer.iterations >= first.iterations  # a smaller eps goes on from the stored iterate
+
+
+@pytest.mark.parametrize("damage", ["empty", "truncated", "flipped", "nan"])
+def test_item5_damaged_solution_files_raise_one_documented_error(damage, drift, drift_grid, tmp_path):
+    path = tmp_path / "s.npz"
+    value_iteration(drift, drift_grid, initial=0.0).save(path)
+    data = path.read_bytes()
+    if damage == "empty":
+        path.write_bytes(b"")
+    elif damage == "truncated":
+        path.write_bytes(data[: len(data) // 2])
+    elif damage == "flipped":
+        k = len(data) // 2  # inside the compressed arrays
+        path.write_bytes(data[:k] + bytes([data[k] ^ 0xFF]) + data[k + 1:])
+    else:
+        z = dict(np.load(path))
+        z["values"] = np.full_like(z["values"], np.nan)
+        np.savez(path, **z)
+    with pytest.raises(SolutionFileError, match=str(path.name)):
+        load_solution(path, drift)
+    assert issubclass(SolutionFileError, ValueError)
+
+
+def test_item5_stale_temporary_checkpoints_are_removed(drift, drift_grid, tmp_path):
+    ck = tmp_path / "ck.npz"
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    stale = tmp_path / f"ck.npz.tmp-{int(dead.stdout)}.npz"
+    stale.write_bytes(b"partial")
+    value_iteration(drift, drift_grid, initial=0.0, checkpoint=ck)
+    assert not stale.exists() and ck.exists()
+
+
+def test_item5a_paths_and_seeds_are_checked_before_the_work(drift, drift_grid, tmp_path):
+    with pytest.raises(ValueError, match="does not exist"):
+        value_iteration(drift, drift_grid, checkpoint=tmp_path / "missing_dir" / "ck.npz")
+    with pytest.raises(TypeError, match="checkpoint must be a path"):
+        value_iteration(drift, drift_grid, checkpoint=5)
+    assert not list(tmp_path.glob("5.tmp-*"))
+    for bad in (-1, 1.5, "0"):
+        with pytest.raises(ValueError, match="seed"):
+            monte_carlo(_walk(), lambda x, t, w: np.zeros((len(x), 1)), [4.0], 0, runs=3, seed=bad)
+    with pytest.raises(ValueError, match="runs"):
+        monte_carlo(_walk(), lambda x, t, w: np.zeros((len(x), 1)), [4.0], 0, runs=float("inf"))
+    fresh = monte_carlo(_walk(), lambda x, t, w: np.zeros((len(x), 1)), [4.0], 0, runs=20, seed=None)
+    again = monte_carlo(_walk(), lambda x, t, w: np.zeros((len(x), 1)), [4.0], 0, runs=20, seed=fresh.seed)
+    np.testing.assert_array_equal(fresh.exit_times, again.exit_times)  # the reported seed repeats the runs
+
+
+def test_item5a_quick_runs_never_replace_full_results(tmp_path, monkeypatch):
+    from dcoc.studies import run_study
+
+    monkeypatch.chdir(tmp_path)
+    run_study("intro", progress=False, log=lambda s: None)
+    run_study("intro", quick=True, progress=False, log=lambda s: None)
+    full = json.loads((tmp_path / "results" / "intro" / "results.json").read_text())
+    quick = json.loads((tmp_path / "results" / "intro-quick" / "results.json").read_text())
+    assert full["mode"] == "full" and quick["mode"] == "quick"
+    (tmp_path / "afile").write_text("x")
+    from dcoc.cli import main
+
+    assert main(["run", "intro", "--out", str(tmp_path / "afile")]) == 2
+    assert os.path.isfile(tmp_path / "afile")
+
+
+def test_grid_of_integer_size_only():
+    with pytest.raises((ValueError, TypeError)):
+        gd(0, 1, float("inf"))
