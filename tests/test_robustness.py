@@ -134,3 +134,53 @@ def test_item5a_quick_runs_never_replace_full_results(tmp_path, monkeypatch):
 def test_grid_of_integer_size_only():
     with pytest.raises((ValueError, TypeError)):
         gd(0, 1, float("inf"))
+
+
+def test_item6_and_7_clear_errors_and_hints(drift, drift_grid):
+    from dcoc import simulate
+    from dcoc.kernels import get_backend
+
+    res = value_iteration(drift, drift_grid, initial=0.0)
+    with pytest.raises(TypeError, match=r"res.policy\(\)"):
+        simulate(drift, res, [3.0], 10)
+    with pytest.raises(ValueError, match="NaN or inf at t = 0"):
+        simulate(drift, lambda x, t: np.full((len(x), 1), np.nan), [3.0], 10)
+    with pytest.raises(ValueError, match="returned shape"):
+        simulate(drift, lambda x, t: 0.0, np.array([[3.0], [4.0]]), 10)
+    with pytest.raises(TypeError, match="jit_dynamics must be compiled"):
+        Problem(lambda x, u: x + 1.0 - u, Box([0.0], [10.0]), FiniteControls([[0.0]]),
+                jit_dynamics=lambda x, u, t, out: None)
+    with pytest.raises(ValueError, match="tol"):
+        MarkovChain([0.0, 1.0], [[0.0, 0.0], [4.0, 4.0]], tol=float("nan"))
+    with pytest.raises(TypeError, match="StochasticOperator"):
+        stochastic_value_iteration(_walk(), Grid([np.arange(9.0)]), operator="stencil")
+    with pytest.raises(ValueError, match="memory_limit"):
+        value_iteration(drift, drift_grid, memory_limit=-1)
+    from dcoc import Predicate
+
+    G = Predicate(lambda x: np.where(x[..., 0] > 5, np.nan, 1.0), 1)
+    with pytest.raises(ValueError, match="NaN"):
+        G.contains(np.array([[6.0]]))
+    before = get_backend("numba").threads()
+    value_iteration(drift, drift_grid, initial=0.0, threads=1)
+    assert get_backend("numba").threads() == before  # threads= applies to that solve only
+    stay = Problem(lambda x, u: x - u, Box([0.0], [10.0]), FiniteControls([[0.0], [1.0]]))
+    held = value_iteration(stay, drift_grid, initial=0.0, max_iter=200)
+    assert held.status == "max_iter" and "exit time looks unbounded" in held.message
+
+
+def test_item5b_time_varying_stages_are_validated_where_used():
+    from dcoc.mathprog import LinearDCOC, solve_direct
+
+    d = (lambda t: np.array([0.1]) if t < 3 else np.array([np.nan]))
+    m = LinearDCOC([[1.0]], [[1.0]], Box([-1.0], [1.0]), Box([-0.05], [0.05]), d)
+    with pytest.raises(ValueError, match="d at t = 3 is not finite"):
+        solve_direct(m, [0.0], 6, "lp")
+
+
+def test_item6_lp_iter_needs_a_program():
+    from dcoc.mathprog import LinearDCOC, lp_iter
+
+    m = LinearDCOC([[1.0]], [[1.0]], Box([-1.0], [1.0]), Box([-0.05], [0.05]), [0.1])
+    with pytest.raises(ValueError, match="max_programs"):
+        lp_iter(m, [0.0], 3, max_programs=0)

@@ -256,6 +256,20 @@ def run_closed_loop(plant, controller, X0, W0=None, *, max_steps: int, t0: int =
     return exit_times, censored, totals, trajs, wall
 
 
+def _controls(U, N: int, p: int, t: int) -> np.ndarray:
+    """A controller's output as (N, p) controls, or a ValueError: the shape must be (N, p) (or (N,) for p = 1) and
+    every control finite (a NaN control is an error, not an exit)."""
+    U = np.asarray(U, dtype=float)
+    if U.shape == (N,) and p == 1:
+        U = U[:, None]
+    if U.shape != (N, p):
+        raise ValueError(f"the controller returned shape {U.shape} for {N} state(s) at t = {t}; expected ({N}, {p})")
+    if not np.isfinite(U).all():
+        bad = int(np.argmax(~np.isfinite(U).all(axis=1)))
+        raise ValueError(f"the controller returned NaN or inf at t = {t} (state {bad} of the batch)")
+    return U
+
+
 def _run_group(P, controller, X, W, runs, max_steps, t0, rec, streams, exit_times, censored, totals, step_times,
                pb, initial_check=True):
     """Advance the runs ``runs`` together (the ones still in G) until each exits or max_steps is reached."""
@@ -270,8 +284,7 @@ def _run_group(P, controller, X, W, runs, max_steps, t0, rec, streams, exit_time
         XA, WA = X[alive], W[alive]
         TA = np.full(alive.size, t0 + t, dtype=np.int64)
         tic = time.perf_counter()
-        UA = controller(XA, TA, WA) if P.stochastic else controller(XA, TA)
-        UA = np.asarray(UA, dtype=float).reshape(alive.size, P.p)
+        UA = _controls(controller(XA, TA, WA) if P.stochastic else controller(XA, TA), alive.size, P.p, t0 + t)
         if step_times is not None:
             dt = time.perf_counter() - tic
             for i in alive[rec.mask[alive]]:

@@ -194,6 +194,10 @@ def build_operator(problem: Problem, grid: Grid, kind: str = "auto", t=None, mem
     """Pick the operator: the in-memory stencil when it fits in ``memory_limit`` bytes (default half the free
     memory), else matrix-free. Returns (operator, message)."""
     need = stencil_bytes(grid, len(problem.U), problem.constant_yield is not None)
+    if memory_limit is not None:
+        from .validation import check_int
+
+        check_int(memory_limit, "memory_limit (bytes)", 0)
     limit = available_memory() // 2 if memory_limit is None else int(memory_limit)
     if kind == "auto":
         kind = "stencil" if need <= limit else "matrix-free"

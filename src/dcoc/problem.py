@@ -103,6 +103,11 @@ class Problem:
         self._check_dynamics()
         self.jit_dynamics = jit_dynamics
         if jit_dynamics is not None:
+            from .kernels import is_compiled
+
+            if not is_compiled(jit_dynamics):
+                raise TypeError("jit_dynamics must be compiled: decorate step(x, u, t, out) with @dcoc.kernels.jit, "
+                                f"got {type(jit_dynamics).__name__}")
             self._check_jit_dynamics()
 
     # -- evaluation -------------------------------------------------------------------------------

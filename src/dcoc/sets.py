@@ -187,7 +187,10 @@ class Predicate(ConstraintSet):
 
     def contains(self, x) -> np.ndarray:
         x = _check_points(x, self.ndim)
-        out = np.asarray(self.fn(x), dtype=bool)
+        raw = np.asarray(self.fn(x))
+        if raw.dtype.kind == "f" and np.isnan(raw).any():
+            raise ValueError("the predicate of G returned NaN: it must return True or False for every state")
+        out = raw.astype(bool)
         if out.shape != x.shape[:-1]:
             raise ValueError(f"the predicate returned shape {out.shape}, expected {x.shape[:-1]}")
         return out

@@ -43,7 +43,9 @@ def simulate(problem: Problem, controller, x0, max_steps: int, *, t0: int = 0, r
     max_steps = _check_count(max_steps, "max_steps", 0)
     record_every = _check_count(record_every, "record_every", 1)
     if not callable(controller):
-        raise TypeError(f"controller must be callable as u = controller(x, t), got {type(controller).__name__}")
+        hint = "; pass its policy: simulate(problem, res.policy(), ...)" if hasattr(controller, "policy") else ""
+        raise TypeError(f"controller must be callable as u = controller(x, t), got {type(controller).__name__}"
+                        f"{hint}")
     runs = None
     if compiled is not False and getattr(controller, "fast_loop", None) is not None:
         runs = [controller.fast_loop(problem, x, max_steps, int(t0), record_every, progress)

@@ -239,7 +239,7 @@ def operator_iteration(op, V, active, settings, options, *, backend, meta: dict,
                                                f"{settings.eps:g} after {n0} iterations"), n0, np.asarray(errs), \
                 np.asarray(dvs)
     it = {"V": V, "other": V.copy() if settings.sweep == "jacobi" else V}
-    nchunks = 4 * max(1, backend.threads())
+    nchunks = 4 * max(1, options.threads or backend.threads())
 
     def step():
         e, dv = op.sweep(backend, it["V"], it["other"], active, gain, nchunks)
@@ -251,5 +251,16 @@ def operator_iteration(op, V, active, settings, options, *, backend, meta: dict,
                       lambda: {"V": it["V"], "K": gain.K, "e_prev": gain.e_prev}, meta)
     monitor.errs, monitor.dvs = errs, dvs
     stop = Tolerance(settings.eps, settings.threshold)
-    status, message, n = iterate(step, stop, n0=n0, max_iter=settings.max_iter, monitor=monitor)
+    previous = backend.threads()
+    if options.threads is not None:  # for this solve only
+        backend.set_threads(options.threads)
+    try:
+        status, message, n = iterate(step, stop, n0=n0, max_iter=settings.max_iter, monitor=monitor)
+    finally:
+        if options.threads is not None:
+            backend.set_threads(previous)
+    tail = errs[-20:]
+    if status == Status.MAX_ITER and len(tail) == 20 and max(tail) - min(tail) <= 1e-9 * max(1.0, abs(tail[-1])):
+        message += (f"; max |e_n| stays at {tail[-1]:.6g} sweep after sweep: V grows without bound, so the exit time "
+                    "looks unbounded (some policy holds the state in G for ever)")
     return it["V"], gain, status, message, n, np.asarray(errs), np.asarray(dvs)

@@ -252,13 +252,9 @@ def apply_overrides(cls, settings, overrides: dict, where: str):
 
 def prepare_run(cls, settings, overrides: dict, where: str, options, run_kwargs: dict):
     """What every solver front-end does first: the settings (with keyword overrides), the run options (given, or
-    made from the keywords), and the kernel backend with its thread count set. Returns (settings, options,
-    backend)."""
+    made from the keywords), and the kernel backend. Returns (settings, options, backend)."""
     from ..kernels import get_backend
 
     settings = apply_overrides(cls, settings, overrides, where)
     options = options or RunOptions(**run_kwargs)
-    backend = get_backend(settings.backend)
-    if options.threads is not None:
-        backend.set_threads(options.threads)
-    return settings, options, backend
+    return settings, options, get_backend(settings.backend)

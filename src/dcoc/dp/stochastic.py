@@ -43,6 +43,9 @@ def stochastic_value_iteration(problem: StochasticProblem, grid: Grid, settings:
     t0 = time.perf_counter()
     if operator is None:
         operator = StochasticOperator(problem, grid, settings.beyond_grid)
+    elif not isinstance(operator, StochasticOperator):
+        raise TypeError(f"operator must be a StochasticOperator of this problem and grid or None, got "
+                        f"{type(operator).__name__}")
     elif operator.problem is not problem or operator.grid != grid:
         raise ValueError("the prebuilt operator was built for another problem or grid")
     op = operator

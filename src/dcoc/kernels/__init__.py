@@ -26,7 +26,7 @@ import importlib
 from .common import (GAIN_ADAPTIVE, GAIN_CONSTANT, GAIN_DAMPED, METHOD_CUBIC, METHOD_LINEAR,  # noqa: F401
                      METHOD_NEAREST, GainState, corner_offsets)
 
-__all__ = ["get_backend", "register_backend", "available_backends", "jit", "GainState", "corner_offsets",
+__all__ = ["get_backend", "register_backend", "available_backends", "jit", "is_compiled", "GainState", "corner_offsets",
            "DEFAULT_BACKEND", "BACKEND_METHODS"]
 
 DEFAULT_BACKEND = "numba"
@@ -63,6 +63,13 @@ def get_backend(backend=None):
     if backend not in _MODULES:
         raise ValueError(f"backend must be one of {available_backends()}, got {backend!r}")
     return importlib.import_module(_MODULES[backend]).BACKEND
+
+
+def is_compiled(fn) -> bool:
+    """Whether ``fn`` is a compiled function the compiled loops can call (made by :func:`jit`)."""
+    from .compiled import is_compiled as _is
+
+    return _is(fn)
 
 
 def jit(fn=None, **options):

@@ -21,6 +21,12 @@ def jit(fn, **options):
     return numba.njit(**options)(fn)
 
 
+def is_compiled(fn) -> bool:
+    from numba.core.registry import CPUDispatcher
+
+    return isinstance(fn, CPUDispatcher)
+
+
 class NumbaBackend:
     name = "numba"
     sweep = staticmethod(_cpu.sweep)

@@ -169,6 +169,12 @@ class LinearDCOC:
         r[r == 0] = 1.0
         Cc, bc = self._U(t)
         s = NormalizedStep(Ah, Bh, Babs, dh, Ch / r[:, None], bh / r, np.asarray(Cc, float), np.asarray(bc, float))
+        for name in ("A", "B", "B_abs", "d", "Cs", "bs", "Cc", "bc"):
+            v = getattr(s, name)
+            if v is not None and not np.isfinite(v).all():
+                label = {"Cs": "G", "bs": "G", "Cc": "U", "bc": "U"}.get(name, name)
+                raise ValueError(f"{self.name}: {label} at t = {t} is not finite (NaN or inf); every stage a "
+                                 "program uses must be finite")
         if len(self._cache) < 100_000:
             self._cache[t] = s
         return s

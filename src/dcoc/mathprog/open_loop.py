@@ -100,6 +100,8 @@ def _iterate(kind, model, x0, alpha, tau_lb, t0, big_m, q, weight, time_limit, m
     """Steps 2-8 of Algorithms 3.1 / 3.2: N = tau_lb + alpha, solve, tau_lb = tau while e_N = 0."""
     if int(alpha) != alpha or alpha < 1:
         raise ValueError(f"alpha must be a positive integer, got {alpha}")
+    if isinstance(max_programs, bool) or int(max_programs) != max_programs or max_programs < 1:
+        raise ValueError(f"max_programs must be an integer >= 1, got {max_programs!r}")
     t_start = time.perf_counter()
     solver = HighsSolver(time_limit=time_limit)
     history, total = [], 0.0
