@@ -2,7 +2,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from hypothesis.extra.numpy import arrays
 
 from dcoc import Box, Grid, ValueFunction, gd, lhs
 from dcoc.interpolation import locate

@@ -131,7 +131,7 @@ def test_bad_inputs_name_the_argument():
     m = LinearDCOC(np.eye(2), np.ones((2, 1)), G, U, d=[0.1, 0.1])
     with pytest.raises(ValueError, match="not in G_0"):
         milp_iter(m, [2.0, 0.5], 5)
-    with pytest.raises(ValueError, match="tau_lb must be an integer in 1 .. N"):
+    with pytest.raises(ValueError, match=r"tau_lb \(with N = 5\) must be an integer in 1 .. 5"):
         build_program(m, [0.5, 0.5], 5, tau_lb=7)
     with pytest.raises(ValueError, match="alpha"):
         lp_iter(m, [0.5, 0.5], 0)

@@ -84,7 +84,7 @@ def test_time_limit_falls_back_to_the_lp():
 
 def test_bad_inputs():
     chain = MarkovChain([-1.0, 1.0], [[0.5, 0.5], [0.5, 0.5]])
-    with pytest.raises(ValueError, match="w0 must be a disturbance index"):
+    with pytest.raises(ValueError, match=r"w0 \(a disturbance index\) must be an integer in 0 .. 1"):
         build_tree(chain, 2, 5)
     with pytest.raises(ValueError, match="N must be an integer"):
         build_tree(chain, 0, -1)

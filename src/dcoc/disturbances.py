@@ -15,6 +15,8 @@ from typing import Callable
 
 import numpy as np
 
+from .validation import check_int
+
 __all__ = ["MarkovChain", "StateDependentChain", "ModeModel", "nearest_neighbor", "check_stochastic_matrix"]
 
 
@@ -179,8 +181,7 @@ class ModeModel:
 
     def __init__(self, n_modes: int, probabilities: Callable, transitions=None, *, x_support=None,
                  u_support=None, names=None, tol: float = 1e-9):
-        if int(n_modes) != n_modes or n_modes < 1:
-            raise ValueError(f"n_modes must be a positive integer, got {n_modes}")
+        n_modes = check_int(n_modes, "n_modes", 1)
         if not callable(probabilities):
             raise TypeError(f"probabilities must be callable (x, u, w) -> (N, n_modes), got "
                             f"{type(probabilities).__name__}")

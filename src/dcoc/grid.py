@@ -12,6 +12,7 @@ from typing import Sequence
 import numpy as np
 
 from .validation import check_int
+
 __all__ = ["gd", "Grid", "lhs"]
 
 

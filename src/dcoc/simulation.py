@@ -42,6 +42,7 @@ def simulate(problem: Problem, controller, x0, max_steps: int, *, t0: int = 0, r
     x0 = _check_x0(problem, x0)
     max_steps = _check_count(max_steps, "max_steps", 0)
     record_every = _check_count(record_every, "record_every", 1)
+    t0 = check_int(t0, "t0")
     if not callable(controller):
         hint = "; pass its policy: simulate(problem, res.policy(), ...)" if hasattr(controller, "policy") else ""
         raise TypeError(f"controller must be callable as u = controller(x, t), got {type(controller).__name__}"

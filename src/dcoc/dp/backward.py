@@ -15,6 +15,7 @@ from ..grid import Grid
 from ..kernels import get_backend
 from ..operator import StencilOperator
 from ..problem import Problem
+from ..validation import check_int
 from .engine import Monitor, Passes, iterate
 from .result import TimeIndexedResult
 from .settings import RunOptions
@@ -25,9 +26,7 @@ __all__ = ["backward_induction", "TimeIndexedResult", "backward_layers"]
 def backward_layers(horizon: int, backup_layer, options: RunOptions, desc: str):
     """Run ``backup_layer(t)`` for t = horizon - 1 .. 0 through the engine (progress, callback, Ctrl-C).
     Returns (status, message, layers done)."""
-    if int(horizon) != horizon or horizon < 1:
-        raise ValueError(f"horizon must be a positive integer, got {horizon}")
-    horizon = int(horizon)
+    horizon = check_int(horizon, "horizon", 1)
     layer = iter(range(horizon - 1, -1, -1))
 
     def step():
@@ -44,8 +43,9 @@ def backward_induction(problem: Problem, grid: Grid, horizon: int, *, progress: 
     if not problem.time_varying:
         raise ValueError("backward_induction needs a time-varying problem (time_varying=True)")
     kern = get_backend(backend)
+    horizon = check_int(horizon, "horizon", 1)
     t0 = time.perf_counter()
-    values = np.zeros((int(horizon) + 1 if int(horizon) == horizon and horizon >= 1 else 1, grid.size))
+    values = np.zeros((horizon + 1, grid.size))
 
     def backup_layer(t):
         op = StencilOperator(problem, grid, t=t)

@@ -19,6 +19,7 @@ from ..kernels import GainState, get_backend
 from ..operator import StencilBlock, StencilOperator
 from ..problem import Problem
 from ..result import Status
+from ..validation import check_int
 from .engine import Monitor, Passes, Tolerance, iterate
 from .result import VIResult
 from .settings import LayeredSettings, RunOptions, apply_overrides
@@ -73,8 +74,7 @@ def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settin
     settings = apply_overrides(LayeredSettings, settings, overrides, "layered_value_iteration")
     backend = get_backend(settings.backend)
     n = problem.n
-    if int(time_axis) != time_axis or not 0 <= time_axis < n:
-        raise ValueError(f"time_axis must be a state index in 0 .. {n - 1}, got {time_axis}")
+    time_axis = check_int(time_axis, "time_axis", 0, n - 1)
     if grid.ndim != n:
         raise ValueError(f"grid has {grid.ndim} axes but the problem's state has dimension {n}")
     t_start = time.perf_counter()

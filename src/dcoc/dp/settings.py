@@ -9,6 +9,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from ..validation import check_int, check_number
+
 __all__ = ["VISettings", "StochasticVISettings", "BaseTrajectorySettings", "LayeredSettings", "RunOptions",
            "apply_overrides", "prepare_run", "check_number"]
 

@@ -13,6 +13,7 @@ from ..grid import Grid
 from ..kernels import GainState, get_backend
 from ..problem import StochasticProblem
 from ..stochastic_operator import StochasticOperator
+from ..validation import check_int
 from .backward import backward_layers
 from .result import TimeLayeredStochasticResult
 from .settings import RunOptions
@@ -24,6 +25,7 @@ def stochastic_backward_induction(problem_at: Callable[[int], StochasticProblem]
                                   progress: bool = False, backend=None) -> TimeLayeredStochasticResult:
     """``problem_at(t)`` is the stochastic problem of time step t (its f is f_t)."""
     kern = get_backend(backend)
+    horizon = check_int(horizon, "horizon", 1)
     t0 = time.perf_counter()
     store = {}
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..result import SolveResult, Status
+from ..validation import check_int
 from .linear_model import LinearDCOC
 from .programs import build_program
 from .solver import HighsSolver
@@ -98,8 +99,7 @@ def _result(method, model, x0, t0, prog, out, count, solve_time, t_start, histor
 
 def _iterate(kind, model, x0, alpha, tau_lb, t0, big_m, q, weight, time_limit, max_programs, method):
     """Steps 2-8 of Algorithms 3.1 / 3.2: N = tau_lb + alpha, solve, tau_lb = tau while e_N = 0."""
-    if int(alpha) != alpha or alpha < 1:
-        raise ValueError(f"alpha must be a positive integer, got {alpha}")
+    alpha = check_int(alpha, "alpha", 1)
     if isinstance(max_programs, bool) or int(max_programs) != max_programs or max_programs < 1:
         raise ValueError(f"max_programs must be an integer >= 1, got {max_programs!r}")
     t_start = time.perf_counter()

@@ -133,18 +133,16 @@ class RowBuilder:
 
 def _check_program_args(N, tau_lb, kind, big_m, weight) -> int:
     """The argument errors of :func:`build_program`; returns tau_lb (1 for the recovery LP)."""
+    from ..validation import check_int, check_number
+
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
-    if int(N) != N or N < 1:
-        raise ValueError(f"N must be a positive integer, got {N}")
+    N = check_int(N, "N (the horizon)", 1)
     if kind == "recovery":
         tau_lb = 1
-    if int(tau_lb) != tau_lb or not 1 <= tau_lb <= N:
-        raise ValueError(f"tau_lb must be an integer in 1 .. N = {N}, got {tau_lb}")
-    if not big_m > 0:
-        raise ValueError(f"big_m must be > 0, got {big_m}")
-    if weight < 0:
-        raise ValueError(f"weight must be >= 0, got {weight}")
+    tau_lb = check_int(tau_lb, f"tau_lb (with N = {N})", 1, N)
+    check_number(big_m, "big_m", low=0.0, low_inclusive=False)
+    check_number(weight, "weight", low=0.0)
     return tau_lb
 
 
@@ -250,6 +248,7 @@ def build_program(model: LinearDCOC, x0, N: int, tau_lb: int = 1, kind: str = "m
                   big_m: float = 100.0, q=None, weight: float = 0.0) -> Program:
     """The program ``kind`` for horizon N from x0 at time t0 (x0 in the caller's units)."""
     tau_lb = _check_program_args(N, tau_lb, kind, big_m, weight)
+    N = int(N)
     n, p = model.n, model.p
     offsets, (nu, ne, nv), has_zeta, c, col_lo, col_hi, integ = _columns(model, N, tau_lb, kind, q, weight)
     _, uo, eo, zo = offsets

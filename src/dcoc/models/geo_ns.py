@@ -26,6 +26,7 @@ import numpy as np
 from ..grid import Grid, gd
 from ..problem import Problem
 from ..sets import Box, FiniteControls
+from ..validation import check_int
 from .geo_perturbations import N0_ORBIT, perturbations
 
 DT = 10.0
@@ -44,10 +45,8 @@ class GeoNSModel:
     def __init__(self, horizon: int = HORIZON, n0: float = N0, a_p: np.ndarray | None = None, coast_steps: int = 0):
         """coast_steps: how far past the horizon the 10-s plant (``fine_step``) can be run (the a_p table's
         length is horizon + coast_steps + 2 STEPS + 1)."""
-        if int(horizon) != horizon or horizon <= 0:
-            raise ValueError(f"horizon must be a positive number of steps, got {horizon}")
-        if int(coast_steps) != coast_steps or coast_steps < 0:
-            raise ValueError(f"coast_steps must be a non-negative number of steps, got {coast_steps}")
+        horizon = check_int(horizon, "horizon", 1)
+        coast_steps = check_int(coast_steps, "coast_steps", 0)
         self.horizon, self.n0, self.coast_steps = int(horizon), float(n0), int(coast_steps)
         n_t = self.horizon + self.coast_steps + 2 * STEPS + 1
         if a_p is None:

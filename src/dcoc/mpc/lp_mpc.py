@@ -21,6 +21,7 @@ from ..mathprog.open_loop import E_ZERO, step4_tau, zero_control_exit_time
 from ..mathprog.programs import build_program
 from ..mathprog.solver import INF, HighsSolver
 from ..result import Status
+from ..validation import check_int
 
 __all__ = ["lp_mpc", "LPMPCController", "MPCResult"]
 
@@ -102,10 +103,8 @@ class LPMPCController:
     def __init__(self, model: LinearDCOC, alpha_lp: int, *, G_tight=None, N_recover: int = 10,
                  N_ub: float = np.inf, tau_lb0: int | None = None, weight: float = 0.0, reuse: bool = True,
                  time_limit: float | None = None):
-        if int(alpha_lp) != alpha_lp or alpha_lp < 1:
-            raise ValueError(f"alpha_lp must be a positive integer, got {alpha_lp}")
-        if int(N_recover) != N_recover or N_recover < 1:
-            raise ValueError(f"N_recover must be a positive integer, got {N_recover}")
+        alpha_lp = check_int(alpha_lp, "alpha_lp", 1)
+        N_recover = check_int(N_recover, "N_recover", 1)
         self.model, self.alpha, self.N_recover, self.N_ub = model, int(alpha_lp), int(N_recover), N_ub
         self.ctrl = model if G_tight is None else model.with_G(G_tight)
         self.weight, self.time_limit, self.first_tau_lb0 = weight, time_limit, tau_lb0

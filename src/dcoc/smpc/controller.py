@@ -12,6 +12,7 @@ import numpy as np
 from ..disturbances import MarkovChain
 from ..mathprog.linear_model import LinearDCOC
 from ..mathprog.solver import HighsSolver
+from ..validation import check_int
 from .programs import build_tree_program
 from .tree import TreeCache
 
@@ -46,8 +47,7 @@ class SMPCController:
     records: list = field(default_factory=list)
 
     def __post_init__(self):
-        if int(self.N) != self.N or self.N < 1:
-            raise ValueError(f"N must be a positive integer, got {self.N}")
+        self.N = check_int(self.N, "N", 1)
         if not self.t_max > 0:
             raise ValueError(f"t_max must be > 0 seconds, got {self.t_max}")
         self.trees = TreeCache(self.chain, self.N, self.normalize_leaves)

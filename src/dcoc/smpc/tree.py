@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..disturbances import MarkovChain
+from ..validation import check_int
 
 __all__ = ["ScenarioTree", "build_tree", "TreeCache"]
 
@@ -54,11 +55,9 @@ def build_tree(chain: MarkovChain, w0: int, N: int) -> ScenarioTree:
     """Algorithm 5.1 with N + 1 nodes (the root and N added ones)."""
     if not isinstance(chain, MarkovChain):
         raise TypeError(f"chain must be a dcoc.MarkovChain, got {type(chain).__name__}")
-    if int(N) != N or N < 0:
-        raise ValueError(f"N must be an integer >= 0, got {N}")
+    N = check_int(N, "N", 0)
     nW = len(chain)
-    if int(w0) != w0 or not 0 <= w0 < nW:
-        raise ValueError(f"w0 must be a disturbance index in 0 .. {nW - 1}, got {w0}")
+    w0 = check_int(w0, "w0 (a disturbance index)", 0, nW - 1)
     P = chain.P
     parent = np.full(N + 1, -1, dtype=np.int64)
     w = np.zeros(N + 1, dtype=np.int64)
