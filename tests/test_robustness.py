@@ -184,3 +184,51 @@ def test_item6_lp_iter_needs_a_program():
     m = LinearDCOC([[1.0]], [[1.0]], Box([-1.0], [1.0]), Box([-0.05], [0.05]), [0.1])
     with pytest.raises(ValueError, match="max_programs"):
         lp_iter(m, [0.0], 3, max_programs=0)
+
+
+KILL_SCRIPT = """
+import sys, numpy as np
+from dcoc import Box, FiniteControls, Grid, Problem, value_iteration
+p = Problem(lambda x, u: x + 0.002 - 0.001 * u, Box([0.0], [1.0]), FiniteControls([[0.0], [1.0]]), name="slow")
+r = value_iteration(p, Grid([np.linspace(0.0, 1.0, 20001)]), initial=0.0, eps=1e-9, max_iter=5000,
+                    checkpoint=sys.argv[1], checkpoint_every=0.0, resume=True)
+np.save(sys.argv[1] + ".values.npy", r.values)
+print(r.status, r.iterations)
+"""
+
+
+def _killed_then_resumed(ck, kills: int, seed: int):
+    import signal
+    import time
+
+    rng = np.random.default_rng(seed)
+    for _ in range(kills):
+        proc = subprocess.Popen([sys.executable, "-c", KILL_SCRIPT, str(ck)], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        t0 = time.time()
+        while not ck.exists() and proc.poll() is None and time.time() - t0 < 120:
+            time.sleep(0.01)
+        time.sleep(float(rng.uniform(0.0, 0.3)))  # mid-sweep or mid-write
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    done_before = int(np.load(ck)["n"]) if ck.exists() else 0  # what the killed runs had completed
+    out = subprocess.run([sys.executable, "-c", KILL_SCRIPT, str(ck)], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out.stdout.split() + [done_before], np.load(str(ck) + ".values.npy")
+
+
+@pytest.mark.parametrize("kills", [3])
+def test_kill9_during_checkpointed_solve_resumes_to_the_same_answer(tmp_path, kills):
+    whole, v_whole = _killed_then_resumed(tmp_path / "whole.npz", 0, 0)
+    again, v_again = _killed_then_resumed(tmp_path / "killed.npz", kills, 1)
+    assert whole[0] == "converged" and again[:2] == whole[:2]  # same status and iteration count
+    assert 0 < again[2] < int(whole[1])  # the kills did interrupt the solve
+    np.testing.assert_array_equal(v_again, v_whole)
+
+
+@pytest.mark.slow
+def test_kill9_many_times(tmp_path):
+    whole, v_whole = _killed_then_resumed(tmp_path / "whole.npz", 0, 0)
+    again, v_again = _killed_then_resumed(tmp_path / "killed.npz", 20, 2)
+    assert again[:2] == whole[:2]
+    np.testing.assert_array_equal(v_again, v_whole)
