@@ -232,3 +232,28 @@ def test_kill9_many_times(tmp_path):
     again, v_again = _killed_then_resumed(tmp_path / "killed.npz", 20, 2)
     assert again[:2] == whole[:2]
     np.testing.assert_array_equal(v_again, v_whole)
+
+
+def test_item7_silent_failures_now_speak():
+    # x[0] instead of x[..., 0] for n = 2 is caught (three probe states, not two)
+    with pytest.raises(ValueError, match="shape"):
+        Problem(lambda x, u: np.stack([x[0] + 1.0, x[1]], axis=-1), Box([0.0, 0.0], [1.0, 1.0]),
+                FiniteControls([[0.0]]))
+    # a negative yield away from the probe states is found when the operator is built
+    p = Problem(lambda x, u: x + 0.5, Box([0.0], [10.0]), FiniteControls([[0.0]]),
+                lambda x, u: np.where(x[..., 0] > 8.5, -1.0, 1.0))
+    with pytest.raises(ValueError, match="yield g must be finite and >= 0"):
+        value_iteration(p, Grid([np.arange(11.0)]))
+    # a grid that does not cover G with beyond_grid='clamp' is reported
+    q = Problem(lambda x, u: x + 0.5, Box([0.0], [10.0]), FiniteControls([[0.0]]))
+    with pytest.warns(UserWarning, match="does not cover G"):
+        value_iteration(q, Grid([np.arange(6.0)]), max_iter=5)
+
+
+def test_item7_lp_mpc_returns_on_a_problem_held_in_G_for_ever():
+    from dcoc.mathprog import LinearDCOC
+    from dcoc.mpc import lp_mpc
+
+    m = LinearDCOC([[1.0]], [[1.0]], Box([-1.0], [1.0]), Box([-0.5], [0.5]), [0.1])  # u = -0.1 holds x for ever
+    res = lp_mpc(m, [0.0], 5, max_steps=30)
+    assert res.censored and res.exit_time == 30

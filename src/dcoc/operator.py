@@ -85,7 +85,13 @@ def _successor_block(problem: Problem, grid: Grid, points: np.ndarray, in_g: np.
             base[rows, j] = b
             frac[rows, j] = f
             if gy is not None:
-                gy[rows, j] = problem.yield_value(X, Uj)
+                g = problem.yield_value(X, Uj)
+                bad = ~(np.isfinite(g) & (g >= 0))
+                if bad.any():
+                    i = rows[np.argmax(bad)]
+                    raise ValueError(f"the yield g must be finite and >= 0; at grid state {points[i].tolist()} with "
+                                     f"control {u.tolist()} it is {g[np.argmax(bad)]}")
+                gy[rows, j] = g
     return StencilBlock(base, frac, gy, 0.0 if problem.constant_yield is None else problem.constant_yield,
                         offsets)
 
@@ -189,11 +195,27 @@ class MatrixFreeOperator(_Operator):
     nbytes = 0
 
 
+def _warn_if_grid_misses_G(problem: Problem, grid: Grid, beyond_grid: str) -> None:
+    """With beyond_grid='clamp' a grid that does not reach G's finite bounds gives successors beyond it the value of
+    the nearest grid face, which can hold values up for ever: say so when the operator is built."""
+    import warnings
+
+    lo, hi = problem.G.bounds()
+    short = [i for i in range(grid.ndim) if (np.isfinite(lo[i]) and lo[i] < grid.lower[i] - 1e-12 * abs(lo[i]))
+             or (np.isfinite(hi[i]) and hi[i] > grid.upper[i] + 1e-12 * abs(hi[i]))]
+    if short and beyond_grid == "clamp":
+        warnings.warn(f"the grid does not cover G along axes {short} (G's bounds {lo[short].tolist()} .. "
+                      f"{hi[short].tolist()}, grid {grid.lower[short].tolist()} .. {grid.upper[short].tolist()}); "
+                      "with beyond_grid='clamp' successors there take the value of the nearest grid face "
+                      "(use beyond_grid='zero' or a grid that covers G)", UserWarning, stacklevel=3)
+
+
 def build_operator(problem: Problem, grid: Grid, kind: str = "auto", t=None, memory_limit: int | None = None,
                    beyond_grid: str = "clamp"):
     """Pick the operator: the in-memory stencil when it fits in ``memory_limit`` bytes (default half the free
     memory), else matrix-free. Returns (operator, message)."""
     need = stencil_bytes(grid, len(problem.U), problem.constant_yield is not None)
+    _warn_if_grid_misses_G(problem, grid, beyond_grid)
     if memory_limit is not None:
         from .validation import check_int
 

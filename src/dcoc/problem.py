@@ -131,14 +131,15 @@ class Problem:
 
     # -- validation -------------------------------------------------------------------------------
     def _probe_points(self) -> np.ndarray:
-        lo, hi = self.G.bounds()
-        lo = np.where(np.isfinite(lo), lo, np.where(np.isfinite(hi), hi - 1.0, 0.0))
-        hi = np.where(np.isfinite(hi), hi, lo + 1.0)
-        return np.stack([lo + 0.25 * (hi - lo), lo + 0.75 * (hi - lo)])
+        """States at which the callables are checked: as many as can never be mistaken for the state dimension
+        (2, or 3 when n = 2: with two probe states ``x[0]`` has the shape of ``x[..., 0]``)."""
+        lo, hi = self._probe_box()
+        fractions = [0.25, 0.5, 0.75] if self.n == 2 else [0.25, 0.75]
+        return np.stack([lo + f * (hi - lo) for f in fractions])
 
     def _probe_controls(self) -> np.ndarray:
         pts = self.U.points
-        return pts[np.array([0, len(pts) - 1])]
+        return pts[np.linspace(0, len(pts) - 1, len(self._probe)).round().astype(int)]
 
     def _probe_step(self, x, u):
         """f at the probe points (the base problem: t = 0)."""
@@ -162,16 +163,16 @@ class Problem:
                 gv = np.asarray(self._yield(x, u), dtype=float)
             except Exception as exc:
                 raise TypeError(f"yield_fn failed on probe states: {exc!r}") from exc
-            if gv.shape != (2,):
-                raise ValueError(f"yield_fn must return shape x.shape[:-1] = (2,), got {gv.shape}")
+            if gv.shape != (len(x),):
+                raise ValueError(f"yield_fn must return shape x.shape[:-1] = ({len(x)},), got {gv.shape}")
             if not np.all(np.isfinite(gv)) or np.any(gv < 0):
                 raise ValueError(f"yield_fn must be finite and >= 0, got {gv}")
 
     def _check_jit_dynamics(self) -> None:
         x, u = self._probe, self._probe_controls()
-        ref = np.asarray(self.step(x, u, np.zeros(2, dtype=np.int64)), dtype=float)
+        ref = np.asarray(self.step(x, u, np.zeros(len(x), dtype=np.int64)), dtype=float)
         out = np.empty(self.n)
-        for i in range(2):
+        for i in range(len(x)):
             self.jit_dynamics(np.ascontiguousarray(x[i]), np.ascontiguousarray(u[i]), 0, out)
             if not np.allclose(out, ref[i], rtol=1e-9, atol=1e-12):
                 raise ValueError(f"jit_dynamics disagrees with dynamics at probe state {x[i]}: {out} vs {ref[i]}")

@@ -152,7 +152,8 @@ class LPMPCController:
                 if out.status != Status.INFEASIBLE:
                     raise RuntimeError(f"LP (3.19) failed at t = {t}: {out.message}")
                 self.infeasible += 1
-                new = int(min(zero_control_exit_time(ctrl, x, t), self.N_ub))
+                new = int(min(zero_control_exit_time(ctrl, x, t, max_steps=int(min(self.N_ub, 10**6))),
+                              self.N_ub))
                 if new >= tau_lb:
                     new = max(1, tau_lb - 1)
                 tau_lb = max(1, new)
@@ -185,8 +186,10 @@ def lp_mpc(model: LinearDCOC, x0, alpha_lp: int, *, G_tight=None, N_recover: int
     ``max_steps``). plant, plant_in_G : the simulated system x_{t+1} = plant(x, u, t) and its G test; default: the
     model. The other arguments are the controller's."""
     x = model.check_x0(x0)
-    ctl = LPMPCController(model, alpha_lp, G_tight=G_tight, N_recover=N_recover, N_ub=N_ub, tau_lb0=tau_lb0,
-                          weight=weight, reuse=reuse, time_limit=time_limit)
+    # a horizon beyond the steps left cannot change the run; with N_ub = inf and a state that can be held in G for
+    # ever, Steps 15-16 would lengthen N without end
+    ctl = LPMPCController(model, alpha_lp, G_tight=G_tight, N_recover=N_recover, N_ub=min(N_ub, max_steps),
+                          tau_lb0=tau_lb0, weight=weight, reuse=reuse, time_limit=time_limit)
     fp = FunctionPlant(plant or (lambda x, u, t: model.step(x, u, t)),
                        plant_in_G or (lambda x, t: model.in_G(x, t)), model.n, model.p)
     *_, trajs, wall = run_closed_loop(fp, ctl, x[None], max_steps=int(max_steps), progress=progress,
