@@ -174,6 +174,12 @@ def test_programs(N, tau_lb, alpha, kind, x0):
 
 
 @pytest.mark.slow
-def test_long_fuzz_run_is_configured():
-    """The slow suite runs this file again with DCOC_FUZZ_EXAMPLES=2000 (see README)."""
-    assert EXAMPLES >= 1
+def test_long_fuzz_run():
+    """This file again with 2000 examples per API, in a subprocess (so that a crash is caught as a failure)."""
+    import subprocess
+    import sys
+
+    env = dict(os.environ, DCOC_FUZZ_EXAMPLES="2000")
+    out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", "not slow", __file__],
+                         capture_output=True, text=True, env=env, timeout=3600)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]

@@ -257,3 +257,15 @@ def test_item7_lp_mpc_returns_on_a_problem_held_in_G_for_ever():
     m = LinearDCOC([[1.0]], [[1.0]], Box([-1.0], [1.0]), Box([-0.5], [0.5]), [0.1])  # u = -0.1 holds x for ever
     res = lp_mpc(m, [0.0], 5, max_steps=30)
     assert res.censored and res.exit_time == 30
+
+
+def test_item6_more_integer_arguments():
+    from dcoc import BoxControls, simulate
+
+    with pytest.raises(ValueError, match="num"):
+        BoxControls([0.0], [1.0], float("inf"))
+    with pytest.raises(ValueError, match="more than any array can index"):
+        Grid([np.arange(2.0**21)] * 3)
+    p = Problem(lambda x, u: x + 1.0 - u, Box([0.0], [10.0]), FiniteControls([[0.0]]))
+    with pytest.warns(UserWarning, match="outside G"):
+        assert simulate(p, lambda x, t: np.zeros((len(x), 1)), [11.0], 5).exit_time == 0

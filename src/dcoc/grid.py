@@ -49,7 +49,12 @@ class Grid:
         self.axes = tuple(out)
         self.shape = tuple(a.size for a in self.axes)
         self.ndim = len(self.axes)
-        self.size = int(np.prod(self.shape, dtype=np.int64))
+        size = 1
+        for q in self.shape:  # Python integers: no silent int64 overflow
+            size *= q
+        if size >= 2**62:
+            raise ValueError(f"the grid has {size:.3e} states (shape {self.shape}): more than any array can index")
+        self.size = int(size)
         self.lower = np.array([a[0] for a in self.axes])
         self.upper = np.array([a[-1] for a in self.axes])
         self.uniform = np.array([a.size < 3 or np.allclose(np.diff(a), (a[-1] - a[0]) / (a.size - 1),

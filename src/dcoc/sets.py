@@ -260,7 +260,8 @@ class BoxControls(FiniteControls):
         if not (np.isfinite(box.lower).all() and np.isfinite(box.upper).all()):
             raise ValueError("BoxControls needs finite bounds")
         num = np.broadcast_to(np.asarray(num), box.lower.shape)
-        if not np.all(num >= 1) or not np.all(num == np.floor(num)):
+        if num.dtype.kind not in "iuf" or not np.all(np.isfinite(num)) or not np.all(num >= 1) \
+                or not np.all(num == np.floor(num)):
             raise ValueError(f"num must be positive integers, got {num}")
         self.box = box
         axes = [np.linspace(lo, hi, int(q)) if q > 1 else np.array([lo]) for lo, hi, q in

@@ -40,6 +40,13 @@ def simulate(problem: Problem, controller, x0, max_steps: int, *, t0: int = 0, r
     ``progress`` shows a bar (over the steps of the compiled loop, else over the runs).
     """
     x0 = _check_x0(problem, x0)
+    outside = ~np.atleast_1d(problem.in_G(np.atleast_2d(x0)))
+    if outside.any():
+        import warnings
+
+        warnings.warn(f"{int(outside.sum())} initial state(s) lie outside G (the first: "
+                      f"{np.atleast_2d(x0)[np.argmax(outside)].tolist()}); their exit time is 0", UserWarning,
+                      stacklevel=2)
     max_steps = _check_count(max_steps, "max_steps", 0)
     record_every = _check_count(record_every, "record_every", 1)
     t0 = check_int(t0, "t0")
