@@ -59,7 +59,8 @@ def run(ctx: StudyRun) -> None:
 
 
 def _figure_4_7(ctx, tr, dt):
-    ctx.figure("figure_4_7", draw_figure_4_7, states=tr.states, controls=tr.controls[:-1, 0], dt=dt,
+    shown = int(round(25 / dt))  # the figure shows the controls of the first 25 s
+    ctx.figure("figure_4_7", draw_figure_4_7, states=tr.states, controls=tr.controls[:-1, 0][:shown], dt=dt,
                censored=tr.censored, exit_time=tr.exit_time)
 
 
