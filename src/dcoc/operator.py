@@ -201,8 +201,9 @@ def _warn_if_grid_misses_G(problem: Problem, grid: Grid, beyond_grid: str) -> No
     import warnings
 
     lo, hi = problem.G.bounds()
-    short = [i for i in range(grid.ndim) if (np.isfinite(lo[i]) and lo[i] < grid.lower[i] - 1e-12 * abs(lo[i]))
-             or (np.isfinite(hi[i]) and hi[i] > grid.upper[i] + 1e-12 * abs(hi[i]))]
+    slack = 1e-6 * np.maximum(grid.upper - grid.lower, 1.0)  # G's feasibility tolerance is not a gap
+    short = [i for i in range(grid.ndim) if (np.isfinite(lo[i]) and lo[i] < grid.lower[i] - slack[i])
+             or (np.isfinite(hi[i]) and hi[i] > grid.upper[i] + slack[i])]
     if short and beyond_grid == "clamp":
         warnings.warn(f"the grid does not cover G along axes {short} (G's bounds {lo[short].tolist()} .. "
                       f"{hi[short].tolist()}, grid {grid.lower[short].tolist()} .. {grid.upper[short].tolist()}); "

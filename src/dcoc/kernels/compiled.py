@@ -21,6 +21,23 @@ def jit(fn, **options):
     return numba.njit(**options)(fn)
 
 
+_MEMBERSHIP: dict = {}
+
+
+def _membership(C, b):
+    """The compiled test C x <= b, one per (C, b): a new closure each call would make numba compile the per-level
+    pass again for every level."""
+    C = np.ascontiguousarray(C, dtype=np.float64)
+    b = np.ascontiguousarray(b, dtype=np.float64)
+    key = (C.shape, C.tobytes(), b.tobytes())
+    fn = _MEMBERSHIP.get(key)
+    if fn is None:
+        if len(_MEMBERSHIP) > 64:
+            _MEMBERSHIP.clear()
+        fn = _MEMBERSHIP[key] = _bt.polytope_membership(C, b)
+    return fn
+
+
 def is_compiled(fn) -> bool:
     from numba.core.registry import CPUDispatcher
 
@@ -63,11 +80,10 @@ class NumbaBackend:
             g_inside = v_inside = G.jit_fn
         else:
             C, b = polytope_form(G)
-            g_inside = v_inside = _bt.polytope_membership(C, b)
+            g_inside = v_inside = _membership(C, b)
             if beyond_grid == "zero":
                 eye = np.eye(problem.n)
-                v_inside = _bt.polytope_membership(np.vstack([C, eye, -eye]),
-                                                   np.concatenate([b, grid.upper, -grid.lower]))
+                v_inside = _membership(np.vstack([C, eye, -eye]), np.concatenate([b, grid.upper, -grid.lower]))
         ga = GridArrays.from_grid(grid)
         best = np.zeros(pts.shape[0])
         length = np.zeros(pts.shape[0], dtype=np.int64)
