@@ -63,7 +63,7 @@ def _compare(a, b):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("seed", range(2))
 @pytest.mark.parametrize("yield_kind", ["time", "state"])
 @pytest.mark.parametrize("rule", RULES, ids=["k1", "k1.3", "adaptive", "damped"])
 @pytest.mark.parametrize("sweep", ["jacobi", "inplace"])

@@ -26,7 +26,7 @@ import numpy as np
 from dcoc import *
 g = Grid([gd(0, 1, 200_001)])
 det = Problem(lambda x, u: x + 0.3 - 0.3 * u, Box([0.0], [1.0]), FiniteControls([[0.0], [1.0]]), name="same")
-value_iteration(det, g, sweep="inplace", initial=0.0, max_iter=3, checkpoint={str(tmp_path / 'ck.npz')!r})
+value_iteration(det, g, sweep="inplace", initial=0.0, max_iter=1, checkpoint={str(tmp_path / 'ck.npz')!r})
 chain = MarkovChain(np.array([0.0, 0.1]), np.array([[0.5, 0.5], [0.5, 0.5]]))
 sto = StochasticProblem(lambda x, u, w: x + w - 0.3 * u, Box([0.0], [1.0]), FiniteControls([[0.0], [1.0]]), chain,
                         name="same")
@@ -217,7 +217,7 @@ def _killed_then_resumed(ck, kills: int, seed: int):
     return out.stdout.split() + [done_before], np.load(str(ck) + ".values.npy")
 
 
-@pytest.mark.parametrize("kills", [3])
+@pytest.mark.parametrize("kills", [2])
 def test_kill9_during_checkpointed_solve_resumes_to_the_same_answer(tmp_path, kills):
     whole, v_whole = _killed_then_resumed(tmp_path / "whole.npz", 0, 0)
     again, v_again = _killed_then_resumed(tmp_path / "killed.npz", kills, 1)

@@ -91,10 +91,16 @@ def test_cli_lists_and_rejects(capsys):
 
 
 def test_compare_finds_changed_metrics(tmp_path, capsys):
+    import shutil
+
     a, b = tmp_path / "a", tmp_path / "b"
     run_study("intro", out=a, progress=False, log=lambda s: None)
-    run_study("intro", out=b, progress=False, log=lambda s: None)
-    assert main(["compare", str(a), str(b)]) == 0  # wall times differ, nothing else
+    shutil.copytree(a, b)
+    res = json.loads((b / "results.json").read_text())
+    res["wall_time_s"] += 1.0
+    res["metrics"]["tcomp_s"] = 99.0  # timings may differ
+    (b / "results.json").write_text(json.dumps(res))
+    assert main(["compare", str(a), str(b)]) == 0
     res = json.loads((b / "results.json").read_text())
     res["metrics"]["exit_time_optimal"] = 16
     (b / "results.json").write_text(json.dumps(res))
