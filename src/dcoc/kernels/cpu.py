@@ -79,8 +79,9 @@ def _stencil_source(d: int) -> str:
 
 
 @functools.lru_cache(maxsize=None)
-def _sweep_kernels(d: int):
-    """Sweep, in-place sweep and backup kernels specialized (unrolled) for d grid axes."""
+def _sweep_kernels(d: int, MODE: int = 0):
+    """Sweep, in-place sweep and backup kernels specialized (unrolled) for d grid axes and compiled for one gain
+    rule ``MODE`` (a compile-time constant: the branches of the other rules are not in the loop)."""
     if d <= 6:
         ns: dict = {}
         exec(_stencil_source(d), ns)
@@ -112,7 +113,7 @@ def _sweep_kernels(d: int):
                 V_write[sv] = V_read[sv]
                 continue
             best = best_q(V_read, s, base, frac, gy, use_gy, gconst, offsets)
-            e, dv = gain_update(V_read, V_write, sv, best, K, e_prev, mode, delta, zeta, kmin, kmax)
+            e, dv = gain_update(V_read, V_write, sv, best, K, e_prev, MODE, delta, zeta, kmin, kmax)
             ae = abs(e)
             if not ae <= emax:  # NaN propagates
                 emax = ae
@@ -169,7 +170,7 @@ def sweep(V_read, V_write, s0, block, active, gain: GainState, nchunks: int = 8)
     ``V_write is not V_read``, in place (Gauss-Seidel, lexicographic order) when it is. Returns
     (max |e_n| over active states, the signed Delta V of (2.68))."""
     gy, use_gy, gconst = _yield_args(block.gy, block.gconst)
-    parallel, serial, _ = _sweep_kernels(block.frac.shape[2])
+    parallel, serial, _ = _sweep_kernels(block.frac.shape[2], gain.mode)
     g = (gain.K, gain.e_prev, gain.mode, gain.delta, gain.zeta, gain.kmin, gain.kmax)
     if V_write is V_read or block.base.size < PARALLEL_MIN_PAIRS:
         emax, dvs = serial(V_read, V_write, s0, block.base, block.frac, gy, use_gy, gconst, block.offsets, active,

@@ -10,6 +10,8 @@ P_theta(p | x_s, u_j, w) and a row of the transition table P_W(. | w, x_s, p). T
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from numba import njit
 
@@ -49,30 +51,36 @@ def _expected_q(V, s, w, base, frac, prob, rows, table, gy, use_gy, gconst, offs
     return best
 
 
-@njit(cache=True)
-def stochastic_sweep_arrays(V_read, V_write, base, frac, prob, rows, table, gy, use_gy, gconst, offsets, active, K,
-                            e_prev, mode, delta, zeta, kmin, kmax):
-    """One sweep; in place (Gauss-Seidel, w fastest) when V_write is V_read. Returns (max |e|, signed Delta V).
-    The gain rule is that of :class:`dcoc.kernels.common.GainState`."""
-    nW = table.shape[1]
-    emax = 0.0
-    dvabs = -1.0
-    dvs = 0.0
-    for s in range(base.shape[0]):
-        for w in range(nW):
-            sv = s * nW + w
-            if not active[sv]:
-                V_write[sv] = V_read[sv]
-                continue
-            best = _expected_q(V_read, s, w, base, frac, prob, rows, table, gy, use_gy, gconst, offsets)
-            e, dv = gain_update(V_read, V_write, sv, best, K, e_prev, mode, delta, zeta, kmin, kmax)
-            ae = abs(e)
-            if not ae <= emax:
-                emax = ae
-            if abs(dv) > dvabs:
-                dvabs = abs(dv)
-                dvs = dv
-    return emax, dvs
+@functools.lru_cache(maxsize=None)
+def _sweep_kernel(MODE: int):
+    """The stochastic sweep compiled for one gain rule ``MODE`` (a compile-time constant)."""
+
+    @njit
+    def stochastic_sweep_arrays(V_read, V_write, base, frac, prob, rows, table, gy, use_gy, gconst, offsets, active,
+                                K, e_prev, delta, zeta, kmin, kmax):
+        """One sweep; in place (Gauss-Seidel, w fastest) when V_write is V_read. Returns (max |e|, signed Delta V).
+        The gain rule is that of :class:`dcoc.kernels.common.GainState`."""
+        nW = table.shape[1]
+        emax = 0.0
+        dvabs = -1.0
+        dvs = 0.0
+        for s in range(base.shape[0]):
+            for w in range(nW):
+                sv = s * nW + w
+                if not active[sv]:
+                    V_write[sv] = V_read[sv]
+                    continue
+                best = _expected_q(V_read, s, w, base, frac, prob, rows, table, gy, use_gy, gconst, offsets)
+                e, dv = gain_update(V_read, V_write, sv, best, K, e_prev, MODE, delta, zeta, kmin, kmax)
+                ae = abs(e)
+                if not ae <= emax:
+                    emax = ae
+                if abs(dv) > dvabs:
+                    dvabs = abs(dv)
+                    dvs = dv
+        return emax, dvs
+
+    return stochastic_sweep_arrays
 
 
 _NO_YIELDS = np.zeros((1, 1))
@@ -86,8 +94,7 @@ def stochastic_sweep(V_read, V_write, op, active, gain: GainState):
     delta = 0.00375, zeta = 0.95 (the dissertation's 488 counts the sweep that passes the test out); the literal
     k_n + delta e_n, applied before or after the update, takes 515 or 535."""
     use_gy = op.gy is not None
-    emax, dv = stochastic_sweep_arrays(V_read, V_write, op.base, op.frac, op.prob, op.rows, op.table,
-                                       op.gy if use_gy else _NO_YIELDS, use_gy, op.gconst, op.offsets, active,
-                                       gain.K, gain.e_prev, int(gain.mode), float(gain.delta), float(gain.zeta),
-                                       float(gain.kmin), float(gain.kmax))
+    emax, dv = _sweep_kernel(int(gain.mode))(V_read, V_write, op.base, op.frac, op.prob, op.rows, op.table,
+                                             op.gy if use_gy else _NO_YIELDS, use_gy, op.gconst, op.offsets, active,
+                                             gain.K, gain.e_prev, gain.delta, gain.zeta, gain.kmin, gain.kmax)
     return float(emax), float(dv)
