@@ -28,8 +28,10 @@ from dcoc import (
 from dcoc.mathprog import LinearDCOC, lp_iter, milp_iter, solve_direct
 
 EXAMPLES = int(os.environ.get("DCOC_FUZZ_EXAMPLES", "25"))
-FUZZ = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))
-DOCUMENTED = (ValueError, TypeError)
+# the default budget runs the same cases every time (a CI run cannot turn red by chance); longer runs explore
+FUZZ = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck),
+                derandomize="DCOC_FUZZ_EXAMPLES" not in os.environ)
+DOCUMENTED = (ValueError, TypeError, MemoryError)  # MemoryError: a valid request too large to allocate
 
 weird_numbers = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**20, 10**20),
                           st.just(True), st.just(None), st.text(max_size=3), st.just([1, 2]),
@@ -42,6 +44,8 @@ def _outcome(fn, *args, **kwargs):
     """'ok' or 'error'; anything but a documented error fails the test. Errors must say something."""
     try:
         out = fn(*args, **kwargs)
+    except MemoryError:
+        return "error"
     except DOCUMENTED as exc:
         assert str(exc), f"{type(exc).__name__} without a message from {fn.__name__}"
         return "error"

@@ -22,8 +22,10 @@ __all__ = ["MarkovChain", "StateDependentChain", "ModeModel", "nearest_neighbor"
 
 def check_stochastic_matrix(P, n: int, tol: float, name: str = "P") -> np.ndarray:
     """P as a float array of shape (n, n), non-negative, rows summing to 1 within ``tol``; errors name the row."""
-    if not (isinstance(tol, (int, float, np.floating)) and np.isfinite(tol) and tol >= 0):
-        raise ValueError(f"tol must be a finite number >= 0, got {tol!r}")
+    if isinstance(tol, bool) or not (isinstance(tol, (int, float, np.floating)) and np.isfinite(tol)
+                                     and 0 <= tol < 0.01):
+        raise ValueError(f"tol must be a number in [0, 0.01) (the rows of a stochastic matrix sum to 1 within it), "
+                         f"got {tol!r}")
     P = np.asarray(P, dtype=float)
     if P.shape != (n, n):
         raise ValueError(f"{name} must be square of size |W| = {n}, got shape {P.shape}")
