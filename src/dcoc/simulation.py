@@ -26,10 +26,6 @@ def _check_x0(problem: Problem, x0) -> np.ndarray:
     return x0
 
 
-def _check_count(value, name, low):
-    return check_int(value, name, low)
-
-
 def simulate(problem: Problem, controller, x0, max_steps: int, *, t0: int = 0, record_every: int = 1,
              compiled: bool | None = None, progress: bool = False):
     """Run ``controller`` (a policy, an MPC controller or any callable ``u = c(x, t)`` on arrays (N, n)) on
@@ -47,8 +43,8 @@ def simulate(problem: Problem, controller, x0, max_steps: int, *, t0: int = 0, r
         warnings.warn(f"{int(outside.sum())} initial state(s) lie outside G (the first: "
                       f"{np.atleast_2d(x0)[np.argmax(outside)].tolist()}); their exit time is 0", UserWarning,
                       stacklevel=2)
-    max_steps = _check_count(max_steps, "max_steps", 0)
-    record_every = _check_count(record_every, "record_every", 1)
+    max_steps = check_int(max_steps, "max_steps", 0)
+    record_every = check_int(record_every, "record_every", 1)
     t0 = check_int(t0, "t0")
     if not callable(controller):
         hint = "; pass its policy: simulate(problem, res.policy(), ...)" if hasattr(controller, "policy") else ""

@@ -102,7 +102,7 @@ def _sweep_kernels(d: int, MODE: int = 0):
         return best
 
     @njit(inline="always")
-    def sweep_range(V_read, V_write, lo, hi, s0, base, frac, gy, use_gy, gconst, offsets, active, K, e_prev, mode,
+    def sweep_range(V_read, V_write, lo, hi, s0, base, frac, gy, use_gy, gconst, offsets, active, K, e_prev,
                     delta, zeta, kmin, kmax):
         emax = 0.0
         dvabs = -1.0
@@ -123,7 +123,7 @@ def _sweep_kernels(d: int, MODE: int = 0):
         return emax, dvs
 
     @njit(parallel=True)
-    def sweep_parallel(V_read, V_write, s0, base, frac, gy, use_gy, gconst, offsets, active, K, e_prev, mode,
+    def sweep_parallel(V_read, V_write, s0, base, frac, gy, use_gy, gconst, offsets, active, K, e_prev,
                        delta, zeta, kmin, kmax, nchunks, emax_out, dv_out):
         S = base.shape[0]
         size = (S + nchunks - 1) // nchunks
@@ -131,14 +131,14 @@ def _sweep_kernels(d: int, MODE: int = 0):
             lo = ci * size
             hi = min(S, lo + size)
             emax_out[ci], dv_out[ci] = sweep_range(V_read, V_write, lo, hi, s0, base, frac, gy, use_gy, gconst,
-                                                   offsets, active, K, e_prev, mode, delta, zeta, kmin, kmax)
+                                                   offsets, active, K, e_prev, delta, zeta, kmin, kmax)
 
     @njit
-    def sweep_serial(V_read, V_write, s0, base, frac, gy, use_gy, gconst, offsets, active, K, e_prev, mode,
+    def sweep_serial(V_read, V_write, s0, base, frac, gy, use_gy, gconst, offsets, active, K, e_prev,
                      delta, zeta, kmin, kmax):
         """Jacobi when V_write is another array, Gauss-Seidel in lexicographic order when it is V_read."""
         return sweep_range(V_read, V_write, 0, base.shape[0], s0, base, frac, gy, use_gy, gconst, offsets, active,
-                           K, e_prev, mode, delta, zeta, kmin, kmax)
+                           K, e_prev, delta, zeta, kmin, kmax)
 
     @njit(parallel=True)
     def backup(V_next, V_out, s0, base, frac, gy, use_gy, gconst, offsets, active):
@@ -171,7 +171,7 @@ def sweep(V_read, V_write, s0, block, active, gain: GainState, nchunks: int = 8)
     (max |e_n| over active states, the signed Delta V of (2.68))."""
     gy, use_gy, gconst = _yield_args(block.gy, block.gconst)
     parallel, serial, _ = _sweep_kernels(block.frac.shape[2], gain.mode)
-    g = (gain.K, gain.e_prev, gain.mode, gain.delta, gain.zeta, gain.kmin, gain.kmax)
+    g = (gain.K, gain.e_prev, gain.delta, gain.zeta, gain.kmin, gain.kmax)  # the rule itself is compiled in
     if V_write is V_read or block.base.size < PARALLEL_MIN_PAIRS:
         emax, dvs = serial(V_read, V_write, s0, block.base, block.frac, gy, use_gy, gconst, block.offsets, active,
                            *g)

@@ -218,6 +218,12 @@ class LinearDCOC:
         s = self.step_data(t)
         return c @ s.Cs.T + r @ np.abs(s.Cs).T - s.bs
 
+    def big_m(self, c: np.ndarray, r: np.ndarray, t: int, floor: float) -> np.ndarray:
+        """The big-M of each row of G_t for states in the box (c, r): above every C_s,t x_hat - b_s,t there, and
+        at least ``floor``; ``floor`` where no bound exists (U unbounded)."""
+        excess = self.row_excess(c, r, t)
+        return np.where(np.isfinite(excess), np.maximum(floor, excess + 1.0), floor)
+
     def normalize(self, x) -> np.ndarray:
         return np.asarray(x, dtype=float) * self.O + self.o
 

@@ -100,8 +100,7 @@ def _result(method, model, x0, t0, prog, out, count, solve_time, t_start, histor
 def _iterate(kind, model, x0, alpha, tau_lb, t0, big_m, q, weight, time_limit, max_programs, method):
     """Steps 2-8 of Algorithms 3.1 / 3.2: N = tau_lb + alpha, solve, tau_lb = tau while e_N = 0."""
     alpha = check_int(alpha, "alpha", 1)
-    if isinstance(max_programs, bool) or int(max_programs) != max_programs or max_programs < 1:
-        raise ValueError(f"max_programs must be an integer >= 1, got {max_programs!r}")
+    max_programs = check_int(max_programs, "max_programs", 1)
     t_start = time.perf_counter()
     solver = HighsSolver(time_limit=time_limit)
     history, total = [], 0.0

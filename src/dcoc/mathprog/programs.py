@@ -215,8 +215,7 @@ def exit_big_m(model: LinearDCOC, x0h, t0: int, N: int, big_m: float) -> list[np
     out = []
     for t in range(N):
         c, r = model.reach_step(c, r, t0 + t)
-        excess = model.row_excess(c, r, t0 + t + 1)
-        out.append(np.where(np.isfinite(excess), np.maximum(big_m, excess + 1.0), big_m))
+        out.append(model.big_m(c, r, t0 + t + 1, big_m))
     return out
 
 

@@ -109,9 +109,7 @@ def tree_big_m(model: LinearDCOC, tree: ScenarioTree, t0: int, x0h, Wv, E, big_m
         cs, rs = model.reach_step(c[pre], r[pre], t)
         c[sel] = cs + (Wv[tree.w[pre]] @ E.T) * model.O
         r[sel] = rs
-        excess = model.row_excess(c[sel], r[sel], t + 1)
-        M = np.where(np.isfinite(excess), np.maximum(big_m, excess + 1.0), big_m)
-        out.update(zip(sel.tolist(), M))
+        out.update(zip(sel.tolist(), model.big_m(c[sel], r[sel], t + 1, big_m)))
     return out
 
 

@@ -43,7 +43,7 @@ class StudyRun:
     def figure(self, name: str, draw: Callable[[dict], object], **data) -> None:
         """Record the data of figure ``name`` (plain JSON) in results.json and draw it from that record with
         ``draw(data) -> matplotlib Figure``: the same path ``dcoc plot DIR`` takes to redraw it without recomputing."""
-        plain = json.loads(json.dumps(_plain(_seven_digits(data)), allow_nan=False))
+        plain = json.loads(json.dumps(_plain(data, digits=7), allow_nan=False))
         self.figure_data[name] = {"draw": _draw_name(draw), "data": plain}
         save_figure(draw(plain), self.out, name)
         self.figures.append(f"{name}.png")
@@ -149,29 +149,19 @@ def register(study: Study) -> Study:
     return study
 
 
-def _seven_digits(v):
-    """Figure data with float arrays kept to 7 significant digits (what a drawing can show; it keeps results.json
-    small)."""
-    if isinstance(v, dict):
-        return {k: _seven_digits(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_seven_digits(x) for x in v]
-    a = np.asarray(v) if hasattr(v, "dtype") else None
-    if a is not None and a.dtype.kind == "f" and a.ndim:
-        return np.array([float(f"{x:.7g}") for x in a.ravel()]).reshape(a.shape)
-    return v
-
-
-def _plain(v):
-    """JSON-ready numbers (NaN and inf become null)."""
+def _plain(v, digits: int | None = None):
+    """JSON-ready numbers (NaN and inf become null); with ``digits``, float arrays are kept to that many
+    significant digits (figure data: what a drawing can show, and it keeps results.json small)."""
+    if digits is not None and isinstance(v, np.ndarray) and v.dtype.kind == "f" and v.ndim:
+        v = np.array([float(f"{x:.{digits}g}") for x in v.ravel()]).reshape(v.shape)
     if hasattr(v, "tolist"):  # NumPy arrays and scalars
         v = v.tolist()
     if isinstance(v, float) and not math.isfinite(v):
         return None
     if isinstance(v, dict):
-        return {str(k): _plain(x) for k, x in v.items()}
+        return {str(k): _plain(x, digits) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_plain(x) for x in v]
+        return [_plain(x, digits) for x in v]
     return v
 
 
