@@ -117,7 +117,12 @@ def test_pymsis_always_gets_the_space_weather(monkeypatch):
         calls.append((f107s, f107as, aps, kw.get("version")))
         return real(dates, lons, lats, alts, f107s, f107as, aps, **kw)
 
+    def no_download(*a, **k):
+        raise AssertionError("pymsis looked up space-weather files")
+
     monkeypatch.setattr(pymsis, "calculate", spy)
+    monkeypatch.setattr("pymsis.msis.get_f107_ap", no_download)
+    monkeypatch.setattr("pymsis.utils.download_f107_ap", no_download)
     atm = om.Atmosphere(weather=om.SpaceWeather(f107=120.0, f107a=130.0, ap=7.0))
     o = om.CircularOrbit(250.0, 30.0, 50.0)
     r, _ = o.state(np.array([0.0, 100.0]))

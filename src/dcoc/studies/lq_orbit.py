@@ -17,7 +17,7 @@ import numpy as np
 from ..closed_loop import run_closed_loop
 from ..lq import (LQProblem, average_error, error_bound_log10, max_second_derivative, preview_matrices,
                   solve_lq_preview, solve_tpbvp_numeric)
-from ..models.orbit import EPOCH, CircularOrbit, OrbitModel, SpaceWeather
+from ..models.orbit import EPOCH, Atmosphere, CircularOrbit, OrbitModel, SpaceWeather
 from ..mpc.lq_preview import LQPreviewMPC, first_order_hold_cost
 from ..sampled import sampled_plant
 from ._base import Study, StudyRun, register
@@ -122,31 +122,60 @@ def _linear_results(ctx, case, model, problem, x0, T, cfg) -> dict:
                 timings=dict(dt=dts, **timings))
 
 
+def _plant(orbit, model, dt, cfg, method="DOP853", rtol=None, atol=None):
+    """(6.41) integrated in ECI over each sampling interval, seen by the controller in Hill's frame."""
+    return sampled_plant(model.rhs, dt, 6, 3, hold="linear",
+                         encode=lambda t, x: np.concatenate(orbit.from_hill(t, x)),
+                         decode=lambda t, y: orbit.to_hill(t, y[:3], y[3:]), method=method,
+                         rtol=cfg["plant_rtol"] if rtol is None else rtol,
+                         atol=cfg["plant_atol"] if atol is None else atol)
+
+
+def _mpc_run(problem, plant, x0, T, D, matrices):
+    """One closed loop of the MPC from x0 (Hill's frame); returns the run and its J (6.2)."""
+    ctrl = LQPreviewMPC(problem, T, D, matrices=matrices)
+    _, _, _, trajs, _ = run_closed_loop(plant, ctrl, x0[None], max_steps=ctrl.steps, time_steps=True)
+    return trajs[0], first_order_hold_cost(problem, trajs[0], ctrl.dt)
+
+
 def _mpc_results(ctx, case, orbit, model, problem, x0, T, cfg) -> dict:
     """The MPC of Section 6.4.3 on (6.41) for the three controllers (Tables 6.1 / 6.2)."""
     sfx = f"_case{case}"
-    M_lin = preview_matrices(problem, T, MPC_DT, approximation="linear")
-    M_const = preview_matrices(problem, T, MPC_DT, approximation="constant")
-    ctx.metric(f"dt_mpc_s{sfx}", M_lin.dt)
-    D = _samples(model, M_lin.t)
-    plant = sampled_plant(model.rhs, M_lin.dt, 6, 3, hold="linear",
-                          encode=lambda t, x: np.concatenate(orbit.from_hill(t, x)),
-                          decode=lambda t, y: orbit.to_hill(t, y[:3], y[3:]), rtol=cfg["plant_rtol"],
-                          atol=cfg["plant_atol"])
+    mats = {a: preview_matrices(problem, T, MPC_DT, approximation=a) for a in ("linear", "constant")}
+    dt = mats["linear"].dt
+    ctx.metric(f"dt_mpc_s{sfx}", dt)
+    D = _samples(model, mats["linear"].t)
+    plant = _plant(orbit, model, dt, cfg)
     out = {}
     for name, approx, with_d in CONTROLLERS:
-        ctrl = LQPreviewMPC(problem, T, D if with_d else None, matrices=M_lin if approx == "linear" else M_const)
-        _, _, _, trajs, _ = run_closed_loop(plant, ctrl, x0[None], max_steps=ctrl.steps, time_steps=True)
-        tr = trajs[0]
+        tr, J = _mpc_run(problem, plant, x0, T, D if with_d else None, mats[approx])
         key = f"{name}{sfx}"
-        ctx.metric(f"J_{key}", first_order_hold_cost(problem, tr, ctrl.dt))
+        ctx.metric(f"J_{key}", J)
         for i, s in enumerate(("rx", "ry", "rz", "vx", "vy", "vz")):
             ctx.metric(f"{s}_T_m_{key}" if i < 3 else f"{s}_T_m_per_s_{key}", 1e3 * float(tr.states[-1, i]))
         if name == "pwlin":
             ctx.metric(f"mpc_step_worst_ms{sfx}", 1e3 * tr.max_step_time)
             ctx.metric(f"mpc_step_mean_ms{sfx}", 1e3 * tr.mean_step_time)
-            out = dict(t=tr.t * ctrl.dt, states=tr.states, controls=tr.controls[:-1, :3])
+            out = dict(t=tr.t * dt, states=tr.states, controls=tr.controls[:-1, :3])
+    if case == 1:
+        _sensitivity(ctx, orbit, problem, x0, T, mats, cfg)
     return out
+
+
+def _sensitivity(ctx, orbit, problem, x0, T, mats, cfg) -> None:
+    """What the unprinted inputs and the plant's integrator do to J (case 1, all three controllers): other space
+    weather, another epoch, and scipy's RK45 at MATLAB ode45's default tolerances (rtol 1e-3, atol 1e-6)."""
+    variants = {"f107_70": (SpaceWeather(70.0, 70.0, 4.0), EPOCH, None),
+                "f107_250_ap_50": (SpaceWeather(250.0, 250.0, 50.0), EPOCH, None),
+                "epoch_2016_07_01": (SpaceWeather(), "2016-07-01T06:00:00", None),
+                "rk45_ode45_defaults": (SpaceWeather(), EPOCH, ("RK45", 1e-3, 1e-6))}
+    for tag, (weather, epoch, integ) in variants.items():
+        model = OrbitModel(orbit, Atmosphere(epoch, weather))
+        D = _samples(model, mats["linear"].t)
+        plant = _plant(orbit, model, mats["linear"].dt, cfg, *(integ or ("DOP853",)))
+        for name, approx, with_d in CONTROLLERS:
+            _, J = _mpc_run(problem, plant, x0, T, D if with_d else None, mats[approx])
+            ctx.metric(f"J_{name}_case1_{tag}", J)
 
 
 def draw_figure_6_1(d):
