@@ -16,7 +16,8 @@ from .io import read_solution, save_solution
 from .kernels import corner_offsets
 from .problem import Problem, StochasticProblem
 
-__all__ = ["GreedyPolicy", "TimeIndexedGreedyPolicy", "StochasticGreedyPolicy", "load_solution"]
+__all__ = ["GreedyPolicy", "TimeIndexedGreedyPolicy", "StochasticGreedyPolicy", "ApproximatePolicy",
+           "StochasticApproximatePolicy", "load_solution"]
 
 
 def _greedy_index(Q: np.ndarray, order: np.ndarray, tie_tol: float) -> np.ndarray:
@@ -47,11 +48,11 @@ class GreedyPolicy:
         lead = x.shape[:-1]
         X = x.reshape(-1, self.problem.n)
         tt = None if t is None else np.broadcast_to(np.asarray(t, dtype=np.int64), lead).reshape(-1)
-        Q = np.empty((X.shape[0], len(self.problem.U)))
-        for j, u in enumerate(self.problem.U.points):
-            Uj = np.broadcast_to(u, (X.shape[0], self.problem.p))
-            Y = self.problem.step(X, Uj, tt)
-            Q[:, j] = self.problem.yield_value(X, Uj) + self._F(Y, tt)
+        N, M = X.shape[0], len(self.problem.U)
+        XX = np.repeat(X, M, axis=0)  # all (state, control) pairs at once: row i M + j
+        UU = np.tile(self.problem.U.points, (N, 1))
+        Y = self.problem.step(XX, UU, None if tt is None else np.repeat(tt, M))
+        Q = (self.problem.yield_value(XX, UU) + self._F(Y, None if tt is None else np.repeat(tt, M))).reshape(N, M)
         return Q.reshape(*lead, -1)
 
     def _F(self, Y, t):
@@ -92,8 +93,18 @@ class GreedyPolicy:
 
 def load_solution(path, problem: Problem | None = None, method: str = "linear"):
     """Load a saved solution. With ``problem``: check it was solved for this problem and return its greedy policy
-    (a :class:`dcoc.StochasticGreedyPolicy` for a stochastic problem).
+    (a :class:`dcoc.StochasticGreedyPolicy` for a stochastic problem; an :class:`ApproximatePolicy` or
+    :class:`StochasticApproximatePolicy` for a saved ADP solution).
     Without: return (grid, values, header)."""
+    from .io import APPROX_FORMAT, file_format, read_approximate
+
+    if problem is not None and file_format(path) == APPROX_FORMAT:
+        if isinstance(problem, StochasticProblem):
+            return StochasticApproximatePolicy.load(path, problem)
+        approximator, header = read_approximate(path, problem)
+        if header["meta"].get("kind") == "stochastic":
+            raise ValueError(f"{path} holds a stochastic value function V(x, w); pass its StochasticProblem")
+        return ApproximatePolicy(problem, approximator, header["meta"].get("tie_tol", 1e-9))
     if isinstance(problem, StochasticProblem):
         return StochasticGreedyPolicy.load(path, problem)
     grid, values, header = read_solution(path)
@@ -219,3 +230,77 @@ class StochasticGreedyPolicy:
         if meta.get("kind") != "stochastic":
             raise ValueError(f"{path} holds a deterministic value function; load it with dcoc.load_solution")
         return cls(problem, grid, values, meta.get("tie_tol", 1e-9), meta.get("beyond_grid", "clamp"))
+
+
+class ApproximatePolicy(GreedyPolicy):
+    """The greedy policy (2.40) of an approximate value function: argmax_u {g(x, u) + V~(f(x, u))} with V~ the
+    fitted approximator in G and 0 outside (2.38). Simulated and Monte-Carlo-evaluated like every policy."""
+
+    def __init__(self, problem: Problem, approximator, tie_tol: float = 1e-9):
+        if not (np.isfinite(tie_tol) and tie_tol >= 0):
+            raise ValueError(f"tie_tol must be a finite number >= 0, got {tie_tol}")
+        self.problem, self.approximator, self.tie_tol = problem, approximator, float(tie_tol)
+        self.order = np.argsort(problem.U.norms, kind="stable")
+
+    def value(self, Y) -> np.ndarray:
+        """V~ at the states Y (N, n): the approximator in G, 0 outside (2.38)."""
+        Y = np.atleast_2d(np.asarray(Y, dtype=float))
+        out = np.zeros(Y.shape[0])
+        inside = self.problem.in_G(Y)
+        if inside.any():
+            out[inside] = self.approximator.predict(Y[inside])
+        return out
+
+    def _F(self, Y, t):
+        return self.value(Y)
+
+    @property
+    def compiled(self) -> bool:
+        return False
+
+    def save(self, path) -> None:
+        from .io import save_approximate
+
+        save_approximate(path, self.problem, self.approximator, meta={"tie_tol": self.tie_tol})
+
+
+class StochasticApproximatePolicy(StochasticGreedyPolicy):
+    """The greedy policy (4.61) of an approximate V~(x, w) (Section 4.5.3): the approximator's inputs are the state
+    and the disturbance's value, [x, w] (n + n_w inputs); 0 outside G."""
+
+    def __init__(self, problem: StochasticProblem, approximator, tie_tol: float = 1e-9):
+        if not isinstance(problem, StochasticProblem):
+            raise TypeError(f"problem must be a dcoc.StochasticProblem, got {type(problem).__name__}")
+        if not (np.isfinite(tie_tol) and tie_tol >= 0):
+            raise ValueError(f"tie_tol must be a finite number >= 0, got {tie_tol}")
+        self.problem, self.approximator, self.tie_tol = problem, approximator, float(tie_tol)
+        self.w_values = np.asarray(problem.disturbance.values, dtype=float).reshape(len(problem.disturbance), -1)
+        self.order = np.argsort(problem.U.norms, kind="stable")
+
+    def features(self, X, w_index) -> np.ndarray:
+        """[x, w] rows for states X (N, n) and disturbance indices (N,)."""
+        return np.hstack([np.atleast_2d(X), self.w_values[np.asarray(w_index, dtype=np.int64)]])
+
+    def value(self, x, w_values_rows=None) -> np.ndarray:
+        """V~(x, w') for every w': shape (N, |W|), 0 outside G."""
+        X = np.atleast_2d(np.asarray(x, dtype=float))
+        nW = self.w_values.shape[0]
+        out = np.zeros((X.shape[0], nW))
+        inside = np.nonzero(self.problem.in_G(X))[0]
+        if inside.size:
+            Xi = np.repeat(X[inside], nW, axis=0)
+            Wi = np.tile(np.arange(nW), inside.size)
+            out[inside] = self.approximator.predict(self.features(Xi, Wi)).reshape(inside.size, nW)
+        return out
+
+    def save(self, path) -> None:
+        from .io import save_approximate
+
+        save_approximate(path, self.problem, self.approximator, meta={"tie_tol": self.tie_tol, "kind": "stochastic"})
+
+    @classmethod
+    def load(cls, path, problem: StochasticProblem) -> "StochasticApproximatePolicy":
+        from .io import read_approximate
+
+        approximator, header = read_approximate(path, problem)
+        return cls(problem, approximator, header["meta"].get("tie_tol", 1e-9))

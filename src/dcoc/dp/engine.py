@@ -22,7 +22,7 @@ from ..io import SolutionFileError
 from ..progress import bar
 from ..result import Status
 
-__all__ = ["Tolerance", "Passes", "Monitor", "iterate", "write_checkpoint", "read_checkpoint", "CHECKPOINT_FORMAT"]
+__all__ = ["Tolerance", "ModifiedTolerance", "Passes", "Monitor", "iterate", "write_checkpoint", "read_checkpoint", "CHECKPOINT_FORMAT"]
 
 CHECKPOINT_FORMAT = 2
 
@@ -52,6 +52,32 @@ class Tolerance:
     def exhausted(self, max_iter: int):
         return Status.MAX_ITER, f"max_iter={max_iter} reached before {self.label} {'<' if self.strict else '<='} " \
                                 f"{self.eps:g}"
+
+
+class ModifiedTolerance:
+    """Algorithm 4.1's modified convergence rule (Section 4.5.3), on top of :class:`Tolerance`: converged when
+    max |e_n| < ``near`` and max |e_n+1| > max |e_n| (the iterate to keep is then the previous one:
+    ``rollback`` is set), not converged ('diverged') when max |e_n| > ``blowup`` with n > ``after``."""
+
+    def __init__(self, base: Tolerance, near: float = 0.05, blowup: float = 1.0, after: int = 100):
+        self.base, self.near, self.blowup, self.after = base, near, blowup, after
+        self.prev = math.inf
+        self.rollback = False
+
+    def __call__(self, n: int, e: float):
+        done = self.base(n, e)
+        if done is None and n > self.after and e > self.blowup:
+            done = Status.DIVERGED, (f"not converged: max |e_n| = {e:.3g} > {self.blowup:g} after {n} iterations "
+                                     f"(more than {self.after}; Algorithm 4.1's modified rule)")
+        if done is None and self.prev < self.near and e > self.prev:
+            self.rollback = True
+            done = Status.CONVERGED, (f"max |e_n| = {self.prev:.3g} < {self.near:g} and the next error is larger "
+                                      f"({e:.3g}): converged at iteration {n - 1} by Algorithm 4.1's modified rule")
+        self.prev = e
+        return done
+
+    def exhausted(self, max_iter: int):
+        return self.base.exhausted(max_iter)
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,8 @@ import numpy as np
 
 from ..validation import check_int, check_number
 
-__all__ = ["VISettings", "StochasticVISettings", "BaseTrajectorySettings", "LayeredSettings", "RunOptions",
-           "apply_overrides", "prepare_run", "check_number"]
+__all__ = ["VISettings", "StochasticVISettings", "BaseTrajectorySettings", "LayeredSettings", "ADPSettings",
+           "RunOptions", "apply_overrides", "prepare_run", "check_number"]
 
 
 
@@ -205,6 +205,59 @@ class LayeredSettings(_Iterative):
     """The most sweeps per time layer."""
     initial: float = 0.0
     """V_0 on G."""
+
+
+@dataclass(frozen=True)
+class ADPSettings:
+    """Settings of :func:`dcoc.dp.adp_value_iteration` (Algorithm 2.1, Section 2.4; Algorithm 4.1, Section 4.5.3)."""
+
+    gain: float = 1.0
+    """k of (2.25) / (4.35): V_train <- V_train + k e_n."""
+    eps: float = 0.1
+    """Stop when max |e_n| over the training set is <= eps (Algorithm 2.1, line 5)."""
+    max_iter: int = 1000
+    """The most iterations (fits of the approximator)."""
+    initial: float = 1.0
+    """V_train,x at the start (Algorithm 2.1, line 3: 1 in Section 2.6.2; Algorithm 4.1, line 2: 0)."""
+    batch_size: int | None = None
+    """None: one fit on the whole training set per iteration (Algorithm 2.1, line 9); n_mb: the mini-batch updates
+    of Algorithm 4.1, lines 6-12 (the training set size must be a multiple of n_mb)."""
+    stop: str = "printed"
+    """'printed': max |e_n| <= eps; 'modified': Algorithm 4.1's rule of Section 4.5.3 as well: converged at V~_n
+    when max |e_n| < ``near`` and max |e_n+1| > max |e_n|; not converged when max |e_n| > ``blowup`` after
+    ``blowup_after`` iterations."""
+    near: float = 0.05
+    """The 0.05 of the modified rule."""
+    blowup: float = 1.0
+    """The 1 of the modified rule."""
+    blowup_after: int = 100
+    """The 100 of the modified rule."""
+    divergence_threshold: float | None = None
+    """'diverged' when max |e_n| exceeds it or is not finite; None: eps / machine epsilon."""
+
+    RESUMABLE = ("eps", "max_iter", "divergence_threshold")
+
+    def __post_init__(self):
+        object.__setattr__(self, "gain", check_number(self.gain, "gain"))
+        object.__setattr__(self, "eps", check_number(self.eps, "eps", low=0.0, low_inclusive=False))
+        object.__setattr__(self, "max_iter", check_int(self.max_iter, "max_iter", 1))
+        object.__setattr__(self, "initial", check_number(self.initial, "initial"))
+        if self.batch_size is not None:
+            object.__setattr__(self, "batch_size", check_int(self.batch_size, "batch_size", 1))
+        _check_choice(self.stop, "stop", ("printed", "modified"))
+        object.__setattr__(self, "near", check_number(self.near, "near", low=0.0, low_inclusive=False))
+        object.__setattr__(self, "blowup", check_number(self.blowup, "blowup", low=0.0, low_inclusive=False))
+        object.__setattr__(self, "blowup_after", check_int(self.blowup_after, "blowup_after", 0))
+        if self.divergence_threshold is not None:
+            object.__setattr__(self, "divergence_threshold", check_number(
+                self.divergence_threshold, "divergence_threshold", low=0.0, low_inclusive=False, allow_inf=True))
+
+    @property
+    def threshold(self) -> float:
+        return self.eps / np.finfo(float).eps if self.divergence_threshold is None else self.divergence_threshold
+
+    def record(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 @dataclass(frozen=True)

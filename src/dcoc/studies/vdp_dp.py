@@ -66,13 +66,20 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"iterations_fastest_gain_q25{suffix}", min(ok)[0] if ok else None)
         fail = [k for n, k in zip(iters, gains) if n is None and k > 1]
         ctx.metric(f"first_nonconverging_gain_q25{suffix}", min(fail) if fail else None)
-        fine = backward_induction(vdp_time_varying(mu), vdp_fine_grid(fine_q), horizon, progress=ctx.progress)
-        ftraj = simulate(fine.problem, fine.policy(), X0[:2], horizon)
-        ctx.metric(f"optimum_fine_dp{suffix}", ftraj.exit_time)
-        ctx.metric(f"value_fine_dp{suffix}", float(fine.value_function(0)(X0[:2])))
+        optimum, value = fine_dp_optimum(mu, fine_q, horizon, ctx.progress)
+        ctx.metric(f"optimum_fine_dp{suffix}", optimum)
+        ctx.metric(f"value_fine_dp{suffix}", value)
     ctx.note("the printed model (mu = 2) cannot reach Table 2.1: its fine time-indexed optimum is "
              f"{ctx.metrics['optimum_fine_dp']} steps; with mu = 1 the optimum is {ctx.metrics['optimum_fine_dp_mu1']}")
     _figures(ctx, gains, curves, trajectories)
+
+
+def fine_dp_optimum(mu: float, q: int, horizon: int = 120, progress: bool = False) -> tuple[int, float]:
+    """The exit time from x0 of the time-indexed DP of the 2-D time-varying model on a q x q grid (backward
+    induction over ``horizon`` steps), and its value at x0: the optimum no policy of this model can beat."""
+    fine = backward_induction(vdp_time_varying(mu), vdp_fine_grid(q), horizon, progress=progress)
+    ftraj = simulate(fine.problem, fine.policy(), X0[:2], horizon)
+    return ftraj.exit_time, float(fine.value_function(0)(X0[:2]))
 
 
 def _figures(ctx, gains, curves, trajectories):

@@ -1,0 +1,175 @@
+"""Approximate DP (Algorithms 2.1 and 4.1) against independent computations: with an exact interpolator on a
+grid's points it is grid value iteration (deterministic and stochastic), Kriging with a linear regression term
+reproduces affine data, seeded sets and fits repeat bit for bit, checkpoints resume to the uninterrupted answer,
+saved policies load for their problem only, and bad input is refused."""
+
+import numpy as np
+import pytest
+
+import dcoc
+from dcoc.dp import (ADPSettings, adp_value_iteration, stochastic_training_set, stochastic_value_iteration,
+                     training_set, value_iteration)
+from dcoc.dp.approximators import GridInterpolant, Kriging, NeuralNetwork
+from dcoc.dp.engine import ModifiedTolerance, Tolerance
+from dcoc.grid import Grid, gd
+from dcoc.io import SolutionFileError
+from dcoc.models.pendulum import pendulum_grid, pendulum_problem
+from dcoc.models.vdp import X0, vdp_grid, vdp_problem
+from dcoc.result import Status
+
+
+def test_adp_with_an_exact_interpolator_is_grid_value_iteration():
+    """On the grid's own points with multilinear interpolation, Algorithm 2.1 is (2.25) on the grid: after N
+    updates both hold V_N, and ADP's max_error[i] (of V_{i+1}) is VI's max_error[i + 1] (the error of sweep i + 2).
+    The grid operator stores its interpolation fractions in float32, ADP interpolates in float64: hence rtol 1e-6."""
+    p, g = vdp_problem(1.0), vdp_grid(7)
+    r = adp_value_iteration(p, g.points(), GridInterpolant(g), gain=1.3, eps=0.1, initial=1.0, max_iter=3000)
+    assert r.success and r.nit > 20
+    vi = value_iteration(p, g, initial=1.0, eps=0.1, gain=1.3, hold_k0=False, sweep="jacobi")
+    assert vi.nit == r.nit + 1  # VI also counts the sweep that measured the passing error
+    v = value_iteration(p, g, initial=1.0, eps=1e-12, max_iter=r.nit, gain=1.3, hold_k0=False, sweep="jacobi")
+    assert np.allclose(r.approximator.predict(g.points()), v.values, rtol=1e-6, atol=1e-9)
+    assert np.allclose(r.max_error[:-1], v.max_error[1:], rtol=1e-6, atol=1e-9)
+    one = adp_value_iteration(p, g.points(), GridInterpolant(g), gain=1.3, eps=1e-9, initial=1.0, max_iter=1)
+    v1 = value_iteration(p, g, initial=1.0, eps=1e-12, max_iter=1, gain=1.3, hold_k0=False, sweep="jacobi")
+    assert np.allclose(one.approximator.predict(g.points()), v1.values, rtol=0, atol=1e-12)
+
+
+def test_stochastic_adp_with_an_exact_interpolator_is_stochastic_value_iteration():
+    p, g = pendulum_problem(), Grid([gd(-0.4, 0.4, 5), gd(-1.2, 1.2, 7)])
+    W = p.disturbance.values.reshape(-1)
+    gw = Grid([*g.axes, W])
+    pts = gw.points()
+    w_index = np.tile(np.arange(W.size), g.size)
+    r = adp_value_iteration(p, pts[:, :2], GridInterpolant(gw), w=w_index, gain=1.0, eps=0.01, initial=1.0,
+                            max_iter=5000)
+    assert r.success
+    v = stochastic_value_iteration(p, g, eps=1e-12, initial=1.0, max_iter=r.nit, sweep="jacobi")
+    assert np.allclose(r.approximator.predict(pts), v.values, rtol=1e-6, atol=1e-9)  # float32 fractions there
+
+
+def test_kriging_reproduces_affine_data_exactly():
+    rng = np.random.default_rng(3)
+    X = rng.random((30, 3)) * 4 - 2
+    f = lambda Z: Z @ np.array([1.5, -2.0, 0.25]) + 3.0  # noqa: E731
+    for opt in ("every", "never"):
+        k = Kriging(regression="linear", optimize=opt)
+        k.fit(X, f(X))
+        Z = rng.random((50, 3)) * 6 - 3
+        assert np.allclose(k.predict(Z), f(Z), rtol=1e-8, atol=1e-8)
+    k.fit(X, np.sin(X[:, 0]))
+    assert np.allclose(k.predict(X), np.sin(X[:, 0]), atol=1e-6)  # and it interpolates
+
+
+def test_seeded_training_sets_and_fits_repeat_bit_for_bit():
+    a = training_set([1, 1, 0], [3, 3, 1], [3, 3, 3], 25, seed=4)
+    b = training_set([1, 1, 0], [3, 3, 1], [3, 3, 3], 25, seed=4)
+    assert a.shape == (52, 3) and np.array_equal(a, b)
+    assert not np.array_equal(a, training_set([1, 1, 0], [3, 3, 1], [3, 3, 3], 25, seed=5))
+    p = vdp_problem(1.0)
+    r1 = adp_value_iteration(p, a, Kriging(), gain=1.8, eps=0.1, max_iter=8)
+    r2 = adp_value_iteration(p, b, Kriging(), gain=1.8, eps=0.1, max_iter=8)
+    assert np.array_equal(r1.values, r2.values) and np.array_equal(r1.max_error, r2.max_error)
+    X, w = stochastic_training_set(100, [-0.4, -1.2], [0.4, 1.2], 5, seed=1)
+    X2, w2 = stochastic_training_set(100, [-0.4, -1.2], [0.4, 1.2], 5, seed=1)
+    assert np.array_equal(X, X2) and np.array_equal(w, w2) and set(w) <= set(range(5))
+    pp = pendulum_problem()
+    n1 = adp_value_iteration(pp, X, NeuralNetwork(hidden=(6,), learning_rate=1e-2), w=w, initial=0.0, gain=1.0,
+                             batch_size=50, max_iter=3, eps=1e-6)
+    n2 = adp_value_iteration(pp, X, NeuralNetwork(hidden=(6,), learning_rate=1e-2), w=w, initial=0.0, gain=1.0,
+                             batch_size=50, max_iter=3, eps=1e-6)
+    assert np.array_equal(n1.values, n2.values)
+
+
+def test_resume_from_a_checkpoint_gives_the_uninterrupted_answer(tmp_path):
+    p = vdp_problem(1.0)
+    X = training_set([1, 1, 0], [3, 3, 1], [3, 3, 3], 15, seed=0)
+    for opt, n_full in (("never", 40), ("every", 8)):  # "every": theta continues from the checkpoint's theta
+        full = adp_value_iteration(p, X, Kriging(optimize=opt), gain=1.8, eps=0.1, max_iter=n_full)
+        ck = tmp_path / f"adp-{opt}.npz"
+        part = adp_value_iteration(p, X, Kriging(optimize=opt), gain=1.8, eps=0.1, max_iter=n_full // 2,
+                                   checkpoint=ck)
+        assert part.status == Status.MAX_ITER and ck.exists()
+        rest = adp_value_iteration(p, X, Kriging(optimize=opt), gain=1.8, eps=0.1, max_iter=n_full, checkpoint=ck,
+                                   resume=True)
+        assert rest.nit == full.nit and rest.status == full.status
+        assert np.allclose(rest.values, full.values, rtol=0, atol=1e-9)
+        assert np.allclose(rest.max_error, full.max_error, rtol=0, atol=1e-9)
+    with pytest.raises(SolutionFileError, match="other settings"):
+        adp_value_iteration(p, X, Kriging(optimize="every"), gain=1.5, eps=0.1, max_iter=30, checkpoint=ck,
+                            resume=True)
+
+
+def test_a_saved_policy_loads_for_its_problem_only(tmp_path):
+    p = vdp_problem(1.0)
+    X = training_set([1, 1, 0], [3, 3, 1], [3, 3, 3], 15, seed=0)
+    r = adp_value_iteration(p, X, Kriging(optimize="never"), gain=1.8, eps=0.1, max_iter=10)
+    path = tmp_path / "vdp-adp.npz"
+    r.save(path)
+    pol = dcoc.load_solution(path, p)
+    Z = training_set([1, 1, 0], [3, 3, 1], [5, 5, 5])
+    assert np.array_equal(pol.q_values(Z), r.policy().q_values(Z))
+    assert dcoc.simulate(p, pol, X0, 500).exit_time == dcoc.simulate(p, r.policy(), X0, 500).exit_time
+    with pytest.raises(SolutionFileError, match="different problem"):
+        dcoc.load_solution(path, vdp_problem(2.0))
+    pp = pendulum_problem()
+    Xs, w = stochastic_training_set(100, [-0.4, -1.2], [0.4, 1.2], 5, seed=2)
+    s = adp_value_iteration(pp, Xs, NeuralNetwork(hidden=(8, 4), learning_rate=1e-2), w=w, initial=0.0,
+                            batch_size=50, max_iter=4, eps=1e-6)
+    s.save(tmp_path / "pend.npz")
+    sp = dcoc.load_solution(tmp_path / "pend.npz", pp)
+    xs = np.array([[0.0, 0.1], [0.2, -0.3]])
+    assert np.array_equal(sp.q_values(xs, [0, 3]), s.policy().q_values(xs, [0, 3]))
+    mc = dcoc.monte_carlo(pp, sp, [0.0, 0.0], 2, runs=20, seed=0, max_steps=300)
+    assert mc.exit_times.shape == (20,)
+
+
+def test_modified_stop_rule_of_algorithm_4_1():
+    stop = ModifiedTolerance(Tolerance(0.01, 1e12), near=0.05, blowup=1.0, after=3)
+    assert stop(1, 0.3) is None and stop(2, 0.04) is None
+    status, message = stop(3, 0.045)  # below 0.05, then larger: converged at the previous iterate
+    assert status == Status.CONVERGED and stop.rollback and "iteration 2" in message
+    stop = ModifiedTolerance(Tolerance(0.01, 1e12), after=3)
+    for n, e in enumerate([0.5, 0.4, 0.3, 0.35], start=1):
+        assert stop(n, e) is None
+    assert stop(5, 1.5)[0] == Status.DIVERGED
+    assert ModifiedTolerance(Tolerance(0.01, 1e12))(1, 0.005)[0] == Status.CONVERGED
+
+
+def test_bad_adp_input_is_refused():
+    p = vdp_problem(1.0)
+    X = training_set([1, 1, 0], [3, 3, 1], [3, 3, 3])
+    with pytest.raises(ValueError, match="training set is empty"):
+        adp_value_iteration(p, np.zeros((0, 3)), Kriging())
+    with pytest.raises(ValueError, match="outside G"):
+        adp_value_iteration(p, np.vstack([X, [[0.5, 2.0, 0.0]]]), Kriging())
+    with pytest.raises(ValueError, match=r"shape \(N, 3\)"):
+        adp_value_iteration(p, X[:, :2], Kriging())
+    with pytest.raises(ValueError, match="multiple of batch_size"):
+        adp_value_iteration(p, X, Kriging(), batch_size=10)
+    with pytest.raises(ValueError, match="w is only for a stochastic problem"):
+        adp_value_iteration(p, X, Kriging(), w=np.zeros(len(X), dtype=int))
+    with pytest.raises(ValueError, match="needs the disturbance indices"):
+        adp_value_iteration(pendulum_problem(), np.zeros((4, 2)), Kriging())
+    with pytest.raises(TypeError, match="unknown setting"):
+        adp_value_iteration(p, X, Kriging(), learning_rate=0.1)
+    with pytest.raises(ValueError, match="stop must be one of"):
+        ADPSettings(stop="early")
+    with pytest.raises(ValueError, match="batch_size must be an integer >= 1"):
+        ADPSettings(batch_size=0)
+    with pytest.raises(ValueError, match="regression must be one of"):
+        Kriging(regression="cubic")
+    with pytest.raises(ValueError, match="correlation must be one of"):
+        Kriging(correlation="corrlin")
+    with pytest.raises(ValueError, match="theta0 must be a positive number"):
+        Kriging(theta0=-1.0)
+    with pytest.raises(ValueError, match="momentum must be in"):
+        NeuralNetwork(momentum=1.0)
+    with pytest.raises(ValueError, match="hidden must be an integer >= 1"):
+        NeuralNetwork(hidden=(4, 0))
+    with pytest.raises(ValueError, match="y must be 3 finite values"):
+        Kriging().fit(np.zeros((3, 2)), [1.0, np.nan, 2.0])
+    with pytest.raises(ValueError, match="exactly the grid's points"):
+        GridInterpolant(pendulum_grid()).fit(np.zeros((4, 2)), np.zeros(4))
+    with pytest.raises(ValueError, match="q must be an integer >= 0"):
+        training_set([0, 0], [1, 1], [3, -1])
