@@ -25,6 +25,9 @@ def test_adp_with_an_exact_interpolator_is_grid_value_iteration():
     p, g = vdp_problem(1.0), vdp_grid(7)
     r = adp_value_iteration(p, g.points(), GridInterpolant(g), gain=1.3, eps=0.1, initial=1.0, max_iter=3000)
     assert r.success and r.nit > 20
+    pr = adp_value_iteration(p, g.points(), GridInterpolant(g), gain=1.3, eps=0.1, initial=1.0, max_iter=3000,
+                             residual="prediction")  # an interpolant predicts V_train: the two readings agree
+    assert pr.nit == r.nit and np.allclose(pr.values, r.values, rtol=1e-12, atol=1e-12)
     vi = value_iteration(p, g, initial=1.0, eps=0.1, gain=1.3, hold_k0=False, sweep="jacobi")
     assert vi.nit == r.nit + 1  # VI also counts the sweep that measured the passing error
     v = value_iteration(p, g, initial=1.0, eps=1e-12, max_iter=r.nit, gain=1.3, hold_k0=False, sweep="jacobi")
@@ -155,6 +158,8 @@ def test_bad_adp_input_is_refused():
         adp_value_iteration(p, X, Kriging(), learning_rate=0.1)
     with pytest.raises(ValueError, match="stop must be one of"):
         ADPSettings(stop="early")
+    with pytest.raises(ValueError, match="residual must be one of"):
+        ADPSettings(residual="bellman")
     with pytest.raises(ValueError, match="batch_size must be an integer >= 1"):
         ADPSettings(batch_size=0)
     with pytest.raises(ValueError, match="regression must be one of"):

@@ -3,7 +3,7 @@ with any approximator of :mod:`dcoc.dp.approximators` (Algorithm 2.1, Section 2.
 
 One iteration n -> n + 1 (``nit`` counts them):
 
-    e_n(x) = max_u { g(x, u) + V~_n(f(x, u)) } - V_train,x                                   (2.25), (2.38)
+    e_n(x) = max_u { g(x, u) + V~_n(f(x, u)) } - V_train,x   (or - V~_n(x), ``residual="prediction"``)   (2.25)
     e_n(x, w) = max_u { g + sum_p P_theta sum_q V~_n(f(x, u, w, p), w_q) P_W(w_q | w, p) } - V_train,(x,w)   (4.64)
     V_train <- V_train + k e_n;  V~_{n+1} <- fit (Algorithm 2.1, line 9) or, with ``batch_size`` n_mb, one
     mini-batch update per block of n_mb training points in order (Algorithm 4.1, lines 6-12)
@@ -153,7 +153,7 @@ def adp_value_iteration(problem: Problem, X, approximator, settings: ADPSettings
 
     def residual(V):
         Q = policy.q_values(X, w) if stochastic else policy.q_values(X)
-        return Q.max(axis=1) - V
+        return Q.max(axis=1) - (V if settings.residual == "train" else approximator.predict(inputs))
 
     V = np.full(N, settings.initial)
     fit(V)  # V~_0 (Algorithm 2.1, line 4; for Algorithm 4.1 the zero network is refined by the first updates)

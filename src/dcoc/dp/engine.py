@@ -22,7 +22,8 @@ from ..io import SolutionFileError
 from ..progress import bar
 from ..result import Status
 
-__all__ = ["Tolerance", "ModifiedTolerance", "Passes", "Monitor", "iterate", "write_checkpoint", "read_checkpoint", "CHECKPOINT_FORMAT"]
+__all__ = ["Tolerance", "ModifiedTolerance", "Passes", "Monitor", "iterate", "write_checkpoint", "read_checkpoint",
+           "CHECKPOINT_FORMAT"]
 
 CHECKPOINT_FORMAT = 2
 

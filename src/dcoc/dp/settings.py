@@ -234,6 +234,10 @@ class ADPSettings:
     """The 100 of the modified rule."""
     divergence_threshold: float | None = None
     """'diverged' when max |e_n| exceeds it or is not finite; None: eps / machine epsilon."""
+    residual: str = "train"
+    """What e_n is measured against: 'train', V_train as (4.64) prints it; 'prediction', V~_n(x) as (2.25) reads
+    with V_n = V~_n. The same for an interpolating approximator (Kriging); for a network that has not yet fitted
+    V_train, 'train' reports a small error while V~ is still far from V_train, 'prediction' does not."""
 
     RESUMABLE = ("eps", "max_iter", "divergence_threshold")
 
@@ -245,6 +249,7 @@ class ADPSettings:
         if self.batch_size is not None:
             object.__setattr__(self, "batch_size", check_int(self.batch_size, "batch_size", 1))
         _check_choice(self.stop, "stop", ("printed", "modified"))
+        _check_choice(self.residual, "residual", ("train", "prediction"))
         object.__setattr__(self, "near", check_number(self.near, "near", low=0.0, low_inclusive=False))
         object.__setattr__(self, "blowup", check_number(self.blowup, "blowup", low=0.0, low_inclusive=False))
         object.__setattr__(self, "blowup_after", check_int(self.blowup_after, "blowup_after", 0))
