@@ -18,7 +18,7 @@ from ..dp.approximators import Kriging
 from ..models.vdp import X0, vdp_grid, vdp_problem
 from ..simulation import simulate
 from ._base import Study, StudyRun, register
-from .vdp_dp import VI, fine_dp_optimum
+from .vdp_dp import VI, draw_figure_2_6, draw_figure_2_7, fine_dp_optimum
 
 NLHS = (15, 25, 35, 45, 55, 65)
 _REF = {f"exit_time_nlhs{n}": v for n, v in zip(NLHS, (58, 58, 58, 58, 58, 59))}
@@ -83,36 +83,9 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"adp_converges_up_to_k{sfx}", upto)
     ctx.note("the printed model (mu = 2) has a fine-DP optimum of %s steps, the variant mu = 1 of %s: Table 2.2's "
              "58-59 belong to the latter" % (ctx.metrics["optimum_fine_dp"], ctx.metrics["optimum_fine_dp_mu1"]))
-    ctx.figure("figure_2_6_adp", draw_figure_2_6_adp, gains=cfg["gains"], curves=curves)
-    ctx.figure("figure_2_7_adp", draw_figure_2_7_adp, runs=runs)
-
-
-def draw_figure_2_6_adp(d):
-    from ._plot import plt
-
-    fig, ax = plt.subplots(figsize=(5, 3.5))
-    for mu, it in d["curves"].items():
-        ax.plot(d["gains"], np.asarray(it, dtype=float), "o-", label=f"ADP, mu = {mu}")
-    ax.set_xlabel("gain k")
-    ax.set_ylabel("iterations to max|e| <= 0.1")
-    ax.set_title("Figure 2.6 (ADP-Kriging, n_lhs = 25)")
-    ax.legend()
-    return fig
-
-
-def draw_figure_2_7_adp(d):
-    from ._plot import finish_phase_plane, plt
-
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(5, 6))
-    for mu, tr in d["runs"].items():
-        states = np.asarray(tr["states"], dtype=float)
-        a1.plot(states[:, 0], states[:, 1], ".-", label=f"mu = {mu}, tau = {tr['exit_time']}")
-        a2.step(tr["t"][:-1], tr["controls"], where="post", label=f"mu = {mu}")
-    finish_phase_plane(a1, (1, 1), (3, 3), "r--")
-    a2.set_xlabel("t")
-    a2.set_ylabel("u")
-    a1.set_title("Figure 2.7 (ADP-Kriging, n_lhs = 25)")
-    return fig
+    ctx.figure("figure_2_6_adp", draw_figure_2_6, gains=cfg["gains"], curves=curves,
+               title="Figure 2.6 (ADP-Kriging, n_lhs = 25)")
+    ctx.figure("figure_2_7_adp", draw_figure_2_7, runs=runs, title="Figure 2.7 (ADP-Kriging, n_lhs = 25)")
 
 
 register(Study("vdp-adp", "2.6.2.1", "van der Pol oscillator 1, ADP with Kriging", REFERENCE, run, MODES))

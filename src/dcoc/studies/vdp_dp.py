@@ -98,7 +98,7 @@ def draw_figure_2_6(d):
         ax.plot(d["gains"], np.asarray(it, dtype=float), "o-", label=f"mu = {mu}")
     ax.set_xlabel("gain k")
     ax.set_ylabel("iterations to max|e| <= 0.1")
-    ax.set_title("Figure 2.6 (DP, q0 = 25)")
+    ax.set_title(d.get("title", "Figure 2.6 (DP, q0 = 25)"))
     ax.legend()
     return fig
 
@@ -114,7 +114,7 @@ def draw_figure_2_7(d):
     finish_phase_plane(a1, (1, 1), (3, 3), "r--")
     a2.set_xlabel("t")
     a2.set_ylabel("u")
-    a1.set_title("Figure 2.7 (DP, q0 = 25)")
+    a1.set_title(d.get("title", "Figure 2.7 (DP, q0 = 25)"))
     return fig
 
 
