@@ -64,6 +64,17 @@ def test_kriging_reproduces_affine_data_exactly():
     assert np.allclose(k.predict(X), np.sin(X[:, 0]), atol=1e-6)  # and it interpolates
 
 
+@pytest.mark.parametrize("regression", ["constant", "linear"])
+def test_kriging_fast_prediction_equals_smt(regression):
+    rng = np.random.default_rng(4)
+    X = rng.random((60, 3)) * [2.0, 5.0, 0.01]
+    k = Kriging(regression=regression)
+    k.fit(X, X @ [1.0, 2.0, 3.0] + np.sin(5 * X[:, 0]))
+    Z = rng.random((5000, 3)) * [2.0, 5.0, 0.01]  # more than one block
+    ref = k._model.predict_values(Z).ravel()
+    assert np.allclose(k.predict(Z), ref, rtol=1e-12, atol=1e-12)
+
+
 def test_seeded_training_sets_and_fits_repeat_bit_for_bit():
     a = training_set([1, 1, 0], [3, 3, 1], [3, 3, 3], 25, seed=4)
     b = training_set([1, 1, 0], [3, 3, 1], [3, 3, 3], 25, seed=4)

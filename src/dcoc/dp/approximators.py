@@ -142,13 +142,32 @@ class Kriging(Approximator):
         self.theta = np.asarray(model.optimal_theta, dtype=float).copy()
         self._searched = self._searched or search
         self.X, self.y, self._model = X.copy(), y.copy(), model
+        self._fast = None
+        if self.correlation == "abs_exp" and self.regression in ("constant", "linear"):
+            par = model.optimal_par
+            self._fast = (np.asarray(model.X_offset, float), np.asarray(model.X_scale, float),
+                          (X - model.X_offset) / model.X_scale, float(np.ravel(model.y_mean)[0]),
+                          float(np.ravel(model.y_std)[0]), np.ravel(par["beta"]), np.ravel(par["gamma"]))
 
     def predict(self, X) -> np.ndarray:
         if self._model is None:
             raise RuntimeError("the Kriging model is not fitted yet")
         X = _xy(X, n=self.X.shape[1])
-        with redirect_stdout(io.StringIO()):
-            return self._model.predict_values(X).reshape(-1)
+        if self._fast is None:
+            with redirect_stdout(io.StringIO()):
+                return self._model.predict_values(X).reshape(-1)
+        # SMT's predictor y_mean + y_std (f(x)' beta + r(x)' gamma) for abs_exp, r = exp(-sum theta |x - x_i|) in
+        # SMT's normalized coordinates, evaluated here in blocks without SMT's per-call overhead (a test checks it
+        # against predict_values); it is what makes a 1.3-million-step closed loop take minutes
+        off, scale, Xn, ym, ys, beta, gamma = self._fast
+        Z = (X - off) / scale
+        out = np.empty(Z.shape[0])
+        for s in range(0, Z.shape[0], 2048):
+            Zb = Z[s:s + 2048]
+            r = np.exp(-np.abs(Zb[:, None, :] - Xn[None, :, :]) @ self.theta)
+            trend = beta[0] + (Zb @ beta[1:] if beta.size > 1 else 0.0)
+            out[s:s + 2048] = ym + ys * (trend + r @ gamma)
+        return out
 
     def record(self) -> dict:
         return {"kind": self.kind, "library": "smt.KRG", "regression": self.regression,

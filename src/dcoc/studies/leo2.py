@@ -1,0 +1,123 @@
+"""Study ``leo2``: LEO satellite station keeping 2, Section 2.6.2.2: grid DP on GD(a, b, [q0, q0, 0, q0, q0])
+(Table 2.3), ADP with Kriging on GD(a, b, [3, 3, 0, 3, 3]) union lhs(n_lhs) (Table 2.4), iterations against k for
+both (Figure 2.8) and the lifetimes from a 300 km circular orbit with m_0 = 4.04 kg (Figure 2.9).
+
+The model of ``leo1`` with Delta t = 2 s and G (2.73); theta is dropped (the problem does not depend on it), so
+the grids are q0^4 (24 million states for q0 = 70). V_0 = 1, eps = 0.5 (Section 2.6.2). The DP interpolant is 0
+beyond the grid's velocity range, the reading of ``leo1`` (MATLAB's interpn). The quick mode runs small stand-ins
+for the grids and training sets under the same keys (recorded in the settings) and caps the simulated lifetime.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..dp import adp_value_iteration, training_set, value_iteration
+from ..dp.approximators import Kriging
+from ..models.leo import DT2, M2_0, circular_orbit, leo2_box, leo2_grid, leo2_problem
+from ..operator import build_operator
+from ..simulation import simulate
+from ._base import Study, StudyRun, register
+
+Q0 = (30, 40, 50, 60, 70)
+NLHS = (250, 275, 300, 325, 350)
+REFERENCE = {**{f"lifetime_dp_q{q}_days": v for q, v in zip(Q0, (2.6, 1.7, 23.7, 26.7, 31.1))},
+             "tcomp_h_dp_q70": 7.85,
+             **{f"lifetime_adp_nlhs{n}_days": v for n, v in zip(NLHS, (30.9, 31.1, 31.0, 31.6, 31.4))},
+             "tcomp_h_adp_nlhs275": 0.04, "dp_fails_from_k": 1.5, "adp_fails_from_k": 2.1}
+DAY = 86400.0
+EPS, BEYOND_GRID = 0.5, "zero"
+
+MODES = {"full": {"q0": list(Q0), "nlhs": list(NLHS), "dp_curve_q0": 50, "dp_gains": [1.0, 1.1, 1.2, 1.3, 1.4, 1.5],
+                  "adp_curve_nlhs": 275, "adp_gains": [1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 2.1, 2.2], "optimize": "first",
+                  "dp_max_iter": 500_000, "adp_max_iter": 20_000, "max_days": 45.0, "seed": 0},
+         "quick": {"q0": [6, 7, 8, 9, 10], "nlhs": [20, 22, 24, 26, 28], "dp_curve_q0": 8, "dp_gains": [1.0, 1.5],
+                   "adp_curve_nlhs": 22, "adp_gains": [1.0, 2.1], "optimize": "never", "dp_max_iter": 20_000,
+                   "adp_max_iter": 100, "max_days": 0.05, "seed": 0}}
+
+
+def _lifetime_days(problem, policy, max_days) -> float:
+    traj = simulate(problem, policy, circular_orbit(300e3, M2_0), int(max_days * DAY / DT2))
+    return traj.exit_time * DT2 / DAY
+
+
+def _dp(problem, q0, gain, cfg, op=None):
+    grid = leo2_grid(q0)
+    if op is None:
+        op, _ = build_operator(problem, grid, beyond_grid=BEYOND_GRID)
+    return value_iteration(problem, grid, initial=1.0, eps=EPS, gain=gain, max_iter=cfg["dp_max_iter"],
+                           operator=op, hold_k0=False), op
+
+
+def _adp(problem, n_lhs, gain, cfg):
+    a, b = leo2_box()
+    X = training_set(a, b, [3, 3, 3, 3], n_lhs, seed=cfg["seed"])
+    return adp_value_iteration(problem, X, Kriging(optimize=cfg["optimize"], seed=cfg["seed"]), gain=gain, eps=EPS,
+                               initial=1.0, max_iter=cfg["adp_max_iter"])
+
+
+def _fails_from(gains, results) -> float | None:
+    """The smallest gain of the sweep from which on no gain converges."""
+    out = None
+    for k, ok in sorted(zip(gains, results), reverse=True):
+        if ok:
+            break
+        out = k
+    return out
+
+
+def run(ctx: StudyRun) -> None:
+    cfg = ctx.config
+    problem = leo2_problem()
+    ctx.settings.update(dt_s=DT2, m0_kg=M2_0, eps=EPS, initial=1.0, beyond_grid_dp=BEYOND_GRID,
+                        box=[v.tolist() for v in leo2_box()], q0_used=cfg["q0"], nlhs_used=cfg["nlhs"],
+                        kriging="smt.KRG, poly='linear', corr='abs_exp'", theta=cfg["optimize"],
+                        x0="circular 300 km, m = 4.04 kg", max_days=cfg["max_days"])
+    for label, q0 in zip(Q0, cfg["q0"]):
+        t0 = time.perf_counter()
+        res, op = _dp(problem, q0, 1.0, cfg)
+        tcomp = time.perf_counter() - t0
+        ctx.metric(f"lifetime_dp_q{label}_days", _lifetime_days(problem, res.policy(), cfg["max_days"]))
+        ctx.metric(f"tcomp_h_dp_q{label}", tcomp / 3600.0)
+        ctx.metric(f"iterations_dp_q{label}", res.nit)
+        ctx.metric(f"status_dp_q{label}", res.status)
+        ctx.metric(f"states_dp_q{label}", res.grid.size)
+        ctx.metric(f"operator_mib_dp_q{label}", op.nbytes / 2**20)
+        del op, res
+    for label, n_lhs in zip(NLHS, cfg["nlhs"]):
+        res = _adp(problem, n_lhs, 1.0, cfg)
+        ctx.metric(f"lifetime_adp_nlhs{label}_days", _lifetime_days(problem, res.policy(), cfg["max_days"]))
+        ctx.metric(f"tcomp_h_adp_nlhs{label}", res.wall_time / 3600.0)
+        ctx.metric(f"iterations_adp_nlhs{label}", res.nit)
+        ctx.metric(f"status_adp_nlhs{label}", res.status)
+    dp_it, op = [], None
+    for k in cfg["dp_gains"]:
+        res, op = _dp(problem, cfg["dp_curve_q0"], k, cfg, op)
+        dp_it.append(res.nit if res.success else None)
+    del op
+    adp_it = [(lambda r: r.nit if r.success else None)(_adp(problem, cfg["adp_curve_nlhs"], k, cfg))
+              for k in cfg["adp_gains"]]
+    ctx.metric("iterations_vs_gain_dp", dp_it)
+    ctx.metric("iterations_vs_gain_adp", adp_it)
+    ctx.metric("dp_fails_from_k", _fails_from(cfg["dp_gains"], [n is not None for n in dp_it]))
+    ctx.metric("adp_fails_from_k", _fails_from(cfg["adp_gains"], [n is not None for n in adp_it]))
+    ctx.figure("figure_2_8", draw_figure_2_8, dp_gains=cfg["dp_gains"], dp=dp_it, adp_gains=cfg["adp_gains"],
+               adp=adp_it)
+
+
+def draw_figure_2_8(d):
+    from ._plot import plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    ax.plot(d["dp_gains"], np.asarray(d["dp"], dtype=float), "o-", label="DP")
+    ax.plot(d["adp_gains"], np.asarray(d["adp"], dtype=float), "s-", label="ADP-Kriging")
+    ax.set_xlabel("gain k")
+    ax.set_ylabel("iterations to max|e| <= 0.5")
+    ax.set_title("Figure 2.8 (LEO 2)")
+    ax.legend()
+    return fig
+
+
+register(Study("leo2", "2.6.2.2", "LEO satellite station keeping 2, DP and ADP", REFERENCE, run, MODES))
