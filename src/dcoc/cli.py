@@ -1,6 +1,8 @@
 """The ``dcoc`` command: ``dcoc studies`` lists the case studies, ``dcoc run STUDY [--quick] [--out DIR]``
 reproduces one and writes DIR/results.json and PNG figures, ``dcoc plot DIR`` redraws the figures of a run from its
-results.json without recomputing anything, ``dcoc compare A B`` compares the metrics of two runs key by key."""
+results.json without recomputing anything, ``dcoc compare A B`` compares the metrics of two runs key by key,
+``dcoc report DIR`` writes one HTML page of every run under DIR, and ``dcoc run all [--quick] [--out DIR]`` runs
+every study into DIR/STUDY and writes that page."""
 
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ def main(argv=None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("studies", help="list the case studies")
     run = sub.add_parser("run", help="run a case study")
-    run.add_argument("study", help="study id (see 'dcoc studies')")
+    run.add_argument("study", help="study id (see 'dcoc studies'), or 'all'")
     run.add_argument("--quick", action="store_true", help="smaller grids / fewer runs, finishes in seconds")
     run.add_argument("--out", default=None, help="output folder (default results/STUDY, results/STUDY-quick)")
     run.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -23,6 +25,9 @@ def main(argv=None) -> int:
     cmp_.add_argument("a")
     cmp_.add_argument("b")
     cmp_.add_argument("--ignore", default=None, help="regular expression of keys to count apart (default: timings)")
+    rep = sub.add_parser("report", help="one HTML page of every results.json under a folder")
+    rep.add_argument("dir")
+    rep.add_argument("--out", default=None, help="the page (default DIR/report.html)")
     args = parser.parse_args(argv)
 
     from .studies import REGISTRY, run_study
@@ -40,6 +45,16 @@ def main(argv=None) -> int:
                 print(f"   {k}: {str(x)[:70]} -> {str(y)[:70]}")
         return 1 if any(r["differ"] for r in result.values()) else 0
 
+    if args.command == "report":
+        from .studies.report import write_report
+
+        try:
+            print(f"wrote {write_report(args.dir, args.out)}")
+        except (FileNotFoundError, ValueError) as exc:
+            print(f"dcoc: {exc}", file=sys.stderr)
+            return 2
+        return 0
+
     if args.command == "plot":
         try:
             redraw(args.dir)
@@ -52,6 +67,20 @@ def main(argv=None) -> int:
         width = max(len(s) for s in REGISTRY)
         for sid, st in REGISTRY.items():
             print(f"{sid:<{width}}  Section {st.section:<8}  {st.title}")
+        return 0
+    if args.study == "all":
+        from pathlib import Path
+
+        from .studies.report import write_report
+
+        root = Path(args.out or ("results/all-quick" if args.quick else "results/all"))
+        try:
+            for sid in REGISTRY:
+                run_study(sid, quick=args.quick, out=root / sid, progress=not args.no_progress)
+        except KeyboardInterrupt:
+            print("dcoc: interrupted; the studies finished so far keep their results files", file=sys.stderr)
+            return 130
+        print(f"wrote {write_report(root)}")
         return 0
     if args.study not in REGISTRY:
         print(f"dcoc: unknown study {args.study!r}; known: {', '.join(REGISTRY)}", file=sys.stderr)
