@@ -126,6 +126,12 @@ def test_a_saved_policy_loads_for_its_problem_only(tmp_path):
     assert dcoc.simulate(p, pol, X0, 500).exit_time == dcoc.simulate(p, r.policy(), X0, 500).exit_time
     with pytest.raises(SolutionFileError, match="different problem"):
         dcoc.load_solution(path, vdp_problem(2.0))
+    z = adp_value_iteration(p, X, Kriging(optimize="never"), gain=1.8, eps=0.1, max_iter=3, beyond_training="zero")
+    beyond = np.array([[2.0, 2.0, 1.5], [2.0, 2.0, 0.5]])  # in G (r3 is free), the first beyond the training box
+    assert z.policy().value(beyond)[0] == 0.0 and z.policy().value(beyond)[1] != 0.0
+    assert r.policy().value(beyond)[0] != 0.0  # extrapolated by default
+    z.save(tmp_path / "zero.npz")
+    assert np.array_equal(dcoc.load_solution(tmp_path / "zero.npz", p).value(beyond), z.policy().value(beyond))
     pp = pendulum_problem()
     Xs, w = stochastic_training_set(100, [-0.4, -1.2], [0.4, 1.2], 5, seed=2)
     s = adp_value_iteration(pp, Xs, NeuralNetwork(hidden=(8, 4), learning_rate=1e-2), w=w, initial=0.0,

@@ -104,7 +104,7 @@ def load_solution(path, problem: Problem | None = None, method: str = "linear"):
         approximator, header = read_approximate(path, problem)
         if header["meta"].get("kind") == "stochastic":
             raise ValueError(f"{path} holds a stochastic value function V(x, w); pass its StochasticProblem")
-        return ApproximatePolicy(problem, approximator, header["meta"].get("tie_tol", 1e-9))
+        return ApproximatePolicy(problem, approximator, header["meta"].get("tie_tol", 1e-9), header["meta"].get("box"))
     if isinstance(problem, StochasticProblem):
         return StochasticGreedyPolicy.load(path, problem)
     grid, values, header = read_solution(path)
@@ -232,21 +232,42 @@ class StochasticGreedyPolicy:
         return cls(problem, grid, values, meta.get("tie_tol", 1e-9), meta.get("beyond_grid", "clamp"))
 
 
+def _domain(box, n: int):
+    """(lower, upper) arrays of length n, or None."""
+    if box is None:
+        return None
+    lower, upper = (np.asarray(v, dtype=float).reshape(-1) for v in box)
+    if lower.shape != (n,) or upper.shape != (n,) or np.any(lower > upper):
+        raise ValueError(f"box must be (lower, upper) of length {n} with lower <= upper")
+    return lower, upper
+
+
+def _inside(problem, X, box) -> np.ndarray:
+    """In G, and in ``box`` where one is given (V~ = 0 beyond it, as beyond_grid='zero' for grids)."""
+    inside = problem.in_G(X)
+    if box is not None:
+        inside &= np.all((X >= box[0]) & (X <= box[1]), axis=1)
+    return inside
+
+
 class ApproximatePolicy(GreedyPolicy):
     """The greedy policy (2.40) of an approximate value function: argmax_u {g(x, u) + V~(f(x, u))} with V~ the
-    fitted approximator in G and 0 outside (2.38). Simulated and Monte-Carlo-evaluated like every policy."""
+    fitted approximator in G and 0 outside (2.38); with ``box`` = (lower, upper) also 0 outside that box (the
+    training set's, :class:`dcoc.dp.ADPSettings` ``beyond_training='zero'``). Simulated and Monte-Carlo-evaluated
+    like every policy."""
 
-    def __init__(self, problem: Problem, approximator, tie_tol: float = 1e-9):
+    def __init__(self, problem: Problem, approximator, tie_tol: float = 1e-9, box=None):
         if not (np.isfinite(tie_tol) and tie_tol >= 0):
             raise ValueError(f"tie_tol must be a finite number >= 0, got {tie_tol}")
         self.problem, self.approximator, self.tie_tol = problem, approximator, float(tie_tol)
+        self.box = _domain(box, problem.n)
         self.order = np.argsort(problem.U.norms, kind="stable")
 
     def value(self, Y) -> np.ndarray:
-        """V~ at the states Y (N, n): the approximator in G, 0 outside (2.38)."""
+        """V~ at the states Y (N, n): the approximator in G (and the box), 0 outside (2.38)."""
         Y = np.atleast_2d(np.asarray(Y, dtype=float))
         out = np.zeros(Y.shape[0])
-        inside = self.problem.in_G(Y)
+        inside = _inside(self.problem, Y, self.box)
         if inside.any():
             out[inside] = self.approximator.predict(Y[inside])
         return out
@@ -261,20 +282,22 @@ class ApproximatePolicy(GreedyPolicy):
     def save(self, path) -> None:
         from .io import save_approximate
 
-        save_approximate(path, self.problem, self.approximator, meta={"tie_tol": self.tie_tol})
+        save_approximate(path, self.problem, self.approximator, meta={"tie_tol": self.tie_tol, "box": _plain_box(
+            self.box)})
 
 
 class StochasticApproximatePolicy(StochasticGreedyPolicy):
     """The greedy policy (4.61) of an approximate V~(x, w) (Section 4.5.3): the approximator's inputs are the state
     and the disturbance's value, [x, w] (n + n_w inputs); 0 outside G."""
 
-    def __init__(self, problem: StochasticProblem, approximator, tie_tol: float = 1e-9):
+    def __init__(self, problem: StochasticProblem, approximator, tie_tol: float = 1e-9, box=None):
         if not isinstance(problem, StochasticProblem):
             raise TypeError(f"problem must be a dcoc.StochasticProblem, got {type(problem).__name__}")
         if not (np.isfinite(tie_tol) and tie_tol >= 0):
             raise ValueError(f"tie_tol must be a finite number >= 0, got {tie_tol}")
         self.problem, self.approximator, self.tie_tol = problem, approximator, float(tie_tol)
         self.w_values = np.asarray(problem.disturbance.values, dtype=float).reshape(len(problem.disturbance), -1)
+        self.box = _domain(box, problem.n)
         self.order = np.argsort(problem.U.norms, kind="stable")
 
     def features(self, X, w_index) -> np.ndarray:
@@ -286,7 +309,7 @@ class StochasticApproximatePolicy(StochasticGreedyPolicy):
         X = np.atleast_2d(np.asarray(x, dtype=float))
         nW = self.w_values.shape[0]
         out = np.zeros((X.shape[0], nW))
-        inside = np.nonzero(self.problem.in_G(X))[0]
+        inside = np.nonzero(_inside(self.problem, X, self.box))[0]
         if inside.size:
             Xi = np.repeat(X[inside], nW, axis=0)
             Wi = np.tile(np.arange(nW), inside.size)
@@ -296,11 +319,16 @@ class StochasticApproximatePolicy(StochasticGreedyPolicy):
     def save(self, path) -> None:
         from .io import save_approximate
 
-        save_approximate(path, self.problem, self.approximator, meta={"tie_tol": self.tie_tol, "kind": "stochastic"})
+        save_approximate(path, self.problem, self.approximator, meta={"tie_tol": self.tie_tol, "kind": "stochastic",
+                                                                      "box": _plain_box(self.box)})
 
     @classmethod
     def load(cls, path, problem: StochasticProblem) -> "StochasticApproximatePolicy":
         from .io import read_approximate
 
         approximator, header = read_approximate(path, problem)
-        return cls(problem, approximator, header["meta"].get("tie_tol", 1e-9))
+        return cls(problem, approximator, header["meta"].get("tie_tol", 1e-9), header["meta"].get("box"))
+
+
+def _plain_box(box):
+    return None if box is None else [box[0].tolist(), box[1].tolist()]

@@ -79,18 +79,26 @@ class ADPResult(SolveResult):
     def iterations(self) -> int:
         return self.nit
 
+    @property
+    def box(self):
+        """The training box beyond which V~ = 0 (``beyond_training='zero'``), else None."""
+        if self.settings.get("beyond_training") != "zero":
+            return None
+        return self.X.min(axis=0), self.X.max(axis=0)
+
     def policy(self, tie_tol: float = 1e-9):
         """The greedy policy (2.40) (or (4.61)) of V~."""
         if isinstance(self.problem, StochasticProblem):
-            return StochasticApproximatePolicy(self.problem, self.approximator, tie_tol)
-        return ApproximatePolicy(self.problem, self.approximator, tie_tol)
+            return StochasticApproximatePolicy(self.problem, self.approximator, tie_tol, box=self.box)
+        return ApproximatePolicy(self.problem, self.approximator, tie_tol, box=self.box)
 
     def save(self, path) -> None:
         """Save V~ (loaded back by :func:`dcoc.load_solution` with the problem, as its policy)."""
         kind = {"kind": "stochastic"} if isinstance(self.problem, StochasticProblem) else {}
+        box = self.box
         save_approximate(path, self.problem, self.approximator, meta={
             **kind, "solver": "adp_value_iteration", "status": self.status.value, "iterations": self.nit,
-            "settings": self.settings})
+            "settings": self.settings, "box": None if box is None else [box[0].tolist(), box[1].tolist()]})
 
     def _extra_repr(self) -> str:
         return f"max_error={self.max_error[-1] if self.max_error.size else float('nan'):.3g}"
@@ -140,8 +148,9 @@ def adp_value_iteration(problem: Problem, X, approximator, settings: ADPSettings
         raise ValueError(f"the training set size {N} must be a multiple of batch_size = {nb} (Algorithm 4.1)")
     stochastic = w is not None
     t0 = time.perf_counter()
-    policy = (StochasticApproximatePolicy(problem, approximator) if stochastic
-              else ApproximatePolicy(problem, approximator))
+    box = (X.min(axis=0), X.max(axis=0)) if settings.beyond_training == "zero" else None
+    policy = (StochasticApproximatePolicy(problem, approximator, box=box) if stochastic
+              else ApproximatePolicy(problem, approximator, box=box))
     inputs = policy.features(X, w) if stochastic else X
 
     def fit(V):

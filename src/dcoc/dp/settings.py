@@ -234,6 +234,10 @@ class ADPSettings:
     """The 100 of the modified rule."""
     divergence_threshold: float | None = None
     """'diverged' when max |e_n| exceeds it or is not finite; None: eps / machine epsilon."""
+    beyond_training: str = "extrapolate"
+    """The value of a successor in G but outside the bounding box of the training set: 'extrapolate' (the
+    approximator's own prediction, (2.38) as printed) or 'zero' (0 there, as ``beyond_grid='zero'`` of grid DP
+    and the reading of leo1 / leo2; a linear-trend Kriging model extrapolates linearly, which makes LEO 2 diverge)."""
     residual: str = "train"
     """What e_n is measured against: 'train', V_train as (4.64) prints it; 'prediction', V~_n(x) as (2.25) reads
     with V_n = V~_n. The same for an interpolating approximator (Kriging); for a network that has not yet fitted
@@ -250,6 +254,7 @@ class ADPSettings:
             object.__setattr__(self, "batch_size", check_int(self.batch_size, "batch_size", 1))
         _check_choice(self.stop, "stop", ("printed", "modified"))
         _check_choice(self.residual, "residual", ("train", "prediction"))
+        _check_choice(self.beyond_training, "beyond_training", ("extrapolate", "zero"))
         object.__setattr__(self, "near", check_number(self.near, "near", low=0.0, low_inclusive=False))
         object.__setattr__(self, "blowup", check_number(self.blowup, "blowup", low=0.0, low_inclusive=False))
         object.__setattr__(self, "blowup_after", check_int(self.blowup_after, "blowup_after", 0))

@@ -4,7 +4,11 @@ both (Figure 2.8) and the lifetimes from a 300 km circular orbit with m_0 = 4.04
 
 The model of ``leo1`` with Delta t = 2 s and G (2.73); theta is dropped (the problem does not depend on it), so
 the grids are q0^4 (24 million states for q0 = 70). V_0 = 1, eps = 0.5 (Section 2.6.2). The DP interpolant is 0
-beyond the grid's velocity range, the reading of ``leo1`` (MATLAB's interpn). The quick mode runs small stand-ins
+beyond the grid's velocity range, the reading of ``leo1`` (MATLAB's interpn), and so is the Kriging model beyond
+its training box (``beyond_training='zero'``): extrapolated linearly instead, the ADP iteration diverges at k = 1
+(max |e_n| doubles every ~100 iterations from iteration ~500, measured with n_lhs = 250). Kriging's theta is fitted
+once, at the first informative fit (``optimize='first'``): refitting it at every iteration takes over 20 s per
+iteration for 331 points here. The quick mode runs small stand-ins
 for the grids and training sets under the same keys (recorded in the settings) and caps the simulated lifetime.
 """
 
@@ -55,7 +59,7 @@ def _adp(problem, n_lhs, gain, cfg):
     a, b = leo2_box()
     X = training_set(a, b, [3, 3, 3, 3], n_lhs, seed=cfg["seed"])
     return adp_value_iteration(problem, X, Kriging(optimize=cfg["optimize"], seed=cfg["seed"]), gain=gain, eps=EPS,
-                               initial=1.0, max_iter=cfg["adp_max_iter"])
+                               initial=1.0, max_iter=cfg["adp_max_iter"], beyond_training=BEYOND_GRID)
 
 
 def _fails_from(gains, results) -> float | None:
@@ -72,6 +76,7 @@ def run(ctx: StudyRun) -> None:
     cfg = ctx.config
     problem = leo2_problem()
     ctx.settings.update(dt_s=DT2, m0_kg=M2_0, eps=EPS, initial=1.0, beyond_grid_dp=BEYOND_GRID,
+                        beyond_training_adp=BEYOND_GRID,
                         box=[v.tolist() for v in leo2_box()], q0_used=cfg["q0"], nlhs_used=cfg["nlhs"],
                         kriging="smt.KRG, poly='linear', corr='abs_exp'", theta=cfg["optimize"],
                         x0="circular 300 km, m = 4.04 kg", max_days=cfg["max_days"])
