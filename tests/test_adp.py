@@ -175,6 +175,10 @@ def test_bad_adp_input_is_refused():
         adp_value_iteration(p, X, Kriging(), learning_rate=0.1)
     with pytest.raises(ValueError, match="stop must be one of"):
         ADPSettings(stop="early")
+    with pytest.raises(ValueError, match="passes must be an integer >= 1"):
+        ADPSettings(passes=0)
+    with pytest.raises(ValueError, match="beyond_training must be one of"):
+        ADPSettings(beyond_training="clamp")
     with pytest.raises(ValueError, match="residual must be one of"):
         ADPSettings(residual="bellman")
     with pytest.raises(ValueError, match="batch_size must be an integer >= 1"):

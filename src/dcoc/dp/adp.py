@@ -157,8 +157,9 @@ def adp_value_iteration(problem: Problem, X, approximator, settings: ADPSettings
         if nb is None:
             approximator.fit(inputs, V)
         else:
-            for s in range(0, N, nb):
-                approximator.update(inputs[s:s + nb], V[s:s + nb])
+            for _ in range(settings.passes):
+                for s in range(0, N, nb):
+                    approximator.update(inputs[s:s + nb], V[s:s + nb])
 
     def residual(V):
         Q = policy.q_values(X, w) if stochastic else policy.q_values(X)

@@ -222,6 +222,9 @@ class ADPSettings:
     batch_size: int | None = None
     """None: one fit on the whole training set per iteration (Algorithm 2.1, line 9); n_mb: the mini-batch updates
     of Algorithm 4.1, lines 6-12 (the training set size must be a multiple of n_mb)."""
+    passes: int = 1
+    """With ``batch_size``: passes over the mini-batches per iteration (Algorithm 4.1 makes 1; a network trained
+    with a small learning rate lags its targets, more passes let it follow)."""
     stop: str = "printed"
     """'printed': max |e_n| <= eps; 'modified': Algorithm 4.1's rule of Section 4.5.3 as well: converged at V~_n
     when max |e_n| < ``near`` and max |e_n+1| > max |e_n|; not converged when max |e_n| > ``blowup`` after
@@ -252,6 +255,7 @@ class ADPSettings:
         object.__setattr__(self, "initial", check_number(self.initial, "initial"))
         if self.batch_size is not None:
             object.__setattr__(self, "batch_size", check_int(self.batch_size, "batch_size", 1))
+        object.__setattr__(self, "passes", check_int(self.passes, "passes", 1))
         _check_choice(self.stop, "stop", ("printed", "modified"))
         _check_choice(self.residual, "residual", ("train", "prediction"))
         _check_choice(self.beyond_training, "beyond_training", ("extrapolate", "zero"))
