@@ -142,10 +142,38 @@ def _smpc():
     return S.plant(), np.r_[S.X0, 0.0], S.W0
 
 
-# id -> (builder, default max_steps); a builder returns (problem, x0[, w0])
-ENVIRONMENTS = {"dcoc/Intro-v0": (_intro, 1_000), "dcoc/VDP-v0": (_vdp, 2_000),
-                "dcoc/Pendulum-v0": (_pendulum, 20_000), "dcoc/LEO-v0": (_leo, 400 * 86400),
-                "dcoc/SMPCExample-v0": (_smpc, 300)}
+def _acc():
+    from .models import acc
+    from .studies.acc_dp import W0
+
+    return acc.acc_problem(), acc.acc_x0(), W0
+
+
+def _glider():
+    from .models.glider import glider_problem
+    from .studies.glider import W0, X0
+
+    return glider_problem(), X0, W0
+
+
+def _vdp2():
+    from .models.vdp2 import X0, vdp2_problem
+
+    return vdp2_problem(), X0
+
+
+def _leo2():
+    from .models.leo import M2_0, circular_orbit, leo2_problem
+
+    return leo2_problem(), circular_orbit(300e3, M2_0)
+
+
+# id -> (builder, default max_steps); a builder returns (problem, x0[, w0]): the plants of the studies intro,
+# vdp-dp / vdp-adp, vdp2, leo1, leo2, pendulum, glider, acc-dp and smpc-tree, from the studies' initial states
+ENVIRONMENTS = {"dcoc/Intro-v0": (_intro, 1_000), "dcoc/VDP-v0": (_vdp, 2_000), "dcoc/VDP2-v0": (_vdp2, 5_000),
+                "dcoc/LEO-v0": (_leo, 400 * 86400), "dcoc/LEO2-v0": (_leo2, 45 * 43200),
+                "dcoc/Pendulum-v0": (_pendulum, 20_000), "dcoc/Glider-v0": (_glider, 100_000),
+                "dcoc/ACC-v0": (_acc, 200_000), "dcoc/SMPCExample-v0": (_smpc, 300)}
 
 
 def make_env(env_id: str, max_steps: int | None = None) -> DCOCEnv:
