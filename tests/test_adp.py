@@ -9,7 +9,7 @@ import pytest
 import dcoc
 from dcoc.dp import (ADPSettings, adp_value_iteration, stochastic_training_set, stochastic_value_iteration,
                      training_set, value_iteration)
-from dcoc.dp.approximators import GridInterpolant, Kriging, NeuralNetwork
+from dcoc.approximators import GridInterpolant, Kriging, NeuralNetwork
 from dcoc.dp.engine import ModifiedTolerance, Tolerance
 from dcoc.grid import Grid, gd
 from dcoc.io import SolutionFileError

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ._version import __version__
+from .approximators import from_record
 from .grid import Grid
 from .problem import Problem
 
@@ -101,8 +102,6 @@ def save_approximate(path, problem: Problem, approximator, meta: dict | None = N
 def read_approximate(path, problem: Problem | None = None):
     """(approximator, header) of a file written by :func:`save_approximate`; with ``problem``, refuse a file
     written for another one. The approximator is rebuilt from its settings and predicts as the saved one did."""
-    from .dp.approximators import from_record
-
     path = Path(path)
     header, arrays = _load(path, APPROX_FORMAT)
     _check_problem(path, header, problem)

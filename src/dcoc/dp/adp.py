@@ -1,5 +1,5 @@
 """Approximate dynamic programming: proportional-feedback VI (2.25) / (4.35) on a training set instead of a grid,
-with any approximator of :mod:`dcoc.dp.approximators` (Algorithm 2.1, Section 2.4; Algorithm 4.1, Section 4.5.3).
+with any approximator of :mod:`dcoc.approximators` (Algorithm 2.1, Section 2.4; Algorithm 4.1, Section 4.5.3).
 
 One iteration n -> n + 1 (``nit`` counts them):
 
@@ -136,7 +136,7 @@ def adp_value_iteration(problem: Problem, X, approximator, settings: ADPSettings
                         options: RunOptions | None = None, progress: bool = False, callback=None, checkpoint=None,
                         checkpoint_every: float = 60.0, resume: bool = False, **overrides) -> ADPResult:
     """Approximate VI of ``problem`` on the training set ``X`` (N, n) (with disturbance indices ``w`` (N,) for a
-    :class:`dcoc.StochasticProblem`) with ``approximator`` (see :mod:`dcoc.dp.approximators`; it is fitted in
+    :class:`dcoc.StochasticProblem`) with ``approximator`` (see :mod:`dcoc.approximators`; it is fitted in
     place). settings : :class:`dcoc.dp.ADPSettings` or its fields as keywords. Returns an :class:`ADPResult`."""
     X, w = _check_training(problem, X, w)
     settings = apply_overrides(ADPSettings, settings, overrides, "adp_value_iteration")

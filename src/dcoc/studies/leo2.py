@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from ..dp import adp_value_iteration, training_set, value_iteration
-from ..dp.approximators import Kriging
+from ..approximators import Kriging
 from ..models.leo import DT2, M2_0, circular_orbit, leo2_box, leo2_grid, leo2_problem
 from ..operator import build_operator
 from ..simulation import simulate

@@ -5,7 +5,7 @@ for the printed model (mu = 2) and the variant mu = 1 (``_mu1``), each beside th
 time-indexed DP optimum of ``vdp-dp`` (an ADP policy above that optimum would be a bug).
 
 Kriging: SMT's KRG with a linear regression term and the exponential correlation ``abs_exp`` in place of DACE's
-``corrlin`` (see :mod:`dcoc.dp.approximators`); theta by maximum likelihood at every fit. The quick mode keeps
+``corrlin`` (see :mod:`dcoc.approximators`); theta by maximum likelihood at every fit. The quick mode keeps
 theta fixed (``optimize="never"``, theta = 1) and caps the iterations, so its numbers are a smoke test only.
 """
 
@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..dp import adp_value_iteration, training_set, value_iteration
-from ..dp.approximators import Kriging
+from ..approximators import Kriging
 from ..models.vdp import X0, vdp_grid, vdp_problem
 from ..simulation import simulate
 from ._base import Study, StudyRun, register

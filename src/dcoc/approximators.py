@@ -36,10 +36,10 @@ from contextlib import redirect_stdout
 
 import numpy as np
 
-from ..grid import Grid
-from ..interpolation import ValueFunction
-from ..sets import Box
-from ..validation import check_int, check_number
+from .grid import Grid
+from .interpolation import ValueFunction
+from .sets import Box
+from .validation import check_int, check_number
 
 __all__ = ["Approximator", "Kriging", "NeuralNetwork", "GridInterpolant", "from_record"]
 
