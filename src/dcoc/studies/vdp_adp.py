@@ -4,6 +4,9 @@ eps = 0.1, V_0 = 1), the ADP curve of Figure 2.6 (iterations against k, n_lhs = 
 for the printed model (mu = 2) and the variant mu = 1 (``_mu1``), each beside the grid DP (q0 = 25) and the fine
 time-indexed DP optimum of ``vdp-dp`` (an ADP policy above that optimum would be a bug).
 
+Beside it, Algorithm 4.1's network ADP (18-12-6-1L, n_train = 2500, n_mb = 50, momentum 0.85, lambda = 5e-4,
+k = 1.6, V_0 = 0, the modified stop rule) on the same problem (``exit_time_nn_adp``).
+
 Kriging: SMT's KRG with a linear regression term and the exponential correlation ``abs_exp`` in place of DACE's
 ``corrlin`` (see :mod:`dcoc.approximators`); theta by maximum likelihood at every fit. The quick mode keeps
 theta fixed (``optimize="never"``, theta = 1) and caps the iterations, so its numbers are a smoke test only.
@@ -14,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..dp import adp_value_iteration, training_set, value_iteration
-from ..approximators import Kriging
+from ..approximators import Kriging, NeuralNetwork
 from ..models.vdp import X0, vdp_grid, vdp_problem
 from ..simulation import simulate
 from ._base import Study, StudyRun, register
@@ -28,8 +31,12 @@ GRID_A, GRID_B, GRID_Q = [1.0, 1.0, 0.0], [3.0, 3.0, 1.0], [3, 3, 3]
 GAIN, EPS = 1.8, 0.1
 
 MODES = {"full": {"gains": np.round(np.arange(0.6, 4.81, 0.2), 2).tolist(), "optimize": "every", "max_iter": 500,
-                  "fine_grid_q": 400, "seed": 0},
-         "quick": {"gains": [1.8, 4.2], "optimize": "never", "max_iter": 60, "fine_grid_q": 60, "seed": 0}}
+                  "fine_grid_q": 400, "seed": 0, "nn_max_iter": 300},
+         "quick": {"gains": [1.8, 4.2], "optimize": "never", "max_iter": 60, "fine_grid_q": 60, "seed": 0,
+                   "nn_max_iter": 3}}
+# Algorithm 4.1's network and training settings (Section 4.5.4), applied to this deterministic problem
+NN = dict(hidden=(18, 12, 6), learning_rate=5e-4, momentum=0.85, batch_size=50)
+NN_GAIN, NN_LHS = 1.6, 2473  # 27 grid points + 2473 = n_train = 2500
 
 
 def _adp(problem, n_lhs, gain, cfg, correlation="abs_exp"):
@@ -62,6 +69,15 @@ def run(ctx: StudyRun) -> None:
             if n_lhs == 25:
                 runs[f"{mu:g}"] = {"states": traj.states, "controls": traj.controls[:-1, 0], "t": traj.t,
                                    "exit_time": traj.exit_time}
+        nn = adp_value_iteration(problem, training_set(GRID_A, GRID_B, GRID_Q, NN_LHS, seed=cfg["seed"]),
+                                 NeuralNetwork(**NN, seed=cfg["seed"]), gain=NN_GAIN, eps=EPS, initial=0.0,
+                                 batch_size=NN["batch_size"], stop="modified", max_iter=cfg["nn_max_iter"])
+        nn_exit = simulate(problem, nn.policy(), X0, 2000).exit_time
+        ctx.metric(f"exit_time_nn_adp{sfx}", nn_exit)
+        ctx.metric(f"iterations_nn_adp{sfx}", nn.nit)
+        ctx.metric(f"status_nn_adp{sfx}", nn.status)
+        ctx.metric(f"tcomp_s_nn_adp{sfx}", nn.wall_time)
+        best = max(best, nn_exit)
         ctx.metric(f"adp_above_optimum{sfx}", bool(best > optimum))
         sq = _adp(problem, 25, GAIN, cfg, correlation="squar_exp")
         ctx.metric(f"exit_time_nlhs25_squar_exp{sfx}", simulate(problem, sq.policy(), X0, 2000).exit_time)
