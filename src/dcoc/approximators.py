@@ -5,6 +5,7 @@ small interface:
 - ``update(X, y)``: one incremental update on a mini-batch (Algorithm 4.1, line 11; ``fit`` where an
   approximator has no incremental form);
 - ``predict(X) -> (N,)``: batched prediction (V = 0 outside G is the caller's rule (2.38), not the approximator's);
+- ``prepare(X)``: called once with the whole training set before the first fit (input scaling); optional;
 - ``record()``: the settings as plain data; ``state()`` / ``restore(state)``: the fitted parameters as arrays, so
   that a saved policy predicts bit-identically after loading.
 
@@ -69,6 +70,9 @@ class Approximator:
 
     def update(self, X, y) -> None:
         self.fit(X, y)
+
+    def prepare(self, X) -> None:
+        """Called once with the whole training set before the first fit (nothing to do by default)."""
 
     def predict(self, X) -> np.ndarray:
         raise NotImplementedError
@@ -231,12 +235,18 @@ class NeuralNetwork(Approximator):
     def _scale(self, X):
         return 2.0 * (X - self.lower) / (self.upper - self.lower) - 1.0
 
+    def prepare(self, X) -> None:
+        """Scale the inputs by the bounds of the whole training set (else: of the first mini-batch seen)."""
+        if self._net is None:
+            X = _xy(X)
+            self.lower, self.upper = X.min(axis=0), X.max(axis=0)
+            self.upper = np.where(self.upper <= self.lower, self.lower + 1.0, self.upper)
+
     def update(self, X, y) -> None:
         X, y = _xy(X, y, None if self.lower is None else self.lower.size)
         if self._net is None:
-            self.lower, self.upper = X.min(axis=0), X.max(axis=0)
-            flat = self.upper <= self.lower
-            self.upper = np.where(flat, self.lower + 1.0, self.upper)
+            if self.lower is None:
+                self.prepare(X)
             self._net = self._network()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

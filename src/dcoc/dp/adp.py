@@ -166,6 +166,9 @@ def adp_value_iteration(problem: Problem, X, approximator, settings: ADPSettings
         return Q.max(axis=1) - (V if settings.residual == "train" else approximator.predict(inputs))
 
     V = np.full(N, settings.initial)
+    prepare = getattr(approximator, "prepare", None)
+    if prepare is not None:
+        prepare(inputs)
     fit(V)  # V~_0 (Algorithm 2.1, line 4; for Algorithm 4.1 the zero network is refined by the first updates)
     meta = {"solver": "adp_value_iteration", "problem": problem.name, "grid_shape": [N, problem.n],
             "states": N, "settings": settings.record(), "approximator": approximator.record(),
