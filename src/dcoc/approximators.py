@@ -40,7 +40,7 @@ import numpy as np
 from .grid import Grid
 from .interpolation import ValueFunction
 from .sets import Box
-from .validation import check_int, check_number
+from .validation import check_choice, check_int, check_number
 
 __all__ = ["Approximator", "Kriging", "NeuralNetwork", "GridInterpolant", "from_record"]
 
@@ -106,11 +106,9 @@ class Kriging(Approximator):
             import smt  # noqa: F401
         except ImportError as e:  # pragma: no cover - the extra is installed by the test command
             raise ImportError("Kriging needs SMT: pip install 'dcoc[adp]'") from e
-        for value, name, options in ((regression, "regression", self.REGRESSIONS),
-                                     (correlation, "correlation", self.CORRELATIONS),
-                                     (optimize, "optimize", self.OPTIMIZE)):
-            if value not in options:
-                raise ValueError(f"{name} must be one of {options}, got {value!r}")
+        check_choice(regression, "regression", self.REGRESSIONS)
+        check_choice(correlation, "correlation", self.CORRELATIONS)
+        check_choice(optimize, "optimize", self.OPTIMIZE)
         theta = np.atleast_1d(np.asarray(theta0, dtype=float))
         if theta.ndim != 1 or not np.all(np.isfinite(theta) & (theta > 0)):
             raise ValueError(f"theta0 must be a positive number or one per input, got {theta0!r}")

@@ -14,7 +14,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .closed_loop import FunctionPlant
-from .validation import check_int, check_number
+from .validation import check_choice, check_int, check_number
 
 __all__ = ["sampled_plant", "HOLDS"]
 
@@ -28,8 +28,7 @@ def sampled_plant(rhs, dt, n: int, m: int, *, hold: str = "zero", encode=None, d
     ``in_G(x, k)``: the set G at the samples (None: no exit, the run ends at max_steps)."""
     if not callable(rhs):
         raise TypeError("rhs must be a callable rhs(t, y, u) -> dy/dt")
-    if hold not in HOLDS:
-        raise ValueError(f"hold must be one of {HOLDS}, got {hold!r}")
+    check_choice(hold, "hold", HOLDS)
     dt = check_number(dt, "dt", low=0.0, low_inclusive=False)
     t0 = check_number(t0, "t0")
     n, m = check_int(n, "n", low=1), check_int(m, "m", low=1)

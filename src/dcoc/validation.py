@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-__all__ = ["check_number", "check_int"]
+__all__ = ["check_number", "check_int", "check_choice"]
 
 
 def check_number(value, name: str, low=None, low_inclusive: bool = True, allow_inf: bool = False) -> float:
@@ -34,3 +34,10 @@ def check_int(value, name: str, low: int | None = None, high: int | None = None)
                                                                          else "")
         raise ValueError(f"{name} must be an integer{bounds}, got {value!r}")
     return int(value)
+
+
+def check_choice(value, name: str, choices):
+    """``value`` if it is one of ``choices``, else a ValueError naming the argument and the choices."""
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+    return value

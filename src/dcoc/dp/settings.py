@@ -8,19 +8,13 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from ..validation import check_int, check_number
+from ..validation import check_choice, check_int, check_number
 
 __all__ = ["VISettings", "StochasticVISettings", "BaseTrajectorySettings", "LayeredSettings", "ADPSettings",
            "RunOptions", "apply_overrides", "prepare_run", "check_number"]
 
 
 
-
-
-def _check_choice(value, name, choices):
-    if value not in choices:
-        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
-    return value
 
 
 def _check_backend(value):
@@ -57,7 +51,7 @@ class _Iterative:
         if self.divergence_threshold is not None:
             object.__setattr__(self, "divergence_threshold", check_number(
                 self.divergence_threshold, "divergence_threshold", low=0.0, low_inclusive=False, allow_inf=True))
-        _check_choice(self.beyond_grid, "beyond_grid", ("clamp", "zero"))
+        check_choice(self.beyond_grid, "beyond_grid", ("clamp", "zero"))
         _check_backend(self.backend)
 
     @property
@@ -113,7 +107,7 @@ class _Gains(_Iterative):
             if kmin > kmax:
                 raise ValueError(f"gain_bounds must have k_min <= k_max, got {self.gain_bounds}")
             object.__setattr__(self, "gain_bounds", (kmin, kmax))
-        _check_choice(self.sweep, "sweep", ("jacobi", "inplace"))
+        check_choice(self.sweep, "sweep", ("jacobi", "inplace"))
 
     def gain_rule(self):
         from .gain import GainRule
@@ -134,7 +128,7 @@ class VISettings(_Gains):
     def __post_init__(self):
         super().__post_init__()
         if isinstance(self.initial, str):
-            _check_choice(self.initial, "initial", ("exit-sets",))
+            check_choice(self.initial, "initial", ("exit-sets",))
         elif np.ndim(self.initial) == 0:
             object.__setattr__(self, "initial", check_number(self.initial, "initial"))
 
@@ -256,9 +250,9 @@ class ADPSettings:
         if self.batch_size is not None:
             object.__setattr__(self, "batch_size", check_int(self.batch_size, "batch_size", 1))
         object.__setattr__(self, "passes", check_int(self.passes, "passes", 1))
-        _check_choice(self.stop, "stop", ("printed", "modified"))
-        _check_choice(self.residual, "residual", ("train", "prediction"))
-        _check_choice(self.beyond_training, "beyond_training", ("extrapolate", "zero"))
+        check_choice(self.stop, "stop", ("printed", "modified"))
+        check_choice(self.residual, "residual", ("train", "prediction"))
+        check_choice(self.beyond_training, "beyond_training", ("extrapolate", "zero"))
         object.__setattr__(self, "near", check_number(self.near, "near", low=0.0, low_inclusive=False))
         object.__setattr__(self, "blowup", check_number(self.blowup, "blowup", low=0.0, low_inclusive=False))
         object.__setattr__(self, "blowup_after", check_int(self.blowup_after, "blowup_after", 0))

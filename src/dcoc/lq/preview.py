@@ -34,6 +34,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from ..result import SolveResult, Status
+from ..validation import check_choice
 from .problem import LQProblem, disturbance_samples, time_grid
 
 __all__ = ["PreviewMatrices", "LQPreviewResult", "preview_matrices", "solve_lq_preview", "initial_costate",
@@ -115,10 +116,8 @@ def preview_matrices(problem: LQProblem, T, dt=None, nu=None, *, approximation: 
     or with ``nu`` samples; see the module docstring for ``method`` and ``approximation``."""
     if not isinstance(problem, LQProblem):
         raise TypeError(f"problem must be a dcoc.lq.LQProblem, got {type(problem).__name__}")
-    if approximation not in APPROXIMATIONS:
-        raise ValueError(f"approximation must be one of {APPROXIMATIONS}, got {approximation!r}")
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    check_choice(approximation, "approximation", APPROXIMATIONS)
+    check_choice(method, "method", METHODS)
     t, h = time_grid(T, dt, nu)
     tic = time.perf_counter()
     H = problem.hamiltonian
