@@ -20,6 +20,15 @@ __all__ = ["GreedyPolicy", "TimeIndexedGreedyPolicy", "StochasticGreedyPolicy", 
            "StochasticApproximatePolicy", "load_solution"]
 
 
+def _greedy_rule(policy, problem, tie_tol) -> None:
+    """What every greedy policy keeps for its argmax: the problem, tie_tol (checked) and the tie-break order of U
+    (Remark 2.2: smallest ||u||_2 first, then the order of U)."""
+    if not (np.isfinite(tie_tol) and tie_tol >= 0):
+        raise ValueError(f"tie_tol must be a finite number >= 0, got {tie_tol}")
+    policy.problem, policy.tie_tol = problem, float(tie_tol)
+    policy.order = np.argsort(problem.U.norms, kind="stable")
+
+
 def _greedy_index(Q: np.ndarray, order: np.ndarray, tie_tol: float) -> np.ndarray:
     """Index into U of the first control in ``order`` whose Q is within tie_tol of the best. Q: (N, M)."""
     Qo = Q[:, order]
@@ -35,10 +44,8 @@ class GreedyPolicy:
         if value_function.grid.ndim != problem.n:
             raise ValueError(f"the value function has dimension {value_function.grid.ndim}, "
                              f"the problem {problem.n}")
-        if not (np.isfinite(tie_tol) and tie_tol >= 0):
-            raise ValueError(f"tie_tol must be a finite number >= 0, got {tie_tol}")
-        self.problem, self.value_function, self.tie_tol = problem, value_function, float(tie_tol)
-        self.order = np.argsort(problem.U.norms, kind="stable")
+        _greedy_rule(self, problem, tie_tol)
+        self.value_function = value_function
 
     def q_values(self, x, t=None) -> np.ndarray:
         """g(x, u_j) + F(f(x, u_j)) for every control, shape (..., M)."""
@@ -96,15 +103,11 @@ def load_solution(path, problem: Problem | None = None, method: str = "linear"):
     (a :class:`dcoc.StochasticGreedyPolicy` for a stochastic problem; an :class:`ApproximatePolicy` or
     :class:`StochasticApproximatePolicy` for a saved ADP solution).
     Without: return (grid, values, header)."""
-    from .io import APPROX_FORMAT, file_format, read_approximate
+    from .io import APPROX_FORMAT, file_format
 
     if problem is not None and file_format(path) == APPROX_FORMAT:
-        if isinstance(problem, StochasticProblem):
-            return StochasticApproximatePolicy.load(path, problem)
-        approximator, header = read_approximate(path, problem)
-        if header["meta"].get("kind") == "stochastic":
-            raise ValueError(f"{path} holds a stochastic value function V(x, w); pass its StochasticProblem")
-        return ApproximatePolicy(problem, approximator, header["meta"].get("tie_tol", 1e-9), header["meta"].get("box"))
+        cls = StochasticApproximatePolicy if isinstance(problem, StochasticProblem) else ApproximatePolicy
+        return cls.load(path, problem)
     if isinstance(problem, StochasticProblem):
         return StochasticGreedyPolicy.load(path, problem)
     grid, values, header = read_solution(path)
@@ -153,13 +156,11 @@ class StochasticGreedyPolicy:
         values = np.asarray(values, dtype=float)
         if values.size != grid.size * nW:
             raise ValueError(f"values must hold grid.size x |W| = {grid.size} x {nW} entries, got {values.size}")
-        if not (np.isfinite(tie_tol) and tie_tol >= 0):
-            raise ValueError(f"tie_tol must be a finite number >= 0, got {tie_tol}")
-        self.problem, self.grid, self.tie_tol = problem, grid, float(tie_tol)
+        _greedy_rule(self, problem, tie_tol)
+        self.grid = grid
         self.values = np.ascontiguousarray(values.reshape(grid.size, nW))
         self.beyond_grid = check_beyond_grid(beyond_grid)
         self.offsets = corner_offsets(grid.strides, grid.shape)
-        self.order = np.argsort(problem.U.norms, kind="stable")
 
     def value(self, x, w_values_rows=None) -> np.ndarray:
         """F(x, w') for every w': shape (N, |W|), 0 outside G."""
@@ -250,18 +251,42 @@ def _inside(problem, X, box) -> np.ndarray:
     return inside
 
 
-class ApproximatePolicy(GreedyPolicy):
+class _SavedApproximation:
+    """Saving and loading of the approximate policies: the approximator, tie_tol and the training box."""
+
+    def save(self, path, meta: dict | None = None) -> None:
+        """Save V~ (its approximator, tie_tol and box) with ``meta`` beside; loaded by :func:`load_solution`."""
+        from .io import save_approximate
+
+        kind = {"kind": "stochastic"} if isinstance(self.problem, StochasticProblem) else {}
+        box = None if self.box is None else [self.box[0].tolist(), self.box[1].tolist()]
+        save_approximate(path, self.problem, self.approximator,
+                         meta={**(meta or {}), **kind, "tie_tol": self.tie_tol, "box": box})
+
+    @classmethod
+    def load(cls, path, problem: Problem):
+        """The policy saved in ``path`` for ``problem`` (refused for another problem, or the other kind)."""
+        from .io import read_approximate
+
+        approximator, header = read_approximate(path, problem)
+        meta = header["meta"]
+        stochastic = meta.get("kind") == "stochastic"
+        if stochastic and not issubclass(cls, StochasticGreedyPolicy):
+            raise ValueError(f"{path} holds a stochastic value function V(x, w); pass its StochasticProblem")
+        if not stochastic and issubclass(cls, StochasticGreedyPolicy):
+            raise ValueError(f"{path} holds a deterministic value function; load it with its Problem")
+        return cls(problem, approximator, meta.get("tie_tol", 1e-9), meta.get("box"))
+
+
+class ApproximatePolicy(_SavedApproximation, GreedyPolicy):
     """The greedy policy (2.40) of an approximate value function: argmax_u {g(x, u) + V~(f(x, u))} with V~ the
     fitted approximator in G and 0 outside (2.38); with ``box`` = (lower, upper) also 0 outside that box (the
     training set's, :class:`dcoc.dp.ADPSettings` ``beyond_training='zero'``). Simulated and Monte-Carlo-evaluated
     like every policy."""
 
     def __init__(self, problem: Problem, approximator, tie_tol: float = 1e-9, box=None):
-        if not (np.isfinite(tie_tol) and tie_tol >= 0):
-            raise ValueError(f"tie_tol must be a finite number >= 0, got {tie_tol}")
-        self.problem, self.approximator, self.tie_tol = problem, approximator, float(tie_tol)
-        self.box = _domain(box, problem.n)
-        self.order = np.argsort(problem.U.norms, kind="stable")
+        _greedy_rule(self, problem, tie_tol)
+        self.approximator, self.box = approximator, _domain(box, problem.n)
 
     def value(self, Y) -> np.ndarray:
         """V~ at the states Y (N, n): the approximator in G (and the box), 0 outside (2.38)."""
@@ -279,26 +304,17 @@ class ApproximatePolicy(GreedyPolicy):
     def compiled(self) -> bool:
         return False
 
-    def save(self, path) -> None:
-        from .io import save_approximate
 
-        save_approximate(path, self.problem, self.approximator, meta={"tie_tol": self.tie_tol, "box": _plain_box(
-            self.box)})
-
-
-class StochasticApproximatePolicy(StochasticGreedyPolicy):
+class StochasticApproximatePolicy(_SavedApproximation, StochasticGreedyPolicy):
     """The greedy policy (4.61) of an approximate V~(x, w) (Section 4.5.3): the approximator's inputs are the state
     and the disturbance's value, [x, w] (n + n_w inputs); 0 outside G."""
 
     def __init__(self, problem: StochasticProblem, approximator, tie_tol: float = 1e-9, box=None):
         if not isinstance(problem, StochasticProblem):
             raise TypeError(f"problem must be a dcoc.StochasticProblem, got {type(problem).__name__}")
-        if not (np.isfinite(tie_tol) and tie_tol >= 0):
-            raise ValueError(f"tie_tol must be a finite number >= 0, got {tie_tol}")
-        self.problem, self.approximator, self.tie_tol = problem, approximator, float(tie_tol)
+        _greedy_rule(self, problem, tie_tol)
+        self.approximator, self.box = approximator, _domain(box, problem.n)
         self.w_values = np.asarray(problem.disturbance.values, dtype=float).reshape(len(problem.disturbance), -1)
-        self.box = _domain(box, problem.n)
-        self.order = np.argsort(problem.U.norms, kind="stable")
 
     def features(self, X, w_index) -> np.ndarray:
         """[x, w] rows for states X (N, n) and disturbance indices (N,)."""
@@ -315,20 +331,3 @@ class StochasticApproximatePolicy(StochasticGreedyPolicy):
             Wi = np.tile(np.arange(nW), inside.size)
             out[inside] = self.approximator.predict(self.features(Xi, Wi)).reshape(inside.size, nW)
         return out
-
-    def save(self, path) -> None:
-        from .io import save_approximate
-
-        save_approximate(path, self.problem, self.approximator, meta={"tie_tol": self.tie_tol, "kind": "stochastic",
-                                                                      "box": _plain_box(self.box)})
-
-    @classmethod
-    def load(cls, path, problem: StochasticProblem) -> "StochasticApproximatePolicy":
-        from .io import read_approximate
-
-        approximator, header = read_approximate(path, problem)
-        return cls(problem, approximator, header["meta"].get("tie_tol", 1e-9), header["meta"].get("box"))
-
-
-def _plain_box(box):
-    return None if box is None else [box[0].tolist(), box[1].tolist()]

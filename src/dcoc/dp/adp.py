@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..grid import Grid, lhs
-from ..io import save_approximate
 from ..policy import ApproximatePolicy, StochasticApproximatePolicy
 from ..problem import Problem, StochasticProblem
 from ..result import SolveResult, Status
@@ -79,29 +78,24 @@ class ADPResult(SolveResult):
     def iterations(self) -> int:
         return self.nit
 
-    @property
-    def box(self):
-        """The training box beyond which V~ = 0 (``beyond_training='zero'``), else None."""
-        if self.settings.get("beyond_training") != "zero":
-            return None
-        return self.X.min(axis=0), self.X.max(axis=0)
-
     def policy(self, tie_tol: float = 1e-9):
         """The greedy policy (2.40) (or (4.61)) of V~."""
-        if isinstance(self.problem, StochasticProblem):
-            return StochasticApproximatePolicy(self.problem, self.approximator, tie_tol, box=self.box)
-        return ApproximatePolicy(self.problem, self.approximator, tie_tol, box=self.box)
+        return _policy(self.problem, self.approximator, self.X, self.settings["beyond_training"], tie_tol)
 
     def save(self, path) -> None:
         """Save V~ (loaded back by :func:`dcoc.load_solution` with the problem, as its policy)."""
-        kind = {"kind": "stochastic"} if isinstance(self.problem, StochasticProblem) else {}
-        box = self.box
-        save_approximate(path, self.problem, self.approximator, meta={
-            **kind, "solver": "adp_value_iteration", "status": self.status.value, "iterations": self.nit,
-            "settings": self.settings, "box": None if box is None else [box[0].tolist(), box[1].tolist()]})
+        self.policy().save(path, meta={"solver": "adp_value_iteration", "status": self.status.value,
+                                       "iterations": self.nit, "settings": self.settings})
 
     def _extra_repr(self) -> str:
         return f"max_error={self.max_error[-1] if self.max_error.size else float('nan'):.3g}"
+
+
+def _policy(problem, approximator, X, beyond_training: str, tie_tol: float = 1e-9):
+    """The greedy policy of ``approximator``, with V~ = 0 beyond the training box of X where asked."""
+    box = (X.min(axis=0), X.max(axis=0)) if beyond_training == "zero" else None
+    cls = StochasticApproximatePolicy if isinstance(problem, StochasticProblem) else ApproximatePolicy
+    return cls(problem, approximator, tie_tol, box=box)
 
 
 def _check_training(problem, X, w):
@@ -148,9 +142,7 @@ def adp_value_iteration(problem: Problem, X, approximator, settings: ADPSettings
         raise ValueError(f"the training set size {N} must be a multiple of batch_size = {nb} (Algorithm 4.1)")
     stochastic = w is not None
     t0 = time.perf_counter()
-    box = (X.min(axis=0), X.max(axis=0)) if settings.beyond_training == "zero" else None
-    policy = (StochasticApproximatePolicy(problem, approximator, box=box) if stochastic
-              else ApproximatePolicy(problem, approximator, box=box))
+    policy = _policy(problem, approximator, X, settings.beyond_training)
     inputs = policy.features(X, w) if stochastic else X
 
     def fit(V):
@@ -175,9 +167,14 @@ def adp_value_iteration(problem: Problem, X, approximator, settings: ADPSettings
             "fingerprint": problem.fingerprint() if options.checkpoint is not None else None}
     meta["approximator"].pop("theta", None)  # found by the first fit; the checkpoint's own arrays hold it
     n0, errs = 0, []
+
+    def checkpoint_arrays(V):
+        """What a checkpoint holds: V_train and the approximator's state."""
+        return {"V": V, **{f"s_{k}": np.asarray(v, float) for k, v in approximator.state().items()}}
+
     if options.resume and os.path.exists(options.checkpoint):
-        template = {"V": V, **{f"s_{k}": np.asarray(v, float) for k, v in approximator.state().items()}}
-        arrays, n0, errs, _, _ = read_checkpoint(options.checkpoint, meta, template, resumable=settings.RESUMABLE)
+        arrays, n0, errs, _, _ = read_checkpoint(options.checkpoint, meta, checkpoint_arrays(V),
+                                                 resumable=settings.RESUMABLE)
         V = arrays.pop("V")
         approximator.restore({k[2:]: v for k, v in arrays.items()})
     e = residual(V)
@@ -195,9 +192,7 @@ def adp_value_iteration(problem: Problem, X, approximator, settings: ADPSettings
 
     base = Tolerance(settings.eps, settings.threshold)
     stop = ModifiedTolerance(base, settings.near, settings.blowup, settings.blowup_after) if modified else base
-    monitor = Monitor(options, settings.max_iter, n0, "ADP",
-                      lambda: {"V": it["V"], **{f"s_{k}": np.asarray(v, float)
-                                                for k, v in approximator.state().items()}}, meta)
+    monitor = Monitor(options, settings.max_iter, n0, "ADP", lambda: checkpoint_arrays(it["V"]), meta)
     monitor.errs, monitor.dvs = errs, [0.0] * len(errs)
     done0 = base(0, e0) if n0 == 0 else None
     if done0 is not None and done0[0] == Status.CONVERGED:  # V~_0 already passes

@@ -73,10 +73,6 @@ def run(ctx: StudyRun) -> None:
     ctx.figure("figure_6_3_to_6_5", draw_figure_6_3_to_6_5, cases=mpc_fig)
 
 
-def _samples(model, t):
-    return model.disturbance(np.asarray(t))
-
-
 def _linear_results(ctx, case, model, problem, x0, T, cfg) -> dict:
     """u_rel at dt = 100 s, e_avrg and the bound against dt, and the timings against dt (Figures 6.1, 6.2)."""
     d = model.disturbance
@@ -89,7 +85,7 @@ def _linear_results(ctx, case, model, problem, x0, T, cfg) -> dict:
         best = None
         for _ in range(cfg["timing_repeats"]):  # the fastest of the repeats: the machine is shared
             M = preview_matrices(problem, T, dt)
-            res = solve_lq_preview(problem, x0, T, _samples(model, M.t), matrices=M)
+            res = solve_lq_preview(problem, x0, T, model.disturbance(M.t), matrices=M)
             best = (M.build_time, res.solve_time, res.trajectory_time) if best is None else \
                 tuple(min(a, b) for a, b in zip(best, (M.build_time, res.solve_time, res.trajectory_time)))
         tic = time.perf_counter()
@@ -144,7 +140,7 @@ def _mpc_results(ctx, case, orbit, model, problem, x0, T, cfg) -> dict:
     mats = {a: preview_matrices(problem, T, MPC_DT, approximation=a) for a in ("linear", "constant")}
     dt = mats["linear"].dt
     ctx.metric(f"dt_mpc_s{sfx}", dt)
-    D = _samples(model, mats["linear"].t)
+    D = model.disturbance(mats["linear"].t)
     plant = _plant(orbit, model, dt, cfg)
     out = {}
     for name, approx, with_d in CONTROLLERS:
@@ -171,7 +167,7 @@ def _sensitivity(ctx, orbit, problem, x0, T, mats, cfg) -> None:
                 "rk45_ode45_defaults": (SpaceWeather(), EPOCH, ("RK45", 1e-3, 1e-6))}
     for tag, (weather, epoch, integ) in variants.items():
         model = OrbitModel(orbit, Atmosphere(epoch, weather))
-        D = _samples(model, mats["linear"].t)
+        D = model.disturbance(mats["linear"].t)
         plant = _plant(orbit, model, mats["linear"].dt, cfg, *(integ or ("DOP853",)))
         for name, approx, with_d in CONTROLLERS:
             _, J = _mpc_run(problem, plant, x0, T, D if with_d else None, mats[approx])
