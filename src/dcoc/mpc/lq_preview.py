@@ -71,6 +71,5 @@ def first_order_hold_cost(problem: LQProblem, traj: Trajectory, dt: float) -> fl
     ctrl = dt / 3.0 * (np.einsum("ki,ij,kj->", a, R, a) + np.einsum("ki,ij,kj->", a, R, b)
                        + np.einsum("ki,ij,kj->", b, R, b))
     X = traj.states
-    state = np.trapezoid(np.einsum("ki,ij,kj->k", X, problem.Q, X), dx=dt)
-    xT = X[-1]
-    return float(0.5 * (ctrl + state) + 0.5 * xT @ problem.S @ xT)
+    # the state integral (trapezoid) and the terminal cost are LQProblem.cost's, with the controls taken out
+    return float(0.5 * ctrl + problem.cost(dt * np.arange(X.shape[0]), X, np.zeros((X.shape[0], m))))
