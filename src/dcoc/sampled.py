@@ -6,6 +6,12 @@ controller returns u_k, p = m) or ramps linearly (``hold="linear"``, a first-ord
 The closed loop sees the state x; ``encode(t, x) -> y`` and ``decode(t, y) -> x`` map it to and from the ODE's
 own coordinates (e.g. Hill-frame relative states and ECI positions); identities by default. Each interval is one
 solve_ivp call (``method``, ``rtol``, ``atol``); a failed integration is an error, never a silent state.
+
+Exits between the samples (``G``): with G = {x : C x <= b} given, each row is an event of the integration, so the
+first crossing of the boundary is found where it happens, not only at the next sample. The interval ends there:
+the step returns the state on the boundary, the plant's ``in_G`` calls it outside, and ``plant.exit_time(x)``
+gives the continuous time t_e - t0 of that crossing for the final state x of a run (a crossing found at a sample
+only, without an event, counts at that sample).
 """
 
 from __future__ import annotations
@@ -14,18 +20,52 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .closed_loop import FunctionPlant
+from .sets import Box, Polytope, polytope_form
 from .validation import check_choice, check_int, check_number
 
-__all__ = ["sampled_plant", "HOLDS"]
+__all__ = ["sampled_plant", "SampledPlant", "HOLDS"]
 
 HOLDS = ("zero", "linear")
 
 
-def sampled_plant(rhs, dt, n: int, m: int, *, hold: str = "zero", encode=None, decode=None, in_G=None,
+class SampledPlant(FunctionPlant):
+    """A :class:`FunctionPlant` that remembers the boundary crossings its events found (see the module
+    docstring)."""
+
+    def __init__(self, step, in_G, n, p, yield_fn, dt, t0):
+        super().__init__(step=step, in_G=in_G, n=n, p=p, yield_fn=yield_fn)
+        self.dt, self.t0 = dt, t0
+        self.crossings: dict[bytes, float] = {}
+
+    def exit_time(self, x, k: int) -> float:
+        """The continuous exit time of a run whose final state x the closed loop reached at step k."""
+        key = np.asarray(x, dtype=float).tobytes()
+        return self.crossings[key] - self.t0 if key in self.crossings else k * self.dt
+
+
+def _rows(G, n):
+    if G is None:
+        return None
+    if isinstance(G, (Box, Polytope)):
+        C, b = polytope_form(G)
+    else:
+        try:
+            C, b = G
+        except (TypeError, ValueError):
+            raise TypeError(f"G must be a Box, a Polytope or a pair (C, b), got {type(G).__name__}") from None
+    C, b = np.atleast_2d(np.asarray(C, dtype=float)), np.asarray(b, dtype=float).reshape(-1)
+    if C.shape != (b.size, n) or not (np.isfinite(C).all() and np.isfinite(b).all()):
+        raise ValueError(f"G: C must be finite with shape (rows, {n}) and b one finite entry per row, got "
+                         f"{C.shape} and {b.shape}")
+    return C, b
+
+
+def sampled_plant(rhs, dt, n: int, m: int, *, hold: str = "zero", encode=None, decode=None, in_G=None, G=None,
                   t0: float = 0.0, method: str = "DOP853", rtol: float = 1e-10, atol: float = 1e-12,
-                  yield_fn=None) -> FunctionPlant:
+                  yield_fn=None) -> SampledPlant:
     """The plant x_{k+1} = decode(t_{k+1}, y(t_{k+1})) with y' = rhs(t, y, u(t)) from y(t_k) = encode(t_k, x_k).
-    ``in_G(x, k)``: the set G at the samples (None: no exit, the run ends at max_steps)."""
+    ``in_G(x, k)``: the set G at the samples (None: no exit, the run ends at max_steps). ``G``: (C, b), a Box or a
+    Polytope in the coordinates of x, whose boundary is detected between the samples by events."""
     if not callable(rhs):
         raise TypeError("rhs must be a callable rhs(t, y, u) -> dy/dt")
     check_choice(hold, "hold", HOLDS)
@@ -36,6 +76,17 @@ def sampled_plant(rhs, dt, n: int, m: int, *, hold: str = "zero", encode=None, d
     check_number(atol, "atol", low=0.0, low_inclusive=False)
     enc = encode if encode is not None else (lambda t, x: np.asarray(x, dtype=float))
     dec = decode if decode is not None else (lambda t, y: y)
+    rows = _rows(G, n)
+    events = None
+    if rows is not None:
+        C, b = rows
+
+        def make(r):
+            def event(s, y, *args):
+                return float(C[r] @ np.asarray(dec(s, y), dtype=float) - b[r])
+            event.terminal, event.direction = True, 1.0
+            return event
+        events = [make(r) for r in range(len(b))]
 
     def step(x, u, k):
         ta = t0 + k * dt
@@ -46,10 +97,22 @@ def sampled_plant(rhs, dt, n: int, m: int, *, hold: str = "zero", encode=None, d
         else:
             ua, du = u[:m], (u[m:] - u[:m]) / dt
             f = lambda s, y: rhs(s, y, ua + du * (s - ta))  # noqa: E731
-        sol = solve_ivp(f, (ta, tb), np.asarray(enc(ta, x), dtype=float), method=method, rtol=rtol, atol=atol)
+        sol = solve_ivp(f, (ta, tb), np.asarray(enc(ta, x), dtype=float), method=method, rtol=rtol, atol=atol,
+                        events=events)
         if not sol.success:
             raise RuntimeError(f"the integration over [{ta}, {tb}] failed: {sol.message}")
+        if sol.status == 1:  # a boundary crossing ended the interval
+            te = min(float(v[0]) for v in sol.t_events if len(v))
+            out = np.asarray(dec(te, sol.y[:, -1]), dtype=float)
+            plant.crossings[out.tobytes()] = te
+            return out
         return np.asarray(dec(tb, sol.y[:, -1]), dtype=float)
 
-    return FunctionPlant(step=step, in_G=in_G if in_G is not None else (lambda x, k: True), n=n,
-                         p=m if hold == "zero" else 2 * m, yield_fn=yield_fn)
+    base_in_G = in_G if in_G is not None else (lambda x, k: True)
+
+    def inside(x, k):
+        return np.asarray(x, dtype=float).tobytes() not in plant.crossings and bool(base_in_G(x, k))
+
+    plant = SampledPlant(step, inside if rows is not None else base_in_G, n, m if hold == "zero" else 2 * m,
+                         yield_fn, dt, t0)
+    return plant

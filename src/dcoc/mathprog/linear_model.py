@@ -130,6 +130,7 @@ class LinearDCOC(ConstrainedModel):
         other.__dict__.update(self.__dict__)
         other._G = halfspaces(G, self.n, "G")
         other.constant_structure = self.constant_structure and not is_time_varying(G)
+        other._G_constant = not is_time_varying(G)
         other._cache = {}
         other.name = name or f"{self.name} (G~)"
         return other

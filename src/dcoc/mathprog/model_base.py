@@ -78,7 +78,7 @@ class ConstrainedModel:
         self.integer_controls = bool(integer_controls)
         self._G = halfspaces(G, n, "G")
         self._U = halfspaces(U, p, "U")
-        self._U_constant = not is_time_varying(U)
+        self._G_constant, self._U_constant = not is_time_varying(G), not is_time_varying(U)
         Cc, bc = self._U(0)
         if not nonempty(Cc, bc):
             raise ValueError("U is empty: no control satisfies C_c u <= b_c")
@@ -157,6 +157,12 @@ class ConstrainedModel:
         """x in G_t, with the feasibility tolerance."""
         Cs, bs = self.normalized_G(t)
         return bool(np.all(Cs @ self.normalize(x) <= bs + self.feasibility_tol))
+
+    def membership_rows(self, t: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """(C, b) in the caller's units with x in G_t (with the tolerance, as :meth:`in_G`) iff C x <= b: what an
+        event function of a continuous-time plant needs."""
+        Cs, bs = self.normalized_G(t)
+        return Cs * self.O[None, :], bs + self.feasibility_tol - Cs @ self.o
 
     def step(self, x, u, t: int) -> np.ndarray:  # pragma: no cover - every subclass defines it
         raise NotImplementedError

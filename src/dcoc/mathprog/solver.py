@@ -3,8 +3,6 @@
 
 from __future__ import annotations
 
-import os
-import sys
 import time
 from dataclasses import dataclass
 
@@ -13,6 +11,7 @@ import numpy as np
 
 from ..result import SolveResult, Status
 from .programs import Program
+from .quiet import c_stdout_silenced
 
 __all__ = ["SolveOutcome", "HighsSolver"]
 
@@ -58,18 +57,8 @@ def _new_highs():
     if _banner_done:
         return highspy.Highs()
     _banner_done = True
-    try:
-        sys.stdout.flush()
-        saved = os.dup(1)
-    except (OSError, ValueError):  # no usable fd 1 (embedded interpreters)
+    with c_stdout_silenced():
         return highspy.Highs()
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-            return highspy.Highs()
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
 
 
 def _clip_inf(a):
