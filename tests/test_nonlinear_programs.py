@@ -210,3 +210,69 @@ def test_continuous_attitude_plant_approaches_the_euler_model_with_fine_steps():
     assert errors[0] / errors[1] > 8 and errors[1] / errors[2] > 8  # Euler's first order: error ~ dt / k
     assert errors[2] < 2e-4
     np.testing.assert_allclose(exact[6:], x[6:] + 2.0 * u, rtol=1e-12)  # nu' = u exactly
+
+
+def test_pulse_hold_delivers_the_impulse_of_3_39():
+    # y' = u: over one interval the state changes by the impulse, for any split of the pulse
+    level = np.array([0.1, 0.1, 0.1])
+    plant = sampled_plant(lambda t, y, u: u, 500.0, 3, 3, hold="pulse", pulse_level=level)
+    u = np.array([0.03, -0.1, 0.0])
+    np.testing.assert_allclose(plant.step(np.zeros(3), u, 0), u * 500.0, rtol=1e-12, atol=1e-12)
+    # y'' = u: the pulse acts early in the interval, so the position gains more than under a zero-order hold
+    pos = sampled_plant(lambda t, y, u: np.array([y[1], u[0]]), 10.0, 2, 1, hold="pulse", pulse_level=1.0)
+    y = pos.step(np.zeros(2), np.array([0.5]), 0)  # on for 5 s at level 1: v = 5, x = 12.5 + 5 * 5
+    np.testing.assert_allclose(y, [37.5, 5.0], rtol=1e-10)
+    with pytest.raises(ValueError, match="pulse_level"):
+        sampled_plant(lambda t, y, u: u, 1.0, 1, 1, hold="pulse")
+    with pytest.raises(ValueError, match="exceeds pulse_level"):
+        pos.step(np.zeros(2), np.array([2.0]), 0)
+
+
+@pytest.fixture(scope="module")
+def geo():
+    pytest.importorskip("astropy")
+    from dcoc.models.geo_station import GeoStation, geo_station_models
+
+    station = GeoStation()
+    model, linear = geo_station_models(station, 50)
+    return station, model, linear
+
+
+def test_geo_perturbation_equals_the_batched_appendix_c_code(geo):
+    from dcoc.models.geo_perturbations import N0_ORBIT, R0, perturbations
+
+    station, _, _ = geo
+    rng = np.random.default_rng(3)
+    for t in (0.0, 7.3e4, 2.1e5):
+        r = rng.uniform(-7000, 7000, 3)
+        c, s = np.cos(N0_ORBIT * t), np.sin(N0_ORBIT * t)
+        R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])  # Hill -> ECI
+        ref = perturbations(np.array([t]), (R @ (np.array([R0, 0, 0]) + r))[None])["total"][0]
+        np.testing.assert_allclose(station.perturbation(r, station.parameters(t)[0]), R.T @ ref, rtol=1e-9)
+
+
+def test_geo_casadi_model_equals_numpy_and_the_linear_model_is_3_36_3_37(geo):
+    from dcoc.models.geo_perturbations import N0_ORBIT
+
+    station, model, linear = geo
+    F = model.casadi_function()
+    rng = np.random.default_rng(4)
+    for t in (0, 7, 30):
+        x = np.concatenate([rng.uniform(-7000, 7000, 3), rng.uniform(-1, 1, 3), [0.3]])
+        u = rng.uniform(-0.1, 0.1, 3)
+        y = np.array(F(x, u, model.parameters(t))).ravel() + station.B_abs @ np.abs(u)
+        np.testing.assert_allclose(y, model.step(x, u, t), rtol=1e-13, atol=1e-9)
+        np.testing.assert_allclose(model.step(x, u, t), station.step(x, u, model.parameters(t)), rtol=1e-14)
+    dt, n0, m = 500.0, N0_ORBIT, 4000.0
+    A = np.eye(7)
+    A[0, 3] = A[1, 4] = A[2, 5] = dt
+    A[3, 0], A[3, 4], A[4, 3], A[5, 2] = 3 * n0 ** 2 * dt, 2 * n0 * dt, -2 * n0 * dt, -n0 ** 2 * dt
+    np.testing.assert_allclose(linear._A(0), A, rtol=1e-6, atol=1e-9)  # perturbation gradients ~1e-10
+    B = np.zeros((7, 3))
+    B[3:6] = dt / m * np.eye(3)
+    np.testing.assert_allclose(linear._B(0), B, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(linear._Babs(0)[6], np.full(3, dt / m))
+    for t in (0, 11):  # d_t = dt [0, d_p at the reference orbit, 0]
+        d = np.zeros(7)
+        d[3:6] = dt * np.array(station.perturbation(np.zeros(3), model.parameters(t)))
+        np.testing.assert_allclose(linear._d(t), d, rtol=1e-9, atol=1e-12)

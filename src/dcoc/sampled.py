@@ -1,7 +1,10 @@
 """A continuous-time plant y' = rhs(t, y, u(t)) sampled every ``dt``, as a :class:`dcoc.FunctionPlant` for the
 closed-loop engine: between the samples t_k = t0 + k dt the control is held constant (``hold="zero"``, the
 controller returns u_k, p = m) or ramps linearly (``hold="linear"``, a first-order hold: the controller returns
-[u(t_k), u(t_k+1)], p = 2 m, and u(t) = u(t_k) + (u(t_k+1) - u(t_k)) (t - t_k) / dt as in Section 6.4.3).
+[u(t_k), u(t_k+1)], p = 2 m, and u(t) = u(t_k) + (u(t_k+1) - u(t_k)) (t - t_k) / dt as in Section 6.4.3) or is a
+pulse of the same impulse (``hold="pulse"``, on/off actuators of level ``pulse_level``, (3.39)-(3.40): u_i(t) =
+sgn(u_i) level_i for t - t_k < t_th,i = |u_i| dt / level_i, 0 after; |u_i| <= level_i). The pulse's switch
+times split the interval, so each piece is integrated with a constant control.
 
 The closed loop sees the state x; ``encode(t, x) -> y`` and ``decode(t, y) -> x`` map it to and from the ODE's
 own coordinates (e.g. Hill-frame relative states and ECI positions); identities by default. Each interval is one
@@ -25,7 +28,7 @@ from .validation import check_choice, check_int, check_number
 
 __all__ = ["sampled_plant", "SampledPlant", "HOLDS"]
 
-HOLDS = ("zero", "linear")
+HOLDS = ("zero", "linear", "pulse")
 
 
 class SampledPlant(FunctionPlant):
@@ -62,7 +65,7 @@ def _rows(G, n):
 
 def sampled_plant(rhs, dt, n: int, m: int, *, hold: str = "zero", encode=None, decode=None, in_G=None, G=None,
                   t0: float = 0.0, method: str = "DOP853", rtol: float = 1e-10, atol: float = 1e-12,
-                  yield_fn=None) -> SampledPlant:
+                  yield_fn=None, pulse_level=None) -> SampledPlant:
     """The plant x_{k+1} = decode(t_{k+1}, y(t_{k+1})) with y' = rhs(t, y, u(t)) from y(t_k) = encode(t_k, x_k).
     ``in_G(x, k)``: the set G at the samples (None: no exit, the run ends at max_steps). ``G``: (C, b), a Box or a
     Polytope in the coordinates of x, whose boundary is detected between the samples by events."""
@@ -76,6 +79,13 @@ def sampled_plant(rhs, dt, n: int, m: int, *, hold: str = "zero", encode=None, d
     check_number(atol, "atol", low=0.0, low_inclusive=False)
     enc = encode if encode is not None else (lambda t, x: np.asarray(x, dtype=float))
     dec = decode if decode is not None else (lambda t, y: y)
+    level = None
+    if hold == "pulse":
+        if pulse_level is None:
+            raise ValueError("hold='pulse' needs pulse_level (the on/off actuators' level, scalar or one per control)")
+        level = np.broadcast_to(np.asarray(pulse_level, dtype=float), (m,)).copy()
+        if not (np.isfinite(level).all() and np.all(level > 0)):
+            raise ValueError(f"pulse_level must be finite and > 0, got {pulse_level!r}")
     rows = _rows(G, n)
     events = None
     if rows is not None:
@@ -88,25 +98,40 @@ def sampled_plant(rhs, dt, n: int, m: int, *, hold: str = "zero", encode=None, d
             return event
         events = [make(r) for r in range(len(b))]
 
+    def pieces(u, ta, tb):
+        """[(start, end, control function)] over the interval."""
+        if hold == "zero":
+            return [(ta, tb, lambda s: u)]
+        if hold == "linear":
+            ua, du = u[:m], (u[m:] - u[:m]) / dt
+            return [(ta, tb, lambda s: ua + du * (s - ta))]
+        if np.any(np.abs(u) > level * (1 + 1e-9)):
+            raise ValueError(f"hold='pulse': |u| = {np.abs(u).tolist()} exceeds pulse_level {level.tolist()}")
+        t_on = np.minimum(np.abs(u) / level, 1.0) * dt  # (3.39)
+        cuts = np.unique(np.concatenate([[0.0, dt], t_on[(t_on > 0) & (t_on < dt)]]))
+        out = []
+        for a, b_ in zip(cuts[:-1], cuts[1:]):
+            value = np.where(t_on > a, np.sign(u) * level, 0.0)  # (3.40): on while tau < t_th,i
+            out.append((ta + a, ta + b_, lambda s, v=value: v))
+        return out
+
     def step(x, u, k):
         ta = t0 + k * dt
         tb = ta + dt
         u = np.asarray(u, dtype=float)
-        if hold == "zero":
-            f = lambda s, y: rhs(s, y, u)  # noqa: E731
-        else:
-            ua, du = u[:m], (u[m:] - u[:m]) / dt
-            f = lambda s, y: rhs(s, y, ua + du * (s - ta))  # noqa: E731
-        sol = solve_ivp(f, (ta, tb), np.asarray(enc(ta, x), dtype=float), method=method, rtol=rtol, atol=atol,
-                        events=events)
-        if not sol.success:
-            raise RuntimeError(f"the integration over [{ta}, {tb}] failed: {sol.message}")
-        if sol.status == 1:  # a boundary crossing ended the interval
-            te = min(float(v[0]) for v in sol.t_events if len(v))
-            out = np.asarray(dec(te, sol.y[:, -1]), dtype=float)
-            plant.crossings[out.tobytes()] = te
-            return out
-        return np.asarray(dec(tb, sol.y[:, -1]), dtype=float)
+        y = np.asarray(enc(ta, x), dtype=float)
+        for a, b_, control in pieces(u, ta, tb):
+            sol = solve_ivp(lambda s, yy: rhs(s, yy, control(s)), (a, b_), y, method=method, rtol=rtol, atol=atol,
+                            events=events)
+            if not sol.success:
+                raise RuntimeError(f"the integration over [{a}, {b_}] failed: {sol.message}")
+            y = sol.y[:, -1]
+            if sol.status == 1:  # a boundary crossing ended the interval
+                te = min(float(v[0]) for v in sol.t_events if len(v))
+                out = np.asarray(dec(te, y), dtype=float)
+                plant.crossings[out.tobytes()] = te
+                return out
+        return np.asarray(dec(tb, y), dtype=float)
 
     base_in_G = in_G if in_G is not None else (lambda x, k: True)
 

@@ -2,7 +2,7 @@
 evaluates numerically with NumPy and builds the symbolic expression CasADi differentiates and hands to IPOPT or
 Bonmin. A model function takes x and u as indexable vectors (x[i] is a scalar) and returns ``ops.vector([...])``.
 
-The operations are the few the models need: elementary functions, max(a, 0), the cross and dot products,
+The operations are the few the models need: elementary functions, |a|, max(a, 0), the cross and dot products,
 constant-matrix times vector, and vector assembly.
 """
 
@@ -16,9 +16,9 @@ __all__ = ["NUMPY", "CASADI", "Ops"]
 class Ops:
     """The operations of one evaluator (see the module docstring)."""
 
-    def __init__(self, name, sin, cos, tan, sqrt, fmax, vector, matvec, zeros):
+    def __init__(self, name, sin, cos, tan, sqrt, fmax, fabs, vector, matvec, zeros):
         self.name = name
-        self.sin, self.cos, self.tan, self.sqrt, self.fmax = sin, cos, tan, sqrt, fmax
+        self.sin, self.cos, self.tan, self.sqrt, self.fmax, self.fabs = sin, cos, tan, sqrt, fmax, fabs
         self.vector, self.matvec, self.zeros = vector, matvec, zeros
 
     def cross(self, a, b):
@@ -43,7 +43,7 @@ def _np_vector(items):
     return np.array([np.asarray(v, dtype=float).reshape(()) for v in items], dtype=float)
 
 
-NUMPY = Ops("numpy", np.sin, np.cos, np.tan, np.sqrt, np.maximum, _np_vector,
+NUMPY = Ops("numpy", np.sin, np.cos, np.tan, np.sqrt, np.maximum, np.abs, _np_vector,
             lambda M, v: np.asarray(M, dtype=float) @ np.asarray(v, dtype=float), lambda k: np.zeros(k))
 
 
@@ -65,7 +65,7 @@ class _CasadiOps(Ops):
         if item.startswith("__"):
             raise AttributeError(item)
         ca = _casadi()
-        table = {"sin": ca.sin, "cos": ca.cos, "tan": ca.tan, "sqrt": ca.sqrt, "fmax": ca.fmax,
+        table = {"sin": ca.sin, "cos": ca.cos, "tan": ca.tan, "sqrt": ca.sqrt, "fmax": ca.fmax, "fabs": ca.fabs,
                  "vector": lambda items: ca.vertcat(*items),
                  "matvec": lambda M, v: ca.mtimes(ca.DM(np.asarray(M, dtype=float)), v),
                  "zeros": lambda k: ca.DM.zeros(k, 1)}

@@ -64,6 +64,10 @@ class NonlinearProgram:
         prev = ca.horzcat(ca.DM(x0h), Xh[:, :N - 1])
         X_prev = (prev - ca.repmat(ca.DM(o), 1, N)) / ca.repmat(ca.DM(O), 1, N)
         nxt = F.map(N)(X_prev, U, ca.DM(theta))
+        self.has_zeta = model.B_abs is not None
+        Z = ca.MX.sym("zeta", p, N) if self.has_zeta else None
+        if self.has_zeta:  # x_{t+1} = f + B_abs zeta_t, zeta_t >= |u_t| (3.32)-(3.34)
+            nxt = nxt + ca.mtimes(ca.DM(model.B_abs), Z)
         dyn = Xh - (nxt * ca.repmat(ca.DM(O), 1, N) + ca.repmat(ca.DM(o), 1, N))
         g, lbg, ubg = [ca.vec(dyn)], [np.zeros(n * N)], [np.zeros(n * N)]
         for t in range(1, N + 1):  # the rows of G_t
@@ -89,27 +93,36 @@ class NonlinearProgram:
                 g.append(ca.mtimes(ca.DM(Cc[rest]), U[:, t]))
                 lbg.append(np.full(rest.size, -np.inf))
                 ubg.append(bc[rest])
-        self.z = ca.vertcat(ca.vec(Xh), ca.vec(U), E)
+        if self.has_zeta:
+            for sign in (1.0, -1.0):
+                g.append(ca.vec(sign * U - Z))
+                lbg.append(np.full(p * N, -np.inf))
+                ubg.append(np.zeros(p * N))
+        self.z = ca.vertcat(ca.vec(Xh), ca.vec(U), E, *([ca.vec(Z)] if self.has_zeta else []))
         self.g = ca.vertcat(*g)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
-        # z = [vec(x_hat) (x_1, .., x_N), vec(u) (u_0, .., u_{N-1}), e]: CasADi's vec is column-major
-        self.lbx = np.concatenate([np.full(n * N, -np.inf), ulo.reshape(-1, order="F"), np.zeros(K)])
+        # z = [vec(x_hat) (x_1, .., x_N), vec(u) (u_0, .., u_{N-1}), e, vec(zeta)]: CasADi's vec is column-major
+        nz = p * N if self.has_zeta else 0
+        self.lbx = np.concatenate([np.full(n * N, -np.inf), ulo.reshape(-1, order="F"), np.zeros(K), np.zeros(nz)])
         self.ubx = np.concatenate([np.full(n * N, np.inf), uhi.reshape(-1, order="F"),
-                                   np.ones(K) if kind == "minlp" else np.full(K, np.inf)])
+                                   np.ones(K) if kind == "minlp" else np.full(K, np.inf), np.full(nz, np.inf)])
         self.f = ca.sum1(E)
-        self.discrete = [False] * (n * N) + [bool(model.integer_controls)] * (p * N) + [kind == "minlp"] * K
+        self.discrete = [False] * (n * N) + [bool(model.integer_controls)] * (p * N) + [kind == "minlp"] * K + \
+            [False] * nz
         self.u_lo, self.u_hi = ulo, uhi
 
     def pack(self, controls, states_hat, e) -> np.ndarray:
-        return np.concatenate([np.asarray(states_hat, float).reshape(-1), np.asarray(controls, float).reshape(-1),
-                               np.asarray(e, float).reshape(-1)])
+        U = np.asarray(controls, float)
+        zeta = [np.abs(U).reshape(-1)] if self.has_zeta else []
+        return np.concatenate([np.asarray(states_hat, float).reshape(-1), U.reshape(-1),
+                               np.asarray(e, float).reshape(-1), *zeta])
 
     def unpack(self, z):
         n, p, N = self.model.n, self.model.p, self.N
         z = np.asarray(z, dtype=float).reshape(-1)
         Xh = z[:n * N].reshape(N, n)
         U = z[n * N:n * N + p * N].reshape(N, p)
-        return Xh, U, z[n * N + p * N:]
+        return Xh, U, z[n * N + p * N:n * N + p * N + self.K]
 
     def exit_indicator(self, e) -> np.ndarray:
         out = np.zeros(self.N)

@@ -1,6 +1,9 @@
 """LP-based MPC, Algorithm 3.3: LP (3.19) on the tightened set G~ (3.18) inside the iterative horizon procedure of
 Algorithm 3.1 with the bound N_ub and the warm start tau_lb,0 (Step 18), the recovery LP (3.20) over N_recover
-steps where x is outside G~ (Step 6), and the feasibility recovery of Steps 10-12. The first control is applied to
+steps where x is outside G~ (Step 6), and the feasibility recovery of Steps 10-12. Reading of Step 11: where
+tau_lb = min{tau~(x0, {0}), N_ub} is not below the tau_lb just found infeasible, the printed algorithm would pose
+the same LP again without end (it happens where x lies on the boundary of G~, inside only within the membership
+tolerance, e.g. with all fuel spent); that step then takes the recovery LP (3.20) of Step 6. The first control is applied to
 the plant (the model itself by default, or any ``plant(x, u, t)``) until the plant's state leaves G.
 
 Model reuse (``reuse=True``): one HiGHS model of LP (3.19) with a horizon cap is kept between steps and
@@ -136,13 +139,7 @@ class LPMPCController:
         ctrl = self.ctrl
         count = 0
         if not ctrl.in_G(x, t):  # Step 6: recovery LP (3.20)
-            prog = build_program(ctrl, x, self.N_recover, 1, "recovery", t0=t, weight=self.weight)
-            out = self.solver.solve(prog)
-            self.recoveries += 1
-            self.lps.append(1)
-            if not out.has_solution:
-                raise RuntimeError(f"recovery LP (3.20) failed at t = {t}: {out.message}")
-            return prog.controls(out.x)[0]
+            return self._recover(x, t, 0)
         tau_lb = self.tau_lb0
         while True:  # Steps 9-17
             N = int(tau_lb + self.alpha)
@@ -154,8 +151,8 @@ class LPMPCController:
                 self.infeasible += 1
                 new = int(min(zero_control_exit_time(ctrl, x, t, max_steps=int(min(self.N_ub, 10**6))),
                               self.N_ub))
-                if new >= tau_lb:
-                    new = max(1, tau_lb - 1)
+                if new >= tau_lb:  # Step 11 would pose the same infeasible LP again: x is in G~ only within the
+                    return self._recover(x, t, count)  # membership tolerance, so recover as in Step 6
                 tau_lb = max(1, new)
                 continue
             tau, eN = info
@@ -165,6 +162,16 @@ class LPMPCController:
             self.tau_lb0 = int(max(1, min(tau - 1, self.N_ub)))  # Step 18
             self.lps.append(count)
             return U[0]
+
+    def _recover(self, x, t: int, count: int) -> np.ndarray:
+        """The first control of the recovery LP (3.20) (Step 6)."""
+        prog = build_program(self.ctrl, x, self.N_recover, 1, "recovery", t0=t, weight=self.weight)
+        out = self.solver.solve(prog)
+        self.recoveries += 1
+        self.lps.append(count + 1)
+        if not out.has_solution:
+            raise RuntimeError(f"recovery LP (3.20) failed at t = {t}: {out.message}")
+        return prog.controls(out.x)[0]
 
     def _solve(self, x, t, N, tau_lb):
         if not self.reuse:

@@ -1,0 +1,139 @@
+"""Study ``geo-mpc``: GEO station keeping with continuous and on/off thrust, Section 3.4.2.1: NLP (3.17) by IPOPT
+on the 7-state nonlinear model (NLP-Discrete-Time), the LP-based MPC (Algorithm 3.3) on the discrete-time model
+(MPC-Discrete-Time), on the continuous-time model with a zero-order hold (MPC-Continuous-Time) and with on/off
+thrusters by impulse equivalence (3.39)-(3.40); the long on/off runs (85 days from x0 = 0 with 10 m/s, one year,
+the +-0.05 deg window); Figure 3.4.
+
+Settings as printed: dt = 500 s, m = 4000 kg, F_th = 0.1 N, G (3.28), G~ (3.29), U (3.30)/(3.31), x0 (3.38),
+Delta v_max = 1 m/s, N_ub = 600, alpha_LP = 30, N_recover = 5, tau_lb,0 = 300, w = 0.005. The NLP takes N and
+tau_lb from Algorithm 3.1 (alpha = 30, same w) on the linear model (:func:`dcoc.mathprog.nlp_iter`).
+
+Reading of "one_year_dv_ms": the Delta v the on/off MPC accumulates in 365 days in the +-0.01 deg window with fuel
+that does not run out first (Delta v_max = ``one_year_fuel_ms``); with fuel to spare the LP's exit-time part is 0
+over its horizon and it is the minimum-fuel LP of Remark 3.2.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..mathprog.nonlinear import nlp_iter
+from ..models.geo_station import R_MAX, X0_CONTINUOUS, GeoStation, geo_station_models
+from ..mpc import lp_mpc
+from ..sampled import sampled_plant
+from ._base import Study, StudyRun, register
+
+DAY = 86400.0
+REFERENCE = {"nlp_exit_steps": 415, "mpc_dt_exit_steps": 415, "mpc_ct_exit_days": 2.92, "nlp_solve_s": 3180,
+             "mpc_step_mean_s": 1.4, "mpc_step_worst_s": 16, "onoff_ct_exit_days": 2.92,
+             "onoff_x0_zero_10ms_exit_days": 85, "onoff_step_mean_s": 11.2, "onoff_step_worst_s": 63.3,
+             "one_year_dv_ms": 51.7, "window_0.05deg_exit_days": 420}
+MPC = {"alpha_lp": 30, "N_ub": 600, "N_recover": 5, "tau_lb0": 300, "weight": 0.005}
+ODE = {"method": "DOP853", "rtol": 1e-9, "atol": 1e-9}
+MODES = {"full": {"short_max_steps": 3000, "long_max_days": 450.0, "one_year_fuel_ms": 200.0},
+         "quick": {"short_max_steps": 6, "long_max_days": 0.05, "one_year_fuel_ms": 200.0}}
+
+
+def _plant(station, model, hold, horizon_s):
+    theta = station.parameter_function(horizon_s)
+    return sampled_plant(lambda t, y, u: station.rhs(y, u, theta(t)), station.dt, 7, 3, G=model.membership_rows(),
+                         in_G=model.in_G, hold=hold, pulse_level=station.thrust if hold == "pulse" else None, **ODE)
+
+
+def _mpc(station, linear, x0, plant, max_steps, progress=False):
+    return lp_mpc(linear, x0, MPC["alpha_lp"], G_tight=station.G(tightened=True), N_recover=MPC["N_recover"],
+                  N_ub=MPC["N_ub"], tau_lb0=MPC["tau_lb0"], weight=MPC["weight"], plant=plant.step,
+                  plant_in_G=plant.in_G, max_steps=max_steps, progress=progress)
+
+
+def _closed_loop(ctx, station, x0, hold, max_steps):
+    """(MPC result, exit time in days, plant) of one MPC run on the continuous-time plant."""
+    horizon = max_steps + MPC["N_ub"] + MPC["alpha_lp"] + 2
+    model, linear = geo_station_models(station, horizon)
+    plant = _plant(station, model, hold, horizon * station.dt)
+    run = _mpc(station, linear, x0, plant, max_steps, progress=ctx.progress and max_steps > 1000)
+    return run, plant.exit_time(run.states[-1], run.exit_time) / DAY, plant
+
+
+def run(ctx: StudyRun) -> None:
+    cfg = ctx.config
+    ctx.settings.update(dt_s=500.0, mass_kg=4000.0, thrust_N=0.1, mpc=MPC, ode=ODE, x0="(3.38)",
+                        dv_max_ms=1.0, G="(3.28)", G_tight="(3.29)", nlp_solver="IPOPT (CasADi)",
+                        lp_solver="HiGHS", epoch_utc=GeoStation().epoch)
+    station = GeoStation(dv_max=1.0)
+    steps = cfg["short_max_steps"]
+    model, linear = geo_station_models(station, steps + MPC["N_ub"] + MPC["alpha_lp"] + 2)
+    t = time.perf_counter()
+    nlp = nlp_iter(model, X0_CONTINUOUS, linear, MPC["alpha_lp"], lp_weight=MPC["weight"])
+    ctx.metric("nlp_solve_s", time.perf_counter() - t)
+    ctx.metric("nlp_exit_steps", nlp.exit_time)
+    ctx.metric("nlp_status", str(nlp.status))
+    ctx.metric("lp_iter_exit_steps_linear_model", nlp.lp.exit_time)
+    dt_run = _mpc(station, linear, X0_CONTINUOUS, model, steps)
+    ctx.metric("mpc_dt_exit_steps", dt_run.exit_time)
+    ct_run, ct_days, _ = _closed_loop(ctx, station, X0_CONTINUOUS, "zero", steps)
+    ctx.metric("mpc_ct_exit_days", ct_days)
+    times = np.concatenate([dt_run.step_times, ct_run.step_times])
+    ctx.metric("mpc_step_mean_s", float(np.mean(times)))
+    ctx.metric("mpc_step_worst_s", float(np.max(times)))
+    onoff, onoff_days, _ = _closed_loop(ctx, station, X0_CONTINUOUS, "pulse", steps)
+    ctx.metric("onoff_ct_exit_days", onoff_days)
+    long_steps = int(np.ceil(cfg["long_max_days"] * DAY / station.dt))
+    zero, zero_days, _ = _closed_loop(ctx, GeoStation(dv_max=10.0), np.zeros(7), "pulse", long_steps)
+    ctx.metric("onoff_x0_zero_10ms_exit_days", zero_days)
+    ctx.metric("onoff_x0_zero_10ms_censored", bool(zero.censored))
+    ctx.metric("onoff_step_mean_s", float(np.mean(zero.step_times)))
+    ctx.metric("onoff_step_worst_s", float(np.max(zero.step_times)))
+    year_steps = min(long_steps, int(round(365 * DAY / station.dt)))
+    year, year_days, _ = _closed_loop(ctx, GeoStation(dv_max=cfg["one_year_fuel_ms"]), np.zeros(7), "pulse",
+                                      year_steps)
+    ctx.metric("one_year_dv_ms", float(year.states[-1][6]))
+    ctx.metric("one_year_days_simulated", year_days)
+    wide, wide_days, _ = _closed_loop(ctx, GeoStation(dv_max=51.7, r_max=5 * R_MAX), np.zeros(7), "pulse",
+                                      long_steps)
+    ctx.metric("window_0.05deg_exit_days", wide_days)
+    ctx.metric("window_0.05deg_censored", bool(wide.censored))
+    if ctx.quick:
+        ctx.note(f"quick mode: the MPC runs stop after {steps} steps and the long on/off runs after "
+                 f"{long_steps} steps, so their exit times and Delta v are of those short runs")
+    ctx.figure("figure_3_4", draw_figure_3_4, dt=station.dt, r_max=R_MAX, nlp_states=model.trajectory(
+        X0_CONTINUOUS, nlp.controls[:nlp.exit_time]), nlp_controls=nlp.controls[:nlp.exit_time],
+        dt_states=dt_run.states, dt_controls=dt_run.controls[:-1], ct_states=ct_run.states,
+        labels=[f"NLP-Discrete-Time ({nlp.exit_time} steps)", f"MPC-Discrete-Time ({dt_run.exit_time} steps)",
+                f"MPC-Continuous-Time ({ct_days:.2f} days)"])
+
+
+def draw_figure_3_4(d):
+    from ._plot import plt
+
+    dt = float(d["dt"])
+    fig, ax = plt.subplots(7, 1, figsize=(6.5, 13), sharex=True)
+    runs = [(d["nlp_states"], d["nlp_controls"], "b"), (d["dt_states"], d["dt_controls"], "r--"),
+            (d["ct_states"], None, "g:")]
+    for (X, U, style), label in zip(runs, d["labels"]):
+        X = np.asarray(X, dtype=float)
+        tm = np.arange(len(X)) * dt / DAY
+        for i in range(3):
+            ax[i].plot(tm, X[:, i] / 1e3, style, label=label if i == 0 else None)
+        ax[6].plot(tm, X[:, 6], style)
+        if U is not None:
+            U = np.asarray(U, dtype=float).reshape(-1, 3)
+            for i in range(3):
+                ax[3 + i].step(np.arange(len(U)) * dt / DAY, U[:, i], style, where="post")
+    for i in range(3):
+        ax[i].set_ylabel(f"r{i + 1} [km]")
+        ax[3 + i].set_ylabel(f"F{i + 1} [N]")
+        for s in (-1, 1):
+            ax[i].axhline(s * d["r_max"] / 1e3, color="0.6", ls="--")
+    ax[6].set_ylabel("dv_acc [m/s]")
+    ax[6].axhline(1.0, color="0.6", ls="--")
+    ax[0].legend(fontsize=7)
+    ax[-1].set_xlabel("time [days]")
+    ax[0].set_title("Figure 3.4 (GEO, continuous thrust)")
+    return fig
+
+
+register(Study("geo-mpc", "3.4.2.1", "GEO station keeping, nonlinear: NLP, LP-MPC, continuous and on/off thrust",
+               REFERENCE, run, MODES))
