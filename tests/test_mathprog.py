@@ -168,3 +168,20 @@ def test_big_m_follows_unstable_dynamics(N):
     brute = max(m.exit_time([0.0], [u], max_steps=3) for u in np.linspace(-1, 1, 201))
     res = solve_direct(m, [0.0], N, "milp")
     assert brute == 2 and res.success and res.exit_time == 2
+
+
+def test_mpc_recovers_where_step_11_would_repeat_an_infeasible_lp():
+    # [position, fuel]: the position drifts by 0.1 a step, a thrust u pushes it back and burns |u| of fuel. With the
+    # fuel 1e-9 above its bound (inside G only within the membership tolerance) no plan keeps the fuel row for even
+    # one step, LP (3.19) is infeasible for every tau_lb >= 2, and Step 11 would give tau_lb = tau(x, {0}) = 11 again.
+    from dcoc.mpc import LPMPCController
+
+    model = LinearDCOC(np.eye(2), [[1.0], [0.0]], Box([-1.0, 0.0], [1.0, 1.0]), Box([-0.5], [0.5]),
+                       d=[0.1, 0.0], B_abs=[[0.0], [1.0]])
+    x = np.array([0.0, 1.0 + 1e-9])
+    assert model.in_G(x) and zero_control_exit_time(model, x) == 11
+    ctl = LPMPCController(model, 5, tau_lb0=5, weight=0.01)
+    ctl.reset(x)
+    u = ctl.control(x, 0)
+    assert ctl.infeasible == 1 and ctl.recoveries == 1 and ctl.lps == [2]
+    assert abs(u[0]) < 1e-9  # the recovery LP spends no fuel it does not have
