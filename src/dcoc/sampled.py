@@ -138,6 +138,6 @@ def sampled_plant(rhs, dt, n: int, m: int, *, hold: str = "zero", encode=None, d
     def inside(x, k):
         return np.asarray(x, dtype=float).tobytes() not in plant.crossings and bool(base_in_G(x, k))
 
-    plant = SampledPlant(step, inside if rows is not None else base_in_G, n, m if hold == "zero" else 2 * m,
+    plant = SampledPlant(step, inside if rows is not None else base_in_G, n, 2 * m if hold == "linear" else m,
                          yield_fn, dt, t0)
     return plant

@@ -2,7 +2,7 @@
 on the 7-state nonlinear model (NLP-Discrete-Time), the LP-based MPC (Algorithm 3.3) on the discrete-time model
 (MPC-Discrete-Time), on the continuous-time model with a zero-order hold (MPC-Continuous-Time) and with on/off
 thrusters by impulse equivalence (3.39)-(3.40); the long on/off runs (85 days from x0 = 0 with 10 m/s, one year,
-the +-0.05 deg window); Figure 3.4.
+the +-0.05 deg window), and a quadratic-cost MPC (do-mpc) for the Delta v of one year beside ours; Figure 3.4.
 
 Settings as printed: dt = 500 s, m = 4000 kg, F_th = 0.1 N, G (3.28), G~ (3.29), U (3.30)/(3.31), x0 (3.38),
 Delta v_max = 1 m/s, N_ub = 600, alpha_LP = 30, N_recover = 5, tau_lb,0 = 300, w = 0.005. The NLP takes N and
@@ -29,7 +29,10 @@ DAY = 86400.0
 REFERENCE = {"nlp_exit_steps": 415, "mpc_dt_exit_steps": 415, "mpc_ct_exit_days": 2.92, "nlp_solve_s": 3180,
              "mpc_step_mean_s": 1.4, "mpc_step_worst_s": 16, "onoff_ct_exit_days": 2.92,
              "onoff_x0_zero_10ms_exit_days": 85, "onoff_step_mean_s": 11.2, "onoff_step_worst_s": 63.3,
-             "one_year_dv_ms": 51.7, "window_0.05deg_exit_days": 420}
+             "one_year_dv_ms": 51.7, "window_0.05deg_exit_days": 420, "quadratic_mpc_one_year_dv_ms": 61}
+# the quadratic-cost baseline (do-mpc): Q on the position scaled by the window, R on the thrust scaled by F_th, equal
+# weight at the edge of the window and at full thrust; 48 steps (6.7 h) of horizon; G soft
+QUADRATIC = {"horizon": 48, "q_position": "1 / r_max^2", "r_thrust": "1 / F_th^2", "soft_penalty": 1e4}
 MPC = {"alpha_lp": 30, "N_ub": 600, "N_recover": 5, "tau_lb0": 300, "weight": 0.005}
 ODE = {"method": "DOP853", "rtol": 1e-9, "atol": 1e-9}
 MODES = {"full": {"short_max_steps": 3000, "long_max_days": 450.0, "one_year_fuel_ms": 200.0},
@@ -57,11 +60,28 @@ def _closed_loop(ctx, station, x0, hold, max_steps):
     return run, plant.exit_time(run.states[-1], run.exit_time) / DAY, plant
 
 
+def _quadratic_year(ctx, station, steps):
+    """The do-mpc quadratic-cost MPC of :data:`QUADRATIC` on the same on/off continuous-time plant from x0 = 0."""
+    from ..closed_loop import run_closed_loop
+    from ..mpc.quadratic import QuadraticMPCController
+
+    horizon = steps + QUADRATIC["horizon"] + 2
+    model, _ = geo_station_models(station, horizon)
+    plant = _plant(station, model, "pulse", horizon * station.dt)
+    Q = np.diag([1.0 / station.r_max ** 2] * 3 + [0.0] * 4)
+    R = np.eye(3) / station.thrust ** 2
+    ctl = QuadraticMPCController(model, Q, R, QUADRATIC["horizon"], soft_penalty=QUADRATIC["soft_penalty"],
+                                 dt=station.dt)
+    *_, runs, _ = run_closed_loop(plant, ctl, np.zeros((1, 7)), max_steps=steps, time_steps=True,
+                                  progress=ctx.progress and steps > 1000, desc="quadratic MPC")
+    return runs[0]
+
+
 def run(ctx: StudyRun) -> None:
     cfg = ctx.config
     ctx.settings.update(dt_s=500.0, mass_kg=4000.0, thrust_N=0.1, mpc=MPC, ode=ODE, x0="(3.38)",
                         dv_max_ms=1.0, G="(3.28)", G_tight="(3.29)", nlp_solver="IPOPT (CasADi)",
-                        lp_solver="HiGHS", epoch_utc=GeoStation().epoch)
+                        lp_solver="HiGHS", epoch_utc=GeoStation().epoch, quadratic_mpc=QUADRATIC)
     station = GeoStation(dv_max=1.0)
     steps = cfg["short_max_steps"]
     model, linear = geo_station_models(station, steps + MPC["N_ub"] + MPC["alpha_lp"] + 2)
@@ -95,6 +115,11 @@ def run(ctx: StudyRun) -> None:
                                       long_steps)
     ctx.metric("window_0.05deg_exit_days", wide_days)
     ctx.metric("window_0.05deg_censored", bool(wide.censored))
+    quad = _quadratic_year(ctx, GeoStation(dv_max=cfg["one_year_fuel_ms"]), year_steps)
+    ctx.metric("quadratic_mpc_one_year_dv_ms", float(quad.states[-1][6]))
+    ctx.metric("quadratic_mpc_days_simulated", quad.exit_time * station.dt / DAY)
+    ctx.metric("quadratic_mpc_censored", bool(quad.censored))
+    ctx.metric("quadratic_mpc_step_mean_s", float(np.mean(quad.step_times)))
     if ctx.quick:
         ctx.note(f"quick mode: the MPC runs stop after {steps} steps and the long on/off runs after "
                  f"{long_steps} steps, so their exit times and Delta v are of those short runs")
