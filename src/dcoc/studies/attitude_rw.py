@@ -112,6 +112,8 @@ def draw_attitude_figure(d):
     for name, states, controls, style, tag in runs:
         X = np.asarray(states, dtype=float)
         tm = np.arange(len(X)) * dt / 60.0
+        if controls is None:  # the continuous run ends on the boundary, at its exit event
+            tm[-1] = min(tm[-1], float(d["mpc_ct_exit_s"]) / 60.0)
         for i in range(3):
             ax[i].plot(tm, X[:, i], style, label=f"{name} ({tag})" if i == 0 else None)
         for i in range(p):

@@ -125,7 +125,7 @@ def run(ctx: StudyRun) -> None:
                  f"{long_steps} steps, so their exit times and Delta v are of those short runs")
     ctx.figure("figure_3_4", draw_figure_3_4, dt=station.dt, r_max=R_MAX, nlp_states=model.trajectory(
         X0_CONTINUOUS, nlp.controls[:nlp.exit_time]), nlp_controls=nlp.controls[:nlp.exit_time],
-        dt_states=dt_run.states, dt_controls=dt_run.controls[:-1], ct_states=ct_run.states,
+        dt_states=dt_run.states, dt_controls=dt_run.controls[:-1], ct_states=ct_run.states, ct_exit_days=ct_days,
         labels=[f"NLP-Discrete-Time ({nlp.exit_time} steps)", f"MPC-Discrete-Time ({dt_run.exit_time} steps)",
                 f"MPC-Continuous-Time ({ct_days:.2f} days)"])
 
@@ -140,6 +140,8 @@ def draw_figure_3_4(d):
     for (X, U, style), label in zip(runs, d["labels"]):
         X = np.asarray(X, dtype=float)
         tm = np.arange(len(X)) * dt / DAY
+        if U is None:  # the continuous run ends on the boundary, at its exit event
+            tm[-1] = min(tm[-1], float(d["ct_exit_days"]))
         for i in range(3):
             ax[i].plot(tm, X[:, i] / 1e3, style, label=label if i == 0 else None)
         ax[6].plot(tm, X[:, 6], style)
