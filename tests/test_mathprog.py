@@ -185,3 +185,18 @@ def test_mpc_recovers_where_step_11_would_repeat_an_infeasible_lp():
     u = ctl.control(x, 0)
     assert ctl.infeasible == 1 and ctl.recoveries == 1 and ctl.lps == [2]
     assert abs(u[0]) < 1e-9  # the recovery LP spends no fuel it does not have
+
+
+def test_mpc_recovers_and_reports_where_highs_fails_on_lp_3_19(monkeypatch):
+    from dcoc.mathprog.solver import SolveOutcome
+    from dcoc.mpc import LPMPCController
+
+    model = LinearDCOC(np.eye(2), [[1.0], [0.0]], Box([-1.0, 0.0], [1.0, 1.0]), Box([-0.5], [0.5]),
+                       d=[0.1, 0.0], B_abs=[[0.0], [1.0]])
+    ctl = LPMPCController(model, 5, tau_lb0=5, weight=0.01)
+    ctl.reset(np.array([0.0, 0.0]))
+    failed = SolveOutcome(status="error", message="HiGHS: model status Unknown", wall_time=0.0)
+    monkeypatch.setattr(ctl, "_solve", lambda x, t, N, tau_lb: (failed, None, None))
+    u = ctl.control(np.array([0.0, 0.0]), 3)
+    assert ctl.failures == [(3, "HiGHS: model status Unknown")] and ctl.recoveries == 1
+    assert model.check_control(u, 3)

@@ -3,7 +3,9 @@ Algorithm 3.1 with the bound N_ub and the warm start tau_lb,0 (Step 18), the rec
 steps where x is outside G~ (Step 6), and the feasibility recovery of Steps 10-12. Reading of Step 11: where
 tau_lb = min{tau~(x0, {0}), N_ub} is not below the tau_lb just found infeasible, the printed algorithm would pose
 the same LP again without end (it happens where x lies on the boundary of G~, inside only within the membership
-tolerance, e.g. with all fuel spent); that step then takes the recovery LP (3.20) of Step 6. The first control is applied to
+tolerance, e.g. with all fuel spent); that step then takes the recovery LP (3.20) of Step 6. So does a step whose
+LP (3.19) HiGHS cannot solve (status unknown), also on a fresh model; such steps are listed in
+``MPCResult.lp_failures``. The first control is applied to
 the plant (the model itself by default, or any ``plant(x, u, t)``) until the plant's state leaves G.
 
 Model reuse (``reuse=True``): one HiGHS model of LP (3.19) with a horizon cap is kept between steps and
@@ -14,7 +16,7 @@ when N outgrows it. It needs A_t, B_t, G and U constant in t (d_t may vary); oth
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,13 +35,16 @@ __all__ = ["lp_mpc", "LPMPCController", "MPCResult"]
 class MPCResult(Trajectory):
     """A closed-loop run of the LP-based MPC (a :class:`dcoc.Trajectory` with the time of each step's Steps 3-19
     in ``step_times``) and what the controller counted: LPs per step, recovery steps, infeasible LPs,
-    reused models that HiGHS could not solve and that were solved again from a fresh model."""
+    reused models that HiGHS could not solve and that were solved again from a fresh model, and the steps
+    ``lp_failures`` [(t, HiGHS's message)] where LP (3.19) failed numerically on a fresh model too and the
+    recovery LP (3.20) gave the control."""
 
     lps_per_step: np.ndarray
     recovery_steps: int = 0
     infeasible_recoveries: int = 0
     reuse: bool = True
     reuse_fallbacks: int = 0
+    lp_failures: list = field(default_factory=list)
 
     def _extra_repr(self) -> str:
         return (f"exit_time={self.exit_time}, mean step {1e3 * self.mean_step_time:.2f} ms, worst "
@@ -119,6 +124,7 @@ class LPMPCController:
         """Start a run from x0 (the first tau_lb,0 is tau(x0, {0}) unless given)."""
         self.reused = None
         self.lps, self.recoveries, self.infeasible, self.fallbacks = [], 0, 0, 0
+        self.failures: list[tuple[int, str]] = []
         self.tau_lb0 = None
         if x0 is not None:
             x = self.model.check_x0(np.asarray(x0, dtype=float).reshape(-1)[:self.model.n])
@@ -146,8 +152,9 @@ class LPMPCController:
             out, U, info = self._solve(x, t, N, tau_lb)
             count += 1
             if U is None:  # Steps 10-12
-                if out.status != Status.INFEASIBLE:
-                    raise RuntimeError(f"LP (3.19) failed at t = {t}: {out.message}")
+                if out.status != Status.INFEASIBLE:  # a numerical failure, also on a fresh model: recover
+                    self.failures.append((t, out.message))  # as in Step 6 and count it
+                    return self._recover(x, t, count)
                 self.infeasible += 1
                 new = int(min(zero_control_exit_time(ctrl, x, t, max_steps=int(min(self.N_ub, 10**6))),
                               self.N_ub))
@@ -206,4 +213,5 @@ def lp_mpc(model: LinearDCOC, x0, alpha_lp: int, *, G_tight=None, N_recover: int
                      total_yield=tr.total_yield, step_times=tr.step_times, wall_time=wall, nit=tr.exit_time,
                      lps_per_step=np.array(ctl.lps), recovery_steps=ctl.recoveries,
                      infeasible_recoveries=ctl.infeasible, reuse=ctl.reuse, reuse_fallbacks=ctl.fallbacks,
+                     lp_failures=list(ctl.failures),
                      message=f"{'censored at' if tr.censored else 'left G after'} {tr.exit_time} steps")
