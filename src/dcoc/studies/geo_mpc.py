@@ -8,9 +8,10 @@ Settings as printed: dt = 500 s, m = 4000 kg, F_th = 0.1 N, G (3.28), G~ (3.29),
 Delta v_max = 1 m/s, N_ub = 600, alpha_LP = 30, N_recover = 5, tau_lb,0 = 300, w = 0.005. The NLP takes N and
 tau_lb from Algorithm 3.1 (alpha = 30, same w) on the linear model (:func:`dcoc.mathprog.nlp_iter`).
 
-Reading of "one_year_dv_ms": the Delta v the on/off MPC accumulates in 365 days in the +-0.01 deg window with fuel
-that does not run out first (Delta v_max = ``one_year_fuel_ms``); with fuel to spare the LP's exit-time part is 0
-over its horizon and it is the minimum-fuel LP of Remark 3.2.
+Reading of "one_year_dv_ms": the on/off MPC is run for 365 days in the +-0.01 deg window with the printed budget
+Delta v_max = 51.7 m/s (``one_year_fuel_ms``); the key is the Delta v it has used when the year ends (or when it
+leaves G first, ``one_year_days_simulated`` < 365). The quadratic-cost MPC does not know the budget; it runs the
+year with fuel that does not run out (``quadratic_fuel_ms``) and its key is the Delta v it used.
 """
 
 from __future__ import annotations
@@ -35,8 +36,10 @@ REFERENCE = {"nlp_exit_steps": 415, "mpc_dt_exit_steps": 415, "mpc_ct_exit_days"
 QUADRATIC = {"horizon": 48, "q_position": "1 / r_max^2", "r_thrust": "1 / F_th^2", "soft_penalty": 1e4}
 MPC = {"alpha_lp": 30, "N_ub": 600, "N_recover": 5, "tau_lb0": 300, "weight": 0.005}
 ODE = {"method": "DOP853", "rtol": 1e-9, "atol": 1e-9}
-MODES = {"full": {"short_max_steps": 3000, "long_max_days": 450.0, "one_year_fuel_ms": 200.0},
-         "quick": {"short_max_steps": 6, "long_max_days": 0.05, "one_year_fuel_ms": 200.0}}
+MODES = {"full": {"short_max_steps": 3000, "long_max_days": 450.0, "one_year_fuel_ms": 51.7,
+                  "quadratic_fuel_ms": 500.0},
+         "quick": {"short_max_steps": 6, "long_max_days": 0.05, "one_year_fuel_ms": 51.7,
+                   "quadratic_fuel_ms": 500.0}}
 
 
 def _plant(station, model, hold, horizon_s):
@@ -115,7 +118,7 @@ def run(ctx: StudyRun) -> None:
                                       long_steps)
     ctx.metric("window_0.05deg_exit_days", wide_days)
     ctx.metric("window_0.05deg_censored", bool(wide.censored))
-    quad = _quadratic_year(ctx, GeoStation(dv_max=cfg["one_year_fuel_ms"]), year_steps)
+    quad = _quadratic_year(ctx, GeoStation(dv_max=cfg["quadratic_fuel_ms"]), year_steps)
     ctx.metric("quadratic_mpc_one_year_dv_ms", float(quad.states[-1][6]))
     ctx.metric("quadratic_mpc_days_simulated", quad.exit_time * station.dt / DAY)
     ctx.metric("quadratic_mpc_censored", bool(quad.censored))
