@@ -34,7 +34,7 @@ from .progress import bar
 from .result import SolveResult, Status
 from .sets import polytope_form
 
-__all__ = ["Trajectory", "FunctionPlant", "run_closed_loop", "compiled_greedy_run"]
+__all__ = ["Trajectory", "FunctionPlant", "StatefulController", "run_closed_loop", "compiled_greedy_run"]
 
 
 @dataclass(kw_only=True, repr=False)
@@ -74,6 +74,21 @@ class Trajectory(SolveResult):
 
     def _extra_repr(self) -> str:
         return f"exit_time={self.exit_time}"
+
+
+class StatefulController:
+    """A controller that keeps per-run state and computes one control at a time: subclasses define
+    ``control(x, t)`` (and ``reset``); calling it on a batch applies ``control`` to each state."""
+
+    vectorized = False
+
+    def __call__(self, X, t, w=None) -> np.ndarray:
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        T = np.broadcast_to(np.asarray(t, dtype=np.int64), X.shape[:1])
+        return np.stack([self.control(x, int(tt)) for x, tt in zip(X, T)])
+
+    def control(self, x, t: int) -> np.ndarray:  # pragma: no cover - every subclass defines it
+        raise NotImplementedError
 
 
 @dataclass

@@ -23,7 +23,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .closed_loop import FunctionPlant
-from .sets import Box, Polytope, polytope_form
+from .sets import halfspaces, is_time_varying
 from .validation import check_choice, check_int, check_number
 
 __all__ = ["sampled_plant", "SampledPlant", "HOLDS"]
@@ -47,20 +47,12 @@ class SampledPlant(FunctionPlant):
 
 
 def _rows(G, n):
+    """(C, b) of a constant G (Box, Polytope or (C, b)), or None."""
     if G is None:
         return None
-    if isinstance(G, (Box, Polytope)):
-        C, b = polytope_form(G)
-    else:
-        try:
-            C, b = G
-        except (TypeError, ValueError):
-            raise TypeError(f"G must be a Box, a Polytope or a pair (C, b), got {type(G).__name__}") from None
-    C, b = np.atleast_2d(np.asarray(C, dtype=float)), np.asarray(b, dtype=float).reshape(-1)
-    if C.shape != (b.size, n) or not (np.isfinite(C).all() and np.isfinite(b).all()):
-        raise ValueError(f"G: C must be finite with shape (rows, {n}) and b one finite entry per row, got "
-                         f"{C.shape} and {b.shape}")
-    return C, b
+    if is_time_varying(G):
+        raise TypeError(f"G must be a Box, a Polytope or a pair (C, b), got {type(G).__name__}")
+    return halfspaces(G, n, "G")(0)
 
 
 def sampled_plant(rhs, dt, n: int, m: int, *, hold: str = "zero", encode=None, decode=None, in_G=None, G=None,

@@ -304,3 +304,32 @@ def polytope_form(G) -> tuple[np.ndarray, np.ndarray]:
             return np.zeros((1, n)), np.ones(1)
         return np.array(rows), np.array(rhs)
     raise TypeError(f"no polytope form for {type(G).__name__}")
+
+
+def is_time_varying(S) -> bool:
+    """A callable of t (not a Box or Polytope)."""
+    return callable(S) and not isinstance(S, (Box, Polytope))
+
+
+def halfspaces(S, n: int, name: str):
+    """(C, b) from a Box, Polytope or (C, b) pair, as a callable of t; a callable of t is kept as such."""
+    if is_time_varying(S):
+        return S
+    if isinstance(S, (Box, Polytope)):
+        if S.ndim != n:
+            raise ValueError(f"{name} has dimension {S.ndim}, expected {n}")
+        C, b = polytope_form(S)
+    else:
+        try:
+            C, b = S
+        except (TypeError, ValueError):
+            raise TypeError(f"{name} must be a Box, a Polytope, a pair (C, b) or a callable t -> (C, b), "
+                            f"got {type(S).__name__}") from None
+    C, b = np.atleast_2d(np.asarray(C, dtype=float)), np.asarray(b, dtype=float).reshape(-1)
+    if C.shape[1] != n:
+        raise ValueError(f"{name}: C must have {n} columns, got shape {C.shape}")
+    if b.shape[0] != C.shape[0]:
+        raise ValueError(f"{name}: b must have one entry per row of C ({C.shape[0]}), got {b.shape[0]}")
+    if not (np.isfinite(C).all() and np.isfinite(b).all()):
+        raise ValueError(f"{name}: C and b must be finite")
+    return (lambda t, C=C, b=b: (C, b))

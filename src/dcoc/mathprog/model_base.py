@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sets import Box, Polytope, polytope_form
+from ..sets import halfspaces, is_time_varying
 
 __all__ = ["ConstrainedModel"]
 
@@ -29,35 +29,6 @@ def as_fn(value, name: str, shape_fn):
     out = np.asarray(fn(0), dtype=float)
     shape_fn(out, name)
     return fn
-
-
-def is_time_varying(S) -> bool:
-    """A callable of t (not a Box or Polytope)."""
-    return callable(S) and not isinstance(S, (Box, Polytope))
-
-
-def halfspaces(S, n: int, name: str):
-    """(C, b) from a Box, Polytope or (C, b) pair, as a callable of t; a callable of t is kept as such."""
-    if is_time_varying(S):
-        return S
-    if isinstance(S, (Box, Polytope)):
-        if S.ndim != n:
-            raise ValueError(f"{name} has dimension {S.ndim}, expected {n}")
-        C, b = polytope_form(S)
-    else:
-        try:
-            C, b = S
-        except (TypeError, ValueError):
-            raise TypeError(f"{name} must be a Box, a Polytope, a pair (C, b) or a callable t -> (C, b), "
-                            f"got {type(S).__name__}") from None
-    C, b = np.atleast_2d(np.asarray(C, dtype=float)), np.asarray(b, dtype=float).reshape(-1)
-    if C.shape[1] != n:
-        raise ValueError(f"{name}: C must have {n} columns, got shape {C.shape}")
-    if b.shape[0] != C.shape[0]:
-        raise ValueError(f"{name}: b must have one entry per row of C ({C.shape[0]}), got {b.shape[0]}")
-    if not (np.isfinite(C).all() and np.isfinite(b).all()):
-        raise ValueError(f"{name}: C and b must be finite")
-    return (lambda t, C=C, b=b: (C, b))
 
 
 def nonempty(C, b) -> bool:

@@ -129,13 +129,17 @@ class NonlinearProgram:
         out[self.tau_lb - 1:] = e
         return out
 
+    def clip_controls(self, U) -> np.ndarray:
+        """U (N, p) clipped to the bounds of U_t (IPOPT's iterates may sit a hair outside)."""
+        return np.clip(U, np.nan_to_num(self.u_lo.T, neginf=-1e300), np.nan_to_num(self.u_hi.T, posinf=1e300))
+
     def guess(self, x0, controls) -> np.ndarray:
         """A starting point from a control sequence: its states on the model and the smallest e it needs."""
         model, N = self.model, self.N
         U = np.zeros((N, model.p))
         controls = np.asarray(controls, dtype=float).reshape(-1, model.p)[:N]
         U[:len(controls)] = controls
-        U = np.clip(U, np.nan_to_num(self.u_lo.T, neginf=-1e300), np.nan_to_num(self.u_hi.T, posinf=1e300))
+        U = self.clip_controls(U)
         X = model.trajectory(x0, U, self.t0)[1:]
         Xh = model.normalize(X)
         excess = _row_excess(model, Xh, self.t0)
@@ -215,7 +219,7 @@ def solve_nonlinear(model: NonlinearDCOC, x0, N: int, tau_lb: int = 1, kind: str
                               message=f"{kind.upper()} solver: {raw}", wall_time=time.perf_counter() - t_start,
                               **common)
     Xh, U, e = prog.unpack(sol["x"])
-    U = np.clip(U, np.nan_to_num(prog.u_lo.T, neginf=-1e300), np.nan_to_num(prog.u_hi.T, posinf=1e300))
+    U = prog.clip_controls(U)
     if model.integer_controls:
         U = np.round(U)
     ind = prog.exit_indicator(e)

@@ -113,13 +113,13 @@ def linearize(model: NonlinearDCOC, x_ref, u_ref=None, *, G=None, U=None, scale=
     still per t (a time-varying disturbance on constant dynamics: what a kept LP model needs)."""
     p = model.p
     u_ref = np.zeros(p) if u_ref is None else u_ref
-    varying = callable(x_ref) or callable(u_ref)
+    time_varying = callable(x_ref) or callable(u_ref) or model.n_theta > 0
     xr = x_ref if callable(x_ref) else (lambda t, v=np.asarray(x_ref, float): v)
     ur = u_ref if callable(u_ref) else (lambda t, v=np.asarray(u_ref, float): v)
     cache: dict[int, tuple] = {}
 
     def data(t):
-        key = int(t) if varying or model.n_theta else 0
+        key = int(t) if time_varying else 0
         out = cache.get(key)
         if out is None:
             x, u = np.asarray(xr(key), float).reshape(model.n), np.asarray(ur(key), float).reshape(p)
@@ -132,7 +132,6 @@ def linearize(model: NonlinearDCOC, x_ref, u_ref=None, *, G=None, U=None, scale=
                 cache[key] = out
         return out
 
-    time_varying = varying or model.n_theta > 0
     if time_varying and constant_jacobians:
         A, B = data(0)[:2]
         d = (lambda t: data(t)[2])

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..closed_loop import FunctionPlant, Trajectory, run_closed_loop
+from ..closed_loop import FunctionPlant, StatefulController, Trajectory, run_closed_loop
 from ..mathprog.linear_model import LinearDCOC
 from ..mathprog.open_loop import E_ZERO, step4_tau, zero_control_exit_time
 from ..mathprog.programs import build_program
@@ -95,7 +95,7 @@ def _rebuilt_lp(model, x0, t0, N, tau_lb, weight, solver):
     return out, prog.controls(out.x), (step4_tau(e, tau_lb), e[N - 1])
 
 
-class LPMPCController:
+class LPMPCController(StatefulController):
     """Algorithm 3.3 as a controller of :mod:`dcoc.closed_loop`: ``u = controller(x, t)`` solves Steps 3-19 for the
     state x at step t and returns the first control. It keeps the warm start tau_lb,0 (Step 18) and, with
     ``reuse``, one HiGHS model between steps, so it sees one run at a time (``vectorized = False``).
@@ -106,7 +106,6 @@ class LPMPCController:
     reuse : keep one HiGHS model between steps (see the module docstring).
     """
 
-    vectorized = False
 
     def __init__(self, model: LinearDCOC, alpha_lp: int, *, G_tight=None, N_recover: int = 10,
                  N_ub: float = np.inf, tau_lb0: int | None = None, weight: float = 0.0, reuse: bool = True,
@@ -133,10 +132,6 @@ class LPMPCController:
                 tau = zero_control_exit_time(self.ctrl, x) if self.ctrl.in_G(x) else 1
             self.tau_lb0 = int(min(max(tau, 1), self.N_ub))
 
-    def __call__(self, X, t, w=None) -> np.ndarray:
-        X = np.atleast_2d(np.asarray(X, dtype=float))
-        T = np.broadcast_to(np.asarray(t, dtype=np.int64), X.shape[:1])
-        return np.stack([self.control(x, int(tt)) for x, tt in zip(X, T)])
 
     def control(self, x, t: int) -> np.ndarray:
         """Steps 3-19 of Algorithm 3.3 at state x and step t."""

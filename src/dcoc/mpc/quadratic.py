@@ -15,6 +15,7 @@ import warnings
 
 import numpy as np
 
+from ..closed_loop import StatefulController
 from ..mathprog.nonlinear_model import NonlinearDCOC
 from ..mathprog.quiet import c_stdout_silenced
 from ..symbolic import _casadi
@@ -31,11 +32,10 @@ def _do_mpc():
     return do_mpc
 
 
-class QuadraticMPCController:
+class QuadraticMPCController(StatefulController):
     """do-mpc's MPC with the quadratic cost above. Q (n, n), R (p, p) : weights; horizon : H steps; x_ref : the
     set-point (default 0); soft_penalty : do-mpc's penalty on the violation of each row of G."""
 
-    vectorized = False
 
     def __init__(self, model: NonlinearDCOC, Q, R, horizon: int, *, x_ref=None, soft_penalty: float = 1e4,
                  dt: float = 1.0, ipopt_options: dict | None = None):
@@ -114,7 +114,3 @@ class QuadraticMPCController:
         lo, hi = self.model.control_box(t)
         return np.clip(u, lo, hi)
 
-    def __call__(self, X, t, w=None) -> np.ndarray:
-        X = np.atleast_2d(np.asarray(X, dtype=float))
-        T = np.broadcast_to(np.asarray(t, dtype=np.int64), X.shape[:1])
-        return np.stack([self.control(x, int(tt)) for x, tt in zip(X, T)])
