@@ -1,13 +1,34 @@
 """The ``dcoc`` command: ``dcoc studies`` lists the case studies, ``dcoc run STUDY [--quick] [--out DIR]``
 reproduces one and writes DIR/results.json and PNG figures, ``dcoc plot DIR`` redraws the figures of a run from its
 results.json without recomputing anything, ``dcoc compare A B`` compares the metrics of two runs key by key,
-``dcoc report DIR`` writes one HTML page of every run under DIR, and ``dcoc run all [--quick] [--out DIR]`` runs
+``dcoc report DIR`` writes one HTML page of every run under DIR, ``dcoc calibrate-traffic`` counts the driving
+model's events in SUMO traffic (Section 4.5.4), and ``dcoc run all [--quick] [--out DIR]`` runs
 every study into DIR/STUDY and writes that page."""
 
 from __future__ import annotations
 
 import argparse
 import sys
+
+
+def _calibrate_traffic(args) -> int:
+    """Write the counts of a SUMO calibration atomically (a temporary file renamed into place)."""
+    import os
+    from pathlib import Path
+
+    from .traffic import calibrate_from_sumo
+
+    try:
+        cal = calibrate_from_sumo(args.steps, args.seed, episode_steps=args.episode_steps, progress=True)
+    except (ValueError, ImportError) as exc:
+        print(f"dcoc: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(cal.to_json())
+    os.replace(tmp, out)
+    print(f"wrote {out}: {cal.coverage()}")
+    return 0
 
 
 def main(argv=None) -> int:
@@ -28,7 +49,15 @@ def main(argv=None) -> int:
     rep = sub.add_parser("report", help="one HTML page of every results.json under a folder")
     rep.add_argument("dir")
     rep.add_argument("--out", default=None, help="the page (default DIR/report.html)")
+    cal = sub.add_parser("calibrate-traffic", help="calibrate the driving model (Section 4.5.4) from SUMO traffic")
+    cal.add_argument("--seed", type=int, default=0)
+    cal.add_argument("--steps", type=int, default=200_000)
+    cal.add_argument("--episode-steps", type=int, default=2000)
+    cal.add_argument("--out", default="driving_calibration.json", help="the JSON file to write")
     args = parser.parse_args(argv)
+
+    if args.command == "calibrate-traffic":
+        return _calibrate_traffic(args)
 
     from .studies import REGISTRY, run_study
     from .studies._base import TIMING_KEYS, compare_runs, redraw

@@ -1,0 +1,104 @@
+"""A driving controller in SUMO traffic: the ego car is commanded through libsumo by any controller of the
+controller protocol (``u = controller(x (N, n), t (N,), w (N,))``, e.g. the greedy policy (4.61) of a stochastic
+VI), with the state x = [s_c, s_o, v_m, L] and the disturbance index of the binned speeds [v_c, v_o] observed in
+SUMO, L following (4.65). An episode ends at the first exit from G (4.66) (the first T_g,c < 0.5 s, or a speed or
+lane-change limit broken) or at ``max_steps`` (censored). The gap between this mean exit time and the Markov
+model's Monte Carlo is the model error, measured."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..models.driving import L_MAX, speed_pair_index
+from ..problem import StochasticProblem
+from ..progress import bar as progress_bar
+from ..validation import check_int
+from .simulation import TrafficSettings, TrafficSimulation
+
+__all__ = ["SumoEpisodes", "sumo_closed_loop"]
+
+
+@dataclass
+class SumoEpisodes:
+    """Exit times [s], censored flags, lane changes and mean |a| per episode, the controller's step times."""
+
+    exit_times: np.ndarray
+    censored: np.ndarray
+    lane_changes: np.ndarray
+    mean_abs_accel: np.ndarray
+    step_times: np.ndarray
+    exit_reasons: list
+    wall_time: float
+
+    @property
+    def mean(self) -> float:
+        return float(self.exit_times.mean())
+
+    def ci95(self) -> tuple[float, float]:
+        h = 1.96 * self.exit_times.std(ddof=1) / np.sqrt(len(self.exit_times)) if len(self.exit_times) > 1 else 0.0
+        return self.mean - h, self.mean + h
+
+    @property
+    def lane_change_period(self) -> float | None:
+        """Seconds of driving per lane change (None without any)."""
+        n = self.lane_changes.sum()
+        return float(self.exit_times.sum() / n) if n else None
+
+
+def _reason(problem: StochasticProblem, x: np.ndarray) -> str:
+    if x[0] < 0.5 * x[2]:
+        return "T_g,c < 0.5 s"
+    if len(x) > 3 and x[3] < 0:
+        return "lane-change limit"
+    return "speed limit"
+
+
+def sumo_closed_loop(problem: StochasticProblem, controller, *, episodes: int = 10, seed: int = 0,
+                     max_steps: int = 3000, L_max: float = L_MAX, settings: TrafficSettings | None = None,
+                     progress: bool = False) -> SumoEpisodes:
+    """Run ``controller`` for ``episodes`` seeded SUMO episodes (seeds seed, seed + 1, ...)."""
+    episodes = check_int(episodes, "episodes", 1)
+    max_steps = check_int(max_steps, "max_steps", 1)
+    if not callable(controller):
+        raise TypeError("controller must be callable as controller(x, t, w)")
+    lane_limit = problem.n == 4
+    reset = getattr(controller, "reset", None)
+    out = {k: [] for k in ("t", "c", "lc", "a", "why")}
+    steps = []
+    t0 = time.perf_counter()
+    with TrafficSimulation(settings) as sim, progress_bar(episodes, enabled=progress, desc="SUMO episodes") as bar:
+        for e in range(episodes):
+            if callable(reset):
+                reset()
+            scene = sim.reset(seed=seed + e)
+            L = float(L_max)
+            n_lc, acc, why = 0, [], None
+            for t in range(max_steps):
+                x = np.array([scene.s_c, scene.s_o, scene.v_m] + ([L] if lane_limit else []))
+                if not problem.in_G(x[None])[0]:
+                    why = _reason(problem, x)
+                    break
+                if sim.near_road_end:
+                    break
+                w = int(speed_pair_index(scene.v_c, scene.v_o))
+                c0 = time.perf_counter()
+                u = np.asarray(controller(x[None], np.array([t]), np.array([w])), dtype=float).reshape(-1)
+                steps.append(time.perf_counter() - c0)
+                a, l = float(u[0]), int(round(u[1]))
+                L = min(L_max, L + sim.settings.dt) - L_max * l
+                n_lc += l
+                acc.append(abs(a))
+                scene = sim.step(a, l)
+            else:
+                t = max_steps
+            out["t"].append(float(t) * sim.settings.dt)
+            out["c"].append(why is None)
+            out["lc"].append(n_lc)
+            out["a"].append(float(np.mean(acc)) if acc else 0.0)
+            out["why"].append(why or "censored")
+            bar.update(1)
+    return SumoEpisodes(np.array(out["t"]), np.array(out["c"]), np.array(out["lc"]), np.array(out["a"]),
+                        np.array(steps), out["why"], time.perf_counter() - t0)
