@@ -15,12 +15,12 @@ import functools
 import numpy as np
 from numba import njit
 
-from .common import GainState
+from .common import GAIN_CONSTANT, GainState
 from .cpu import gain_update
 
 
 @njit(inline="always")
-def _expected_q(V, s, w, base, frac, prob, rows, table, gy, use_gy, gconst, offsets):
+def _expected_q(V, s, w, base, frac, prob, rows, table, gy, use_gy, gconst, offsets, EV, use_ev):
     nW = table.shape[1]
     d = frac.shape[4]
     nB = base.shape[3]
@@ -40,6 +40,9 @@ def _expected_q(V, s, w, base, frac, prob, rows, table, gy, use_gy, gconst, offs
                     f = frac[s, w, j, p, i]
                     wgt *= f if (c >> i) & 1 else 1.0 - f
                 if wgt != 0.0:
+                    if use_ev:
+                        acc += wgt * EV[b + offsets[c], r]
+                        continue
                     idx = (b + offsets[c]) * nW
                     ev = 0.0
                     for w2 in range(nW):
@@ -57,9 +60,10 @@ def _sweep_kernel(MODE: int):
 
     @njit
     def stochastic_sweep_arrays(V_read, V_write, base, frac, prob, rows, table, gy, use_gy, gconst, offsets, active,
-                                K, e_prev, delta, zeta, kmin, kmax):
+                                K, e_prev, delta, zeta, kmin, kmax, EV, use_ev):
         """One sweep; in place (Gauss-Seidel, w fastest) when V_write is V_read. Returns (max |e|, signed Delta V).
-        The gain rule is that of :class:`dcoc.kernels.common.GainState`."""
+        The gain rule is that of :class:`dcoc.kernels.common.GainState`. ``use_ev``: the expectations over w' at
+        the grid nodes, EV[node, row] = sum_w' P_W(w' | row) V(node, w'), are given (Jacobi sweeps only)."""
         nW = table.shape[1]
         emax = 0.0
         dvabs = -1.0
@@ -70,7 +74,8 @@ def _sweep_kernel(MODE: int):
                 if not active[sv]:
                     V_write[sv] = V_read[sv]
                     continue
-                best = _expected_q(V_read, s, w, base, frac, prob, rows, table, gy, use_gy, gconst, offsets)
+                best = _expected_q(V_read, s, w, base, frac, prob, rows, table, gy, use_gy, gconst, offsets, EV,
+                                   use_ev)
                 e, dv = gain_update(V_read, V_write, sv, best, K, e_prev, MODE, delta, zeta, kmin, kmax)
                 ae = abs(e)
                 if not ae <= emax:
@@ -94,7 +99,17 @@ def stochastic_sweep(V_read, V_write, op, active, gain: GainState):
     delta = 0.00375, zeta = 0.95 (the dissertation's 488 counts the sweep that passes the test out); the literal
     k_n + delta e_n, applied before or after the update, takes 515 or 535."""
     use_gy = op.gy is not None
+    # Jacobi sweeps read V of the last sweep only, so the expectation over w' is taken once per grid node and row
+    # (a matrix product) and interpolated after: linear interpolation commutes with the expectation. It pays where
+    # the successors outnumber the nodes times the rows (many controls and modes); in-place sweeps cannot use it.
+    # Only with a constant gain: the sign tests of the adaptive gains (4.48)-(4.49) are decided at round-off level
+    # in places, and the other summation order changed published iteration counts of acc-dp and pendulum there.
+    nW, R = op.table.shape[1], op.table.shape[0]
+    use_ev = (V_write is not V_read and gain.mode == GAIN_CONSTANT
+              and op.base.shape[1] * op.base.shape[2] * op.base.shape[3] * 4 > R)
+    EV = (np.ascontiguousarray(V_read.reshape(-1, nW) @ op.table.T) if use_ev else _NO_YIELDS)
     emax, dv = _sweep_kernel(int(gain.mode))(V_read, V_write, op.base, op.frac, op.prob, op.rows, op.table,
                                              op.gy if use_gy else _NO_YIELDS, use_gy, op.gconst, op.offsets, active,
-                                             gain.K, gain.e_prev, gain.delta, gain.zeta, gain.kmin, gain.kmax)
+                                             gain.K, gain.e_prev, gain.delta, gain.zeta, gain.kmin, gain.kmax, EV,
+                                             use_ev)
     return float(emax), float(dv)

@@ -1,0 +1,172 @@
+"""The driving model of Section 4.5 and its SUMO calibration: the scene and the transition theta on hand-built
+car configurations, the tables' rows and empty-cell rules, the transitions (4.52)-(4.53) and (4.65) case by case,
+the Jacobi expectation shortcut against the NumPy reference kernel, and short SUMO episodes."""
+
+import json
+
+import numpy as np
+import pytest
+
+from dcoc.dp.stochastic import stochastic_value_iteration
+from dcoc.models import driving
+from dcoc.models.driving import GAPS, N_THETA, S_MAX, SPEEDS, DrivingCalibration
+
+sumo = pytest.importorskip("libsumo")
+from dcoc.traffic import (Scene, TrafficSettings, TrafficSimulation, calibrate_from_sumo,  # noqa: E402
+                          classify_transition, closest_ahead, collect, sumo_closed_loop)
+from dcoc.traffic.scenes import FREE_LANE  # noqa: E402
+
+
+def scene(c, o, lane=0):
+    return Scene(lane, 30.0, 40.0, 22.0, 22.0, 22.0, c, o)
+
+
+@pytest.mark.parametrize("after, theta", [((1, 2), 1), ((1, 9), 2), ((8, 9), 3), ((8, 2), 4), ((2, 9), 5),
+                                          ((2, 1), 6), ((8, 1), 7)])
+def test_theta_classification_all_seven_transitions(after, theta):
+    assert classify_transition(scene(1, 2), scene(*after)) == theta
+
+
+def test_closest_ahead_rules():
+    # ego front at 100 in lane 0; cars: lane 0 at front 150 (gap 44) and 130 (gap 24); lane 1: rear 5 m behind the
+    # ego's front (gap -5 >= -6, counts), another 7 m behind (gap -7, does not)
+    front = np.array([150.0, 130.0, 101.0, 99.0])
+    sc = closest_ahead(100.0, 0, 20.0, front, np.array([0, 0, 1, 1]), np.full(4, 6.0), np.array([25, 24, 23, 22.]),
+                       np.array([11, 12, 13, 14]))
+    assert (sc.id_c, sc.s_c, sc.v_c) == (12, 24.0, 24.0)
+    assert (sc.id_o, sc.s_o, sc.v_o) == (13, -5.0, 23.0)
+    # beyond detection: the nearest car, capped at s_max; an empty lane: the free-lane identity at the top speed
+    far = closest_ahead(0.0, 1, 20.0, np.array([206.0]), np.array([1]), np.array([6.0]), np.array([19.0]),
+                        np.array([5]), free_speed=27.2)
+    assert (far.id_c, far.s_c, far.v_c) == (5, S_MAX, 19.0)
+    assert (far.id_o, far.s_o, far.v_o) == (FREE_LANE - 0, S_MAX, 27.2)
+    # after a lane change into a free road the free lanes swap: theta = 6
+    before = closest_ahead(0.0, 0, 20.0, [], [], [], [], [])
+    after = closest_ahead(0.0, 1, 20.0, [], [], [], [], [])
+    assert classify_transition(before, after) == 6
+
+
+def _counts(fill=1.0):
+    nT, nW = len(GAPS), len(SPEEDS) ** 2
+    z = np.zeros((nT, nT, N_THETA))
+    return DrivingCalibration(np.full((nT, nT, 2, N_THETA), fill), np.full((N_THETA, nW, nW), fill), z, z.copy(),
+                              z.copy(), z.copy())
+
+
+def test_shipped_tables_are_distributions():
+    cal = driving.load_calibration()
+    for table in (cal.p_theta(), cal.p_w()):
+        assert np.all(table >= 0)
+        np.testing.assert_allclose(table.sum(axis=-1), 1.0, atol=1e-12)
+    assert cal.coverage()["empty_theta_cells"] == 0
+    assert cal.source["command"].startswith("dcoc calibrate-traffic")
+    assert np.all(cal.init_c() <= S_MAX) and np.all(cal.init_o() >= -6.0 - 1e-9)
+
+
+def test_empty_cell_rules():
+    cal = _counts(0.0)
+    cal.theta_counts[0, 0, 0, 2] = 3          # only (0.5 s, 0.5 s, l = 0) observed, theta = 3
+    cal.theta_counts[5, 5, 1, 5] = 1          # and (3 s, 3 s, l = 1), theta = 6
+    cal.theta_counts[1, 0, 0, 0] = 2          # (1 s, 0.5 s, l = 0), theta = 1
+    cal.w_counts[0, 3, 4] = 2
+    cal.w_counts[2, 7, 8] = 1
+    cal.init_c_sum[2, 2, 3], cal.init_c_count[2, 2, 3] = 50.0, 2
+    P = cal.p_theta()
+    assert P[0, 0, 1, 2] == 1.0                # l = 1 empty at (0, 0): pooled over l
+    assert P[5, 4, 1, 5] == 1.0                # (5, 4, l = 1) empty everywhere: the nearest cell with counts
+    assert P[1, 1, 0, 0] == 1.0                # nearest cell of (1 s, 1 s) for l = 0 is (1 s, 0.5 s)
+    W = cal.p_w()
+    assert W[0, 3, 4] == 1.0 and W[5, 3, 4] == 1.0   # another theta: the row pooled over theta
+    assert W[1, 7, 8] == 1.0 and W[1, 10, 10] == 1.0  # never observed: w stays
+    c = cal.init_c()
+    assert c[2, 2, 3] == 25.0 and c[0, 0, 3] == 25.0 and c[0, 0, 2] == S_MAX
+    with pytest.raises(ValueError, match="theta_counts must have shape"):
+        DrivingCalibration(np.zeros((2, 2)), cal.w_counts, c, c, c, c)
+
+
+def test_json_round_trip_and_foreign_file():
+    cal = _counts(2.0)
+    text = cal.to_json()
+    assert DrivingCalibration.from_json(text).to_json() == text
+    doc = json.loads(text)
+    doc["format"] = "something else"
+    with pytest.raises(ValueError, match="not a dcoc driving calibration"):
+        DrivingCalibration.from_json(json.dumps(doc))
+
+
+def test_transitions_case_by_case():
+    cal = _counts(1.0)
+    cal.init_c_sum[...], cal.init_c_count[...] = 33.0, 1.0
+    cal.init_o_sum[...], cal.init_o_count[...] = 44.0, 1.0
+    pr = driving.driving_problem(cal)
+    x = np.array([[40.0, 20.0, SPEEDS[2], 7.0]])
+    w = np.array([[SPEEDS[1], SPEEDS[3]]])
+    dvc, dvo = SPEEDS[1] - SPEEDS[2], SPEEDS[3] - SPEEDS[2]
+    keep_c, keep_o = min(S_MAX, 40.0 + dvc), min(S_MAX, 20.0 + dvo)
+    expected = {1: (keep_c, keep_o), 2: (keep_c, 44.0), 3: (33.0, 44.0), 4: (33.0, keep_o), 5: (keep_o, 44.0),
+                6: (keep_o, keep_c), 7: (33.0, keep_c)}
+    for theta, (sc, so) in expected.items():
+        for a, l, L1 in ((2.5, 0, 8.0), (-2.5, 1, 8.0 - 10.0)):
+            y = pr.step(x, np.array([[a, l]]), w, np.array([theta - 1]))[0]
+            np.testing.assert_allclose(y, [sc, so, SPEEDS[2] + a, L1], err_msg=f"theta = {theta}")
+    # s_max caps the gap; L saturates at L_max (4.65)
+    y = pr.step(np.array([[89.0, 89.0, SPEEDS[2], 10.0]]), np.array([[0.0, 0]]), np.array([[SPEEDS[4]] * 2]),
+                np.array([0]))[0]
+    assert y[0] == S_MAX and y[1] == S_MAX and y[3] == 10.0
+    # G (4.66)
+    assert pr.in_G(np.array([[0.5 * SPEEDS[1], 0, SPEEDS[1], 0.0]]))[0]
+    assert not pr.in_G(np.array([[0.49 * SPEEDS[1], 0, SPEEDS[1], 0.0]]))[0]
+    assert not pr.in_G(np.array([[50, 0, SPEEDS[1], -1.0]]))[0]
+    assert not pr.in_G(np.array([[50, 0, SPEEDS[0], 5.0]]))[0]
+
+
+def test_jacobi_expectation_shortcut_equals_reference_kernel():
+    """The compiled Jacobi sweep takes E over w' at the nodes before interpolating; the NumPy reference does not."""
+    pr = driving.driving_problem()
+    grid = driving.driving_grid(2)
+    fast = stochastic_value_iteration(pr, grid, gain=1.0, eps=0.01, initial=0.0, sweep="jacobi", max_iter=40)
+    ref = stochastic_value_iteration(pr, grid, gain=1.0, eps=0.01, initial=0.0, sweep="jacobi", max_iter=40,
+                                     backend="numpy")
+    np.testing.assert_allclose(fast.values, ref.values, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(fast.max_error, ref.max_error, rtol=1e-10)
+
+
+def test_sumo_traffic_is_seeded_and_calibration_regenerates():
+    settings = TrafficSettings()
+    a = calibrate_from_sumo(steps=300, seed=7, settings=settings, episode_steps=150)
+    b = calibrate_from_sumo(steps=300, seed=7, settings=settings, episode_steps=150)
+    assert a.to_json() == b.to_json()
+    assert a.theta_counts.sum() == 298            # two episodes of 150 steps, 149 transitions each
+    log = collect(40, seed=3)
+    assert set(np.unique(log.data["l"])) <= {0, 1}
+    assert np.all(np.isin(np.round(log.data["a"], 9), [-2.5, 0.0, 2.5]))
+
+
+def test_sumo_closed_loop_and_commands():
+    pr = driving.driving_problem()
+
+    def brake_never_change(x, t, w):
+        return np.tile([0.0, 0.0], (len(x), 1))
+
+    ep = sumo_closed_loop(pr, brake_never_change, episodes=2, seed=11, max_steps=25)
+    assert ep.exit_times.shape == (2,) and np.all(ep.exit_times <= 25)
+    assert ep.lane_changes.sum() == 0 and ep.lane_change_period is None
+    with TrafficSimulation() as sim:
+        s0 = sim.reset(seed=2)
+        v0, lane0 = s0.v_m, s0.lane
+        s1 = sim.step(2.5, 1)
+        assert s1.v_m == pytest.approx(v0 + 2.5) and s1.lane == 1 - lane0   # (4.51); the change is carried out
+    with pytest.raises(ValueError, match="episodes"):
+        sumo_closed_loop(pr, brake_never_change, episodes=0)
+    with pytest.raises(ValueError, match="ahead"):
+        TrafficSettings(ahead=50.0)
+    with pytest.raises(TypeError, match="calibration"):
+        driving.driving_problem(calibration="file.json")
+
+
+@pytest.mark.slow
+def test_shipped_calibration_regenerates_bit_for_bit():
+    cal = driving.load_calibration()
+    src = cal.source
+    again = calibrate_from_sumo(src["steps"], src["seed"], episode_steps=src["episode_steps"])
+    assert again.to_json() == cal.to_json()
