@@ -24,7 +24,7 @@ REFERENCE = {
 MODES = {
     "full": {"grids": [2, 3, 4, 5, 6, 7, 8], "max_iter": 200_000, "mc_runs": 10_000, "mc_max_steps": 200_000,
              "sumo_episodes": 100, "sumo_max_steps": 3000},
-    "quick": {"grids": [2, 3, 4, 5, 6, 7, 8], "max_iter": 10, "mc_runs": 30, "mc_max_steps": 200,
+    "quick": {"grids": [2, 3, 4, 5, 6, 7, 8], "max_iter": 10, "mc_runs": 10, "mc_max_steps": 100,
               "sumo_episodes": 2, "sumo_max_steps": 60},
 }
 
