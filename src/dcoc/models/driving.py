@@ -21,6 +21,11 @@ are shipped in ``data/driving_calibration.json``. Rules for cells without observ
 * P_W(. | w, p) with no count: the row of w pooled over all p; if still none, w stays (w' = w).
 * init_c / init_o (i, j, p) with no count: the mean over all (i, j) for that p; if none, s_max.
 
+Measured on the shipped counts (200,000 SUMO steps): the closest car ahead bins to 62 / 71 / 80 / 89 / 98 km/h in
+45.3 / 42.2 / 9.8 / 2.1 / 0.6 % of the steps although the desired speeds are uniform on V (faster cars queue behind
+slower ones and leave the range of detection; Krauss dawdling), so with v_min = 71 km/h the ego mostly closes on a
+slow car: the exit times of this model are far below the dissertation's.
+
 Readings: the time gaps use the state at t (T_g = s / v_m of (4.50)); s_o has no lower clamp in (4.53), so the DP
 grid's s_o axis [-d, s_max] clamps successors below it; a lane change (l = 1) is always allowed by U and excluded by
 G through L >= 0 (it needs L >= L_max - 1).
