@@ -156,6 +156,8 @@ def test_sumo_closed_loop_and_commands():
         v0, lane0 = s0.v_m, s0.lane
         s1 = sim.step(2.5, 1)
         assert s1.v_m == pytest.approx(v0 + 2.5) and s1.lane == 1 - lane0   # (4.51); the change is carried out
+    with pytest.raises(TypeError, match="problem must be the driving problem"):
+        sumo_closed_loop(object(), brake_never_change)
     with pytest.raises(ValueError, match="episodes"):
         sumo_closed_loop(pr, brake_never_change, episodes=0)
     with pytest.raises(ValueError, match="ahead"):

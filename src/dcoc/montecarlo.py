@@ -23,6 +23,13 @@ __all__ = ["monte_carlo", "MonteCarloResult", "Trajectory"]
 Z95 = 1.959963984540054
 
 
+def normal_interval95(values) -> tuple[float, float]:
+    """Normal-approximation 95 % interval of the mean of ``values`` (zero width for a single value)."""
+    v = np.asarray(values, dtype=float)
+    h = Z95 * v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else 0.0
+    return float(v.mean() - h), float(v.mean() + h)
+
+
 @dataclass(kw_only=True, repr=False)
 class MonteCarloResult(SolveResult):
     """Exit times of ``runs`` closed loops (censored runs hold ``max_steps``), the first ``record`` of them as

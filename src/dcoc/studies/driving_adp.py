@@ -19,7 +19,7 @@ from ..approximators import NeuralNetwork
 from ..dp.adp import adp_value_iteration
 from ..grid import lhs
 from ..models import driving
-from ..montecarlo import monte_carlo
+from ..montecarlo import monte_carlo, normal_interval95
 from ._base import Study, StudyRun, register
 
 REFERENCE = {
@@ -77,8 +77,7 @@ def evaluate(problem, solved, cfg, x0, w0, record=0, progress=False, max_steps=N
 
 
 def _interval(t):
-    h = 1.96 * t.std(ddof=1) / np.sqrt(t.size) if t.size > 1 else 0.0
-    return [round(float(t.mean() - h), 2), round(float(t.mean() + h), 2)]
+    return [round(v, 2) for v in normal_interval95(t)]
 
 
 def _summary(ctx, key, solved, times, cfg):

@@ -17,7 +17,7 @@ import numpy as np
 from ..models.driving import (ACCELERATIONS, GAPS, N_THETA, SPEEDS, DrivingCalibration, nn_index,
                               speed_pair_index)
 from ..progress import bar as progress_bar
-from ..validation import check_int, check_number
+from ..validation import check_int
 from .scenes import Scene, classify_transition
 from .simulation import TrafficSettings, TrafficSimulation
 
@@ -134,13 +134,12 @@ def calibrate(log: TrafficLog, source: dict | None = None) -> DrivingCalibration
 def calibrate_from_sumo(steps: int = 200_000, seed: int = 0, settings: TrafficSettings | None = None,
                         episode_steps: int = 2000, progress: bool = False) -> DrivingCalibration:
     """Collect and count; ``source`` records the command, the settings and SUMO's version."""
-    import sumo
+    from importlib.metadata import version
 
     settings = settings or TrafficSettings()
-    check_number(steps, "steps", 1)
     log = collect(steps, seed, settings, episode_steps, progress=progress)
     src = {"command": f"dcoc calibrate-traffic --seed {seed} --steps {steps} --episode-steps {episode_steps}",
            "seed": int(seed), "steps": int(steps), "episode_steps": int(episode_steps),
-           "sumo_version": getattr(sumo, "__version__", "unknown"), "policy": asdict(ExploringPolicy(seed=seed)),
+           "sumo_version": version("eclipse-sumo"), "policy": asdict(ExploringPolicy(seed=seed)),
            "settings": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(settings).items()}}
     return calibrate(log, src)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..models.driving import L_MAX, speed_pair_index
+from ..montecarlo import normal_interval95
 from ..problem import StochasticProblem
 from ..progress import bar as progress_bar
 from ..validation import check_int
@@ -38,8 +39,7 @@ class SumoEpisodes:
         return float(self.exit_times.mean())
 
     def ci95(self) -> tuple[float, float]:
-        h = 1.96 * self.exit_times.std(ddof=1) / np.sqrt(len(self.exit_times)) if len(self.exit_times) > 1 else 0.0
-        return self.mean - h, self.mean + h
+        return normal_interval95(self.exit_times)
 
     @property
     def lane_change_period(self) -> float | None:
@@ -48,7 +48,7 @@ class SumoEpisodes:
         return float(self.exit_times.sum() / n) if n else None
 
 
-def _reason(problem: StochasticProblem, x: np.ndarray) -> str:
+def _reason(x: np.ndarray) -> str:
     if x[0] < 0.5 * x[2]:
         return "T_g,c < 0.5 s"
     if len(x) > 3 and x[3] < 0:
@@ -60,6 +60,9 @@ def sumo_closed_loop(problem: StochasticProblem, controller, *, episodes: int = 
                      max_steps: int = 3000, L_max: float = L_MAX, settings: TrafficSettings | None = None,
                      progress: bool = False) -> SumoEpisodes:
     """Run ``controller`` for ``episodes`` seeded SUMO episodes (seeds seed, seed + 1, ...)."""
+    if not isinstance(problem, StochasticProblem) or problem.n not in (3, 4):
+        raise TypeError("problem must be the driving problem of dcoc.models.driving (a StochasticProblem with "
+                        f"x = [s_c, s_o, v_m(, L)]), got {problem!r}")
     episodes = check_int(episodes, "episodes", 1)
     max_steps = check_int(max_steps, "max_steps", 1)
     if not callable(controller):
@@ -79,7 +82,7 @@ def sumo_closed_loop(problem: StochasticProblem, controller, *, episodes: int = 
             for t in range(max_steps):
                 x = np.array([scene.s_c, scene.s_o, scene.v_m] + ([L] if lane_limit else []))
                 if not problem.in_G(x[None])[0]:
-                    why = _reason(problem, x)
+                    why = _reason(x)
                     break
                 if sim.near_road_end:
                     break

@@ -148,16 +148,15 @@ class TrafficSimulation:
         t, rng = self._traci, self.rng
         v0 = float(s.speeds[len(s.speeds) // 2]) if ego_speed is None else float(ego_speed)
         lane0 = int(rng.integers(2)) if ego_lane is None else int(ego_lane)
-        self._ego_start = 500.0 + s.behind
+        start = 500.0 + s.behind
         t.vehicle.add(self.ego, "straight", typeID="egotype", depart="now", departLane=str(lane0),
-                      departPos=f"{self._ego_start:.3f}", departSpeed=f"{v0:.6f}")
+                      departPos=f"{start:.3f}", departSpeed=f"{v0:.6f}")
         t.vehicle.setSpeedMode(self.ego, 0)
         t.vehicle.setLaneChangeMode(self.ego, 0)
         t.vehicle.setMaxSpeed(self.ego, 60.0)
         t.vehicle.setSpeed(self.ego, v0)
         self.cars, self.time, self._next_id = [], 0, 0
-        slots = self._free_slots(self._ego_start - s.behind + 10.0, self._ego_start + s.ahead - 10.0, s.n_cars,
-                                 occupied={lane0: [self._ego_start]})
+        slots = self._free_slots(start - s.behind + 10.0, start + s.ahead - 10.0, s.n_cars, occupied={lane0: [start]})
         for pos, lane in slots:
             self._insert(pos, lane)
         for _ in range(int(warmup)):
@@ -228,14 +227,14 @@ class TrafficSimulation:
         t, s = self._traci, self.settings
         if t is None:
             raise RuntimeError("the simulation is not running: call reset() first")
-        ids = [c.sumo_id for c in self.cars]
-        ids = [i for i in ids if t.vehicle.getLanePosition(i) > -1e6]
-        front = np.array([t.vehicle.getLanePosition(i) for i in ids])
-        lane = np.array([t.vehicle.getLaneIndex(i) for i in ids])
-        speed = np.array([t.vehicle.getSpeed(i) for i in ids])
-        identity = np.array([c.identity for c in self.cars if c.sumo_id in ids])
+        pos = [t.vehicle.getLanePosition(c.sumo_id) for c in self.cars]
+        cars = [(c, p) for c, p in zip(self.cars, pos) if p > -1e6]  # cars not yet inserted have no position
+        front = np.array([p for _, p in cars])
+        lane = np.array([t.vehicle.getLaneIndex(c.sumo_id) for c, _ in cars])
+        speed = np.array([t.vehicle.getSpeed(c.sumo_id) for c, _ in cars])
+        identity = np.array([c.identity for c, _ in cars])
         return closest_ahead(t.vehicle.getLanePosition(self.ego), t.vehicle.getLaneIndex(self.ego),
-                             t.vehicle.getSpeed(self.ego), front, lane, np.full(len(ids), s.car_length), speed,
+                             t.vehicle.getSpeed(self.ego), front, lane, np.full(len(cars), s.car_length), speed,
                              identity, ego_length=s.car_length, s_max=s.s_max, free_speed=max(s.speeds))
 
     @property
