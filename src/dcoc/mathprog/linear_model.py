@@ -41,12 +41,13 @@ class LinearDCOC(ConstrainedModel):
     G, U : Box, Polytope, (C, b) or callables t -> (C, b).
     B_abs : optional (n, p) array (or callable): the dynamics gain B_abs zeta_t of zeta_t >= |u_t|, (3.33).
     scale : optional (lower, upper) state ranges for the normalization (default: the finite bounds of G_0).
-    integer_controls : u_t in U intersected with the integers (a finite control set such as {-1, 0, 1}); the
+    integer_controls : u_t in U intersected with the integers (a finite control set such as {-1, 0, 1}), or a
+        boolean mask (p,) of the integral components (a lane indicator beside a continuous acceleration); the
         MILPs keep the integrality, the LPs relax it.
     """
 
     def __init__(self, A, B, G, U, d=None, *, B_abs=None, scale=None, feasibility_tol: float = 1e-6,
-                 integer_controls: bool = False, name: str = "linear DCOC"):
+                 integer_controls=False, name: str = "linear DCOC"):
         A0 = np.asarray(A(0) if callable(A) else A, dtype=float)
         if A0.ndim != 2 or A0.shape[0] != A0.shape[1]:
             raise ValueError(f"A must be square (n, n), got shape {A0.shape}")

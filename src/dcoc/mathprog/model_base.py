@@ -43,10 +43,15 @@ class ConstrainedModel:
     """G_t, U_t, the normalization and the membership test of a DCOC model with n states and p controls.
     Subclasses provide ``step(x, u, t)`` (x_{t+1} in the caller's units)."""
 
-    def _init_sets(self, n: int, p: int, G, U, scale, feasibility_tol: float, integer_controls: bool,
+    def _init_sets(self, n: int, p: int, G, U, scale, feasibility_tol: float, integer_controls,
                    name: str) -> None:
         self.n, self.p, self.name = n, p, name
-        self.integer_controls = bool(integer_controls)
+        mask = np.asarray(integer_controls)
+        if mask.dtype != bool or mask.ndim > 1 or mask.ndim == 1 and mask.shape != (p,):
+            raise ValueError(f"integer_controls must be a bool or a boolean mask of length p = {p}, got "
+                             f"{integer_controls!r}")
+        self.integer_mask = np.broadcast_to(mask, (p,)).copy()  # which controls are integral
+        self.integer_controls = bool(self.integer_mask.any())
         self._G = halfspaces(G, n, "G")
         self._U = halfspaces(U, p, "U")
         self._G_constant, self._U_constant = not is_time_varying(G), not is_time_varying(U)

@@ -107,7 +107,7 @@ class NonlinearProgram:
         self.ubx = np.concatenate([np.full(n * N, np.inf), uhi.reshape(-1, order="F"),
                                    np.ones(K) if kind == "minlp" else np.full(K, np.inf), np.full(nz, np.inf)])
         self.f = ca.sum1(E)
-        self.discrete = [False] * (n * N) + [bool(model.integer_controls)] * (p * N) + [kind == "minlp"] * K + \
+        self.discrete = [False] * (n * N) + np.tile(model.integer_mask, N).tolist() + [kind == "minlp"] * K + \
             [False] * nz
         self.u_lo, self.u_hi = ulo, uhi
 
@@ -221,7 +221,7 @@ def solve_nonlinear(model: NonlinearDCOC, x0, N: int, tau_lb: int = 1, kind: str
     Xh, U, e = prog.unpack(sol["x"])
     U = prog.clip_controls(U)
     if model.integer_controls:
-        U = np.round(U)
+        U = np.where(model.integer_mask, np.round(U), U)
     ind = prog.exit_indicator(e)
     tau_prog = step4_tau(ind, tau_lb, 0.5 if kind == "minlp" else E_ZERO)
     message = f"{kind.upper()} solver: {raw}"

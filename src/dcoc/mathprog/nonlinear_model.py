@@ -36,7 +36,7 @@ class NonlinearDCOC(ConstrainedModel):
     """
 
     def __init__(self, f, n: int, p: int, G, U, *, parameters=None, B_abs=None, scale=None,
-                 feasibility_tol: float = 1e-6, integer_controls: bool = False, name: str = "nonlinear DCOC"):
+                 feasibility_tol: float = 1e-6, integer_controls=False, name: str = "nonlinear DCOC"):
         from ..validation import check_int
 
         if not callable(f):
@@ -143,5 +143,5 @@ def linearize(model: NonlinearDCOC, x_ref, u_ref=None, *, G=None, U=None, scale=
     Us = U if U is not None else (model._U(0) if model._U_constant else model._U)
     sc = scale if scale is not None else (model.denormalize(np.zeros(model.n)), model.denormalize(np.ones(model.n)))
     return LinearDCOC(A, B, Gs, Us, d, B_abs=model.B_abs, scale=sc, feasibility_tol=model.feasibility_tol,
-                      integer_controls=model.integer_controls, name=name or f"{model.name} (linearized)")
+                      integer_controls=model.integer_mask, name=name or f"{model.name} (linearized)")
 

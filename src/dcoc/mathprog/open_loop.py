@@ -143,7 +143,7 @@ def _admissible_lower_bound(model: LinearDCOC, x0, t0: int, lp: OpenLoopResult) 
     candidates = [1]
     if model.zero_control_admissible:
         candidates.append(zero_control_exit_time(model, x0, t0))
-    U = np.round(lp.controls)
+    U = np.where(model.integer_mask, np.round(lp.controls), lp.controls)
     if U.size and all(model.check_control(u, t0 + t) for t, u in enumerate(U)):
         tau = model.exit_time(x0, U, t0)  # u = 0 after the sequence: admissible only where 0 is in U
         if tau <= len(U) or model.zero_control_admissible:

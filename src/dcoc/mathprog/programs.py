@@ -173,7 +173,7 @@ def _columns(model: LinearDCOC, N: int, tau_lb: int, kind: str, q, weight: float
     if kind == "milp":
         col_lo[eo:eo + ne], col_hi[eo:eo + ne] = 0.0, 1.0
         integ[eo:eo + ne] = True
-        integ[uo:uo + nu] = model.integer_controls
+        integ[uo:uo + nu] = np.tile(model.integer_mask, N)
     else:
         col_lo[eo:eo + ne] = 0.0
     if has_zeta:

@@ -71,14 +71,15 @@ def _clip_inf(a):
 class HighsSolver:
     """Solve :class:`Program` s with HiGHS. ``time_limit`` in seconds (None: none); ``primal_tol`` is HiGHS's
     primal feasibility tolerance, kept well below the models' feasibility tolerance (see
-    :mod:`dcoc.mathprog.linear_model`)."""
+    :mod:`dcoc.mathprog.linear_model`); ``options`` more HiGHS options by name (e.g. ``{"presolve": "off"}``)."""
 
     def __init__(self, time_limit: float | None = None, mip_rel_gap: float = 1e-9, primal_tol: float = 1e-9,
-                 threads: int | None = None, mip_abs_gap: float | None = None):
+                 threads: int | None = None, mip_abs_gap: float | None = None, options: dict | None = None):
         if time_limit is not None and not time_limit > 0:
             raise ValueError(f"time_limit must be > 0 seconds or None, got {time_limit}")
         self.time_limit, self.mip_rel_gap, self.primal_tol, self.threads = time_limit, mip_rel_gap, primal_tol, threads
         self.mip_abs_gap = mip_abs_gap
+        self.options = dict(options or {})
         self.h = None
         self.prog = None
 
@@ -94,6 +95,9 @@ class HighsSolver:
             h.setOptionValue("time_limit", float(self.time_limit))
         if self.threads is not None:
             h.setOptionValue("threads", int(self.threads))
+        for name, value in self.options.items():
+            if h.setOptionValue(name, value) != highspy.HighsStatus.kOk:
+                raise ValueError(f"options: HiGHS refused {name} = {value!r}")
         return h
 
     def load(self, prog: Program) -> None:
@@ -116,12 +120,17 @@ class HighsSolver:
         h.passModel(lp)
         self.h, self.prog = h, prog
 
-    def solve(self, prog: Program) -> SolveOutcome:
-        """Build a fresh model for ``prog`` and solve it. A MILP whose objective takes integer values only (integer
-        costs on integer variables, none on continuous ones) stops once the incumbent is within 1 of the bound,
-        which proves it optimal (unless ``mip_abs_gap`` was given)."""
+    def solve(self, prog: Program, start=None) -> SolveOutcome:
+        """Build a fresh model for ``prog`` and solve it (from the feasible point ``start``, a MIP start, if given).
+        A MILP whose objective takes integer values only (integer costs on integer variables, none on continuous
+        ones) stops once the incumbent is within 1 of the bound, which proves it optimal (unless ``mip_abs_gap`` was
+        given)."""
         t0 = time.perf_counter()
         self.load(prog)
+        if start is not None:
+            sol = highspy.HighsSolution()
+            sol.col_value = np.asarray(start, dtype=np.float64).tolist()
+            self.h.setSolution(sol)
         if self.mip_abs_gap is None and prog.integrality.any():
             c = prog.c
             integral = np.all(c[~prog.integrality] == 0) and np.all(c == np.round(c))

@@ -1,9 +1,10 @@
-"""Tree-based stochastic MPC (Chapter 5): scenario trees (Algorithm 5.1), the tree MILP (5.27) and LP (5.41), and
-the SMPC loop (Algorithm 5.2)."""
+"""Tree-based stochastic MPC (Chapter 5): scenario trees (Algorithm 5.1), the tree MILP (5.27) and LP (5.41), the
+SMPC loop (Algorithm 5.2), and the driving SMPC of Section 5.5.3 (Algorithms 5.3 and 5.4)."""
 
-from .controller import SMPCController, StepRecord
+from .controller import SMPCController, StepRecord, TreeControllerLoop
+from .driving import HybridLaneSMPC, LaneChangeSMPC
 from .programs import TreeProgram, build_tree_program
 from .tree import ScenarioTree, TreeCache, build_tree
 
 __all__ = ["ScenarioTree", "build_tree", "TreeCache", "build_tree_program", "TreeProgram", "SMPCController",
-           "StepRecord"]
+           "StepRecord", "TreeControllerLoop", "LaneChangeSMPC", "HybridLaneSMPC"]

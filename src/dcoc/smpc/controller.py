@@ -16,18 +16,49 @@ from ..validation import check_int
 from .programs import build_tree_program
 from .tree import TreeCache
 
-__all__ = ["SMPCController", "StepRecord"]
+__all__ = ["SMPCController", "StepRecord", "TreeControllerLoop"]
 
 
 @dataclass
 class StepRecord:
     wall_time: float
-    program: str  # "milp" or "lp" (the fallback of Step 13)
+    program: str  # "milp", or the fallback that answered: "lp" (Step 13 of Algorithm 5.2 / 14 of 5.3), "lane-1"
     milp_status: str
 
 
+class TreeControllerLoop:
+    """What every tree-based SMPC controller shares: the batch call of the controller protocol (one
+    ``plant_control(x, w, t)`` per row), the step records, their timing, and no per-run state to reset."""
+
+    records: list
+
+    def plant_control(self, x, w: int, t: int) -> np.ndarray:
+        raise NotImplementedError
+
+    def __call__(self, X, t=None, W=None) -> np.ndarray:
+        if W is None:
+            raise TypeError(f"{type(self).__name__} needs the disturbance index: call it as controller(x, t, w)")
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        T = np.zeros(X.shape[0], dtype=np.int64) if t is None else np.broadcast_to(np.asarray(t), (X.shape[0],))
+        W = np.broadcast_to(np.asarray(W), (X.shape[0],))
+        return np.stack([np.asarray(self.plant_control(X[i], int(W[i]), int(T[i])), dtype=float)
+                         for i in range(X.shape[0])])
+
+    def reset(self, x0=None, w0=None, t0: int = 0) -> None:
+        """The trees and the step records are kept across runs (the trees depend only on w)."""
+
+    def timing(self) -> dict:
+        """Steps, mean and worst wall time per control [ms], and how often each fallback answered."""
+        ts = np.array([r.wall_time for r in self.records])
+        lp = sum(r.program == "lp" for r in self.records)
+        other = sum(r.program != "milp" for r in self.records)
+        return {"steps": int(ts.size), "mean_ms": float(1e3 * ts.mean()) if ts.size else None,
+                "worst_ms": float(1e3 * ts.max()) if ts.size else None, "lp_fallbacks": int(lp),
+                "fallbacks": int(other)}
+
+
 @dataclass
-class SMPCController:
+class SMPCController(TreeControllerLoop):
     """A controller of :mod:`dcoc.closed_loop`: ``controller(x, t, w)`` on batches (x (k, n) of the plant, w (k,)
     disturbance indices; t is the plant's step, the model's time comes from ``state_map``).
 
@@ -72,21 +103,6 @@ class SMPCController:
         self.records.append(StepRecord(time.perf_counter() - t_start, used, out.status))
         return prog.root_control(sol).copy()
 
-    def reset(self, x0=None, w0=None, t0: int = 0) -> None:
-        """The trees and the step records are kept across runs (the trees depend only on w)."""
-
-    def __call__(self, X, t=None, W=None) -> np.ndarray:
-        if W is None:
-            raise TypeError("the SMPC needs the disturbance index: call it as controller(x, t, w)")
-        X = np.atleast_2d(X)
-        out = np.empty((X.shape[0], self.model.p))
-        for i in range(X.shape[0]):
-            xm, t = (X[i], 0) if self.state_map is None else self.state_map(X[i])
-            out[i] = self.control(xm, int(W[i]), int(t))
-        return out
-
-    def timing(self) -> dict:
-        ts = np.array([r.wall_time for r in self.records])
-        lp = sum(r.program == "lp" for r in self.records)
-        return {"steps": int(ts.size), "mean_ms": float(1e3 * ts.mean()) if ts.size else None,
-                "worst_ms": float(1e3 * ts.max()) if ts.size else None, "lp_fallbacks": int(lp)}
+    def plant_control(self, x, w: int, t: int) -> np.ndarray:
+        xm, tm = (x, 0) if self.state_map is None else self.state_map(x)
+        return self.control(xm, w, int(tm))

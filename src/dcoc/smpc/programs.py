@@ -20,7 +20,10 @@ __all__ = ["build_tree_program", "TreeProgram"]
 
 
 class TreeProgram(Program):
-    """A :class:`Program` with the tree's control layout: ``root_control(sol)`` is u_eta0."""
+    """A :class:`Program` with the tree's control layout: ``root_control(sol)`` is u_eta0; ``point(U)`` the
+    feasible point that the controls U of the inner nodes give (a MIP start)."""
+
+    point = None
 
     def root_control(self, sol) -> np.ndarray:
         s = self.N * self.n
@@ -31,9 +34,10 @@ class TreeProgram(Program):
         return sol[s:s + self.n_inner * self.p].reshape(-1, self.p)
 
 
-def _tree_columns(tree: ScenarioTree, n: int, p: int, kind: str, beta: float, integer_controls: bool = False):
-    """The variables [x_eta (eta = 1..N), u_eta of the inner nodes, delta_eta (eta = 1..N), g >= |u| (beta > 0)]:
-    the inner nodes and their slots, the offsets, costs (5.27a) / (5.41a), bounds and integrality."""
+def _tree_columns(tree: ScenarioTree, n: int, p: int, kind: str, weights: np.ndarray, integer_mask):
+    """The variables [x_eta (eta = 1..N), u_eta of the inner nodes, delta_eta (eta = 1..N), gamma (one per inner node
+    and penalty term)]: the inner nodes and their slots, the offsets, costs (5.27a) / (5.41a), bounds and
+    integrality."""
     N = tree.N
     inner = np.nonzero(~tree.is_leaf)[0]  # nodes with controls; the root is inner (N >= 1)
     slot = np.full(N + 1, -1, dtype=np.int64)
@@ -42,19 +46,19 @@ def _tree_columns(tree: ScenarioTree, n: int, p: int, kind: str, beta: float, in
     xo, uo = 0, N * n
     do = uo + ni * p
     go = do + N
-    has_g = beta > 0
-    nv = go + (ni * p if has_g else 0)
+    has_g = weights.size > 0
+    nv = go + ni * weights.size
     c = np.zeros(nv)
     c[do:do + N] = tree.leaf_mass[1:]
     if has_g:
-        c[go:] = beta
+        c[go:] = np.tile(weights, ni)
     col_lo, col_hi = np.full(nv, -np.inf), np.full(nv, np.inf)
     integ = np.zeros(nv, dtype=bool)
     col_lo[do:do + N] = 0.0
     if kind == "milp":
         col_hi[do:do + N] = 1.0
         integ[do:do + N] = True
-        integ[uo:do] = integer_controls  # a finite U stays integral in the MILP (the LP relaxes it)
+        integ[uo:do] = np.tile(integer_mask, ni)  # integral controls stay integral in the MILP (the LP relaxes them)
     if has_g:
         col_lo[go:] = 0.0
     return inner, slot, (xo, uo, do, go), has_g, nv, c, col_lo, col_hi, integ
@@ -133,31 +137,127 @@ def _tree_state_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, t0: 
         rb.bounds(-np.inf, np.tile(s.bs, sel.size))
 
 
+def _physical_rows(model: LinearDCOC, D: np.ndarray):
+    """Rows D x in the caller's units as D_hat x_hat - offset (x = (x_hat - o) / O)."""
+    return D / model.O[None, :], D @ (model.o / model.O)
+
+
+def _penalty_terms(model: LinearDCOC, beta, penalty):
+    """The penalized terms |P_x x_eta + P_u u_eta| of the inner nodes with their weights: one per control with
+    beta_j > 0 (gamma_eta >= |u_eta| of (5.27a) / (5.51m)), then the rows of ``penalty``."""
+    n, p = model.n, model.p
+    b = np.asarray(beta, dtype=float) if np.ndim(beta) else np.full(p, float(beta))
+    if b.shape != (p,) or not np.all(np.isfinite(b)) or (b < 0).any():
+        raise ValueError(f"beta must be >= 0, a number or one weight per control ({p}), got {beta!r}")
+    sel = np.nonzero(b > 0)[0]
+    Px, Pu, wts = [np.zeros((sel.size, n))], [np.eye(p)[sel]], [b[sel]]
+    if penalty is not None:
+        px, pu = (np.atleast_2d(np.asarray(v, dtype=float)) for v in penalty[:2])
+        pw = np.ravel(np.asarray(penalty[2], dtype=float))
+        k = pw.size
+        if px.shape != (k, n) or pu.shape != (k, p) or (pw < 0).any():
+            raise ValueError(f"penalty must be (P_x (k, {n}), P_u (k, {p}), weights (k,) >= 0), got shapes "
+                             f"{px.shape}, {pu.shape}, {pw.shape}")
+        Px.append(px)
+        Pu.append(pu)
+        wts.append(pw)
+    return np.concatenate(Px), np.concatenate(Pu), np.concatenate(wts)
+
+
+def _penalty_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, inner, x0, offsets, Px, Pu) -> None:
+    """gamma >= P_x x_eta + P_u u_eta and gamma >= -(P_x x_eta + P_u u_eta) for every inner node and term
+    (x_eta0 = x0 is a constant); node-major, term-minor, as the columns."""
+    n, p = model.n, model.p
+    xo, uo, _, go = offsets
+    K = Px.shape[0]
+    Pxh, off = _physical_rows(model, Px)
+    ni = inner.size
+    const = np.zeros((ni, K))  # the part of P_x x_eta that is not a variable
+    const[inner == 0] = Px @ x0
+    const[inner != 0] = -off
+    g = go + np.arange(ni * K).reshape(ni, K)
+    for sign in (1.0, -1.0):
+        rows = rb.r + np.arange(ni * K).reshape(ni, K)
+        ii, jj = np.nonzero(Pu)
+        rb.add(rows[:, ii], uo + np.arange(ni)[:, None] * p + jj[None, :], np.broadcast_to(sign * Pu[ii, jj],
+                                                                                            (ni, ii.size)))
+        nr = np.nonzero(inner != 0)[0]
+        ii, jj = np.nonzero(Pxh)
+        if nr.size and ii.size:
+            rb.add(rows[nr][:, ii], xo + (inner[nr][:, None] - 1) * n + jj[None, :],
+                   np.broadcast_to(sign * Pxh[ii, jj], (nr.size, ii.size)))
+        rb.add(rows, g, -np.ones((ni, K)))
+        rb.bounds(-np.inf, -sign * const)
+
+
+def _link_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, offsets, slot, links) -> None:
+    """D_x x_eta + D_u u_pre(eta) <= h for every node eta = 1..N (the child's state with its parent's control, as
+    (5.51h)-(5.51i))."""
+    n, p, N = model.n, model.p, tree.N
+    Dx, Du = (np.atleast_2d(np.asarray(v, dtype=float)) for v in links[:2])
+    h = np.ravel(np.asarray(links[2], dtype=float))
+    if Dx.shape != (h.size, n) or Du.shape != (h.size, p):
+        raise ValueError(f"links must be (D_x (r, {n}), D_u (r, {p}), h (r,)), got shapes {Dx.shape}, {Du.shape}, "
+                         f"{h.shape}")
+    xo, uo, _, _ = offsets
+    Dxh, off = _physical_rows(model, Dx)
+    r = h.size
+    eta = np.arange(1, N + 1)
+    rows = rb.r + (eta - 1)[:, None] * r + np.arange(r)[None, :]
+    ii, jj = np.nonzero(Dxh)
+    rb.add(rows[:, ii], xo + (eta[:, None] - 1) * n + jj[None, :], np.broadcast_to(Dxh[ii, jj], (N, ii.size)))
+    ii, jj = np.nonzero(Du)
+    rb.add(rows[:, ii], uo + slot[tree.parent[1:]][:, None] * p + jj[None, :], np.broadcast_to(Du[ii, jj],
+                                                                                              (N, ii.size)))
+    rb.bounds(-np.inf, np.tile(h + off, N))
+
+
 def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t0: int = 0, kind: str = "milp",
-                       E=None, big_m: float = 100.0, beta: float = 0.0) -> TreeProgram:
+                       E=None, big_m: float = 100.0, beta=0.0, penalty=None, links=None,
+                       fixed_controls=None) -> TreeProgram:
+    """MILP (5.27) (``kind="milp"``) or LP (5.41) (``"lp"``) on ``tree`` from x0 (the caller's units).
+
+    beta : weight of gamma_eta >= |u_eta| in the objective, one number for every control or one per control
+        (0: not penalized), as (5.27a) with the penalty of Section 5.5.2 or (5.51m).
+    penalty : optional (P_x (k, n), P_u (k, p), weights (k,)): more terms weight * |P_x x_eta + P_u u_eta| for every
+        inner node (x_eta0 = x0), e.g. the lane-change penalty |l_eta - l_pre(eta)| of (5.60q)-(5.60r) with the
+        previous lane held in the state.
+    links : optional (D_x (r, n), D_u (r, p), h (r,)): D_x x_eta + D_u u_pre(eta) <= h for every node eta != eta0,
+        e.g. (5.51h)-(5.51i) (caller's units).
+    fixed_controls : optional (inner nodes, p) with NaN where free: controls fixed per node by their bounds, e.g.
+        the per-lane accelerations of (5.60e) (node order: ``TreeProgram.inner``).
+    """
     if kind not in ("milp", "lp"):
         raise ValueError(f"kind must be 'milp' or 'lp', got {kind!r}")
     if tree.N < 1:
         raise ValueError("the tree needs at least one node besides the root")
-    if beta < 0:
-        raise ValueError(f"beta must be >= 0, got {beta}")
     n, p, N = model.n, model.p, tree.N
     Wv = np.asarray(w_values, dtype=float).reshape(-1, 1) if np.ndim(w_values) == 1 else np.asarray(w_values, float)
     E = np.eye(n) if E is None else np.asarray(E, dtype=float).reshape(n, -1)
     if E.shape[1] != Wv.shape[1]:
         raise ValueError(f"E must have shape (n, q) = ({n}, {Wv.shape[1]}), got {E.shape}")
-    inner, slot, offsets, has_g, nv, c, col_lo, col_hi, integ = _tree_columns(tree, n, p, kind, beta,
-                                                                              model.integer_controls)
+    Px, Pu, weights = _penalty_terms(model, beta, penalty)
+    inner, slot, offsets, has_g, nv, c, col_lo, col_hi, integ = _tree_columns(tree, n, p, kind, weights,
+                                                                              model.integer_mask)
     _, uo, do, go = offsets
     ni = inner.size
     rb = RowBuilder()
-    x0h = model.normalize(np.asarray(x0, dtype=float))
+    x0 = np.asarray(x0, dtype=float)
+    x0h = model.normalize(x0)
     dyn = _tree_dynamics_rows(rb, model, tree, t0, x0h, Wv, E, slot, offsets)
     for k in range(ni):  # controls of the inner nodes
         s = model.step_data(int(t0 + tree.depth[inner[k]]))
         rb.controls(s.Cc, s.bc, uo + k * p, col_lo, col_hi)
+    if fixed_controls is not None:
+        fx = np.asarray(fixed_controls, dtype=float)
+        if fx.shape != (ni, p):
+            raise ValueError(f"fixed_controls must have shape (inner nodes, p) = ({ni}, {p}), got {fx.shape}")
+        k, j = np.nonzero(~np.isnan(fx))
+        col_lo[uo + k * p + j] = col_hi[uo + k * p + j] = fx[k, j]
     if has_g:
-        rb.absolute(uo, go, ni * p)
+        _penalty_rows(rb, model, tree, inner, x0, offsets, Px, Pu)
+    if links is not None:
+        _link_rows(rb, model, tree, offsets, slot, links)
     _tree_state_rows(rb, model, tree, t0, offsets,
                      tree_big_m(model, tree, t0, x0h, Wv, E, big_m) if kind == "milp" else None)
     eta = np.arange(1, N + 1)
@@ -172,4 +272,40 @@ def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t
     prog = TreeProgram(kind, N, 1, c, A, np.concatenate(rb.lo), np.concatenate(rb.hi), col_lo, col_hi, integ, n, p,
                        has_g, dyn.astype(np.int64), np.zeros(1, dtype=np.int64), -1)
     prog.n_inner = ni
+    prog.inner = inner
+    prog.point = _point_function(model, tree, t0, x0, x0h, Wv, E, slot, offsets, nv, Px, Pu, fixed_controls)
     return prog
+
+
+def _point_function(model, tree, t0, x0, x0h, Wv, E, slot, offsets, nv, Px, Pu, fixed):
+    """U (inner nodes, p) -> the program's variables with those controls (fixed ones where ``fixed_controls``
+    says): the states along the tree, delta_eta = 1 from the first node outside G on, gamma = |P_x x + P_u u|. A
+    feasible point of the MILP whenever U is admissible (HiGHS takes it as a start)."""
+    xo, uo, do, go = offsets
+    n, N = model.n, tree.N
+
+    def point(U) -> np.ndarray:
+        U = np.array(U, dtype=float).reshape(-1, model.p)
+        if fixed is not None:
+            U = np.where(np.isnan(fixed), U, fixed)
+        X = np.zeros((N + 1, n))
+        X[0] = x0h
+        delta = np.zeros(N + 1)
+        for k in range(1, N + 1):  # parents come first
+            pr = tree.parent[k]
+            s = model.step_data(int(t0 + tree.depth[pr]))
+            X[k] = s.A @ X[pr] + s.B @ U[slot[pr]] + s.d + (Wv[tree.w[pr]] @ E.T) * model.O
+            g = model.step_data(int(t0 + tree.depth[k]))
+            delta[k] = max(delta[pr], float(np.any(g.Cs @ X[k] > g.bs)))
+        v = np.zeros(nv)
+        v[xo:xo + N * n] = X[1:].ravel()
+        v[uo:do] = U.ravel()
+        v[do:do + N] = delta[1:]
+        if Px.shape[0]:
+            inner = np.nonzero(~tree.is_leaf)[0]
+            Xp = model.denormalize(X[inner])
+            Xp[inner == 0] = x0
+            v[go:] = np.abs(Xp @ Px.T + U @ Pu.T).ravel()
+        return v
+
+    return point
