@@ -21,6 +21,7 @@ from ..grid import lhs
 from ..models import driving
 from ..montecarlo import monte_carlo, normal_interval95
 from ._base import Study, StudyRun, register
+from ._driving import lane_change_period, sample_figure, sumo_metrics
 
 REFERENCE = {
     "mean_exit_s_nn_6": 36.4, "mean_exit_s_nn_12_6": 285.4, "mean_exit_s_nn_18_12_6": 814.6,
@@ -115,8 +116,6 @@ def run(ctx: StudyRun) -> None:
         _summary(ctx, _name(hidden), solved, times, cfg)
         if hidden == BEST:
             best = solved
-            from .driving_dp import sample_figure
-
             sample_figure(ctx, trajs[0], "Figure 4.3 (ADP, 18-12-6-1L, sample run)", "figure_4_3")
     # Table 4.2 / Figure 4.2: k against lambda
     curves = {}
@@ -159,20 +158,11 @@ def run(ctx: StudyRun) -> None:
     solved = adp_policies(pr, cfg, BEST, lane_limit=False)
     times, trajs = evaluate(pr, solved, cfg, driving.driving_x0(lane_limit=False), w0, record=cfg["runs"])
     _summary(ctx, "no_lane_limit", solved, times, cfg)
-    changes = sum(int(t.controls[:-1, 1].sum()) for t in trajs)
-    driven = sum(t.exit_time for t in trajs) * pr.dt
-    ctx.metric("lane_change_period_s_no_lane_limit", round(driven / changes, 2) if changes else None)
+    ctx.metric("lane_change_period_s_no_lane_limit", lane_change_period(trajs, pr.dt))
     # SUMO closed loop of the first 18-12-6-1L policy
-    from ..traffic import sumo_closed_loop
-
-    ep = sumo_closed_loop(problem, best[0][0].policy(), episodes=cfg["sumo_episodes"], seed=1000,
-                          max_steps=cfg["sumo_max_steps"], progress=ctx.progress)
-    ctx.metric("sumo_mean_exit_s_nn_18_12_6", round(ep.mean, 2))
-    ctx.metric("sumo_mean_exit_ci95_s_nn_18_12_6", [round(v, 2) for v in ep.ci95()])
-    ctx.metric("sumo_censored_nn_18_12_6", int(ep.censored.sum()))
-    ctx.metric("sumo_lane_change_period_s_nn_18_12_6",
-               None if ep.lane_change_period is None else round(ep.lane_change_period, 2))
-    ctx.settings.update(sumo_episodes=cfg["sumo_episodes"], sumo_seed=1000, sumo_max_steps=cfg["sumo_max_steps"])
+    sumo_metrics(ctx, problem, best[0][0].policy(), episodes=cfg["sumo_episodes"], max_steps=cfg["sumo_max_steps"],
+                 suffix="_nn_18_12_6", progress=ctx.progress)
+    ctx.settings.update(sumo_episodes=cfg["sumo_episodes"], sumo_max_steps=cfg["sumo_max_steps"])
 
 
 def draw_curves(d):

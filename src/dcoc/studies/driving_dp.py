@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
 
 from ..dp.stochastic import stochastic_value_iteration
 from ..models import driving
 from ..montecarlo import monte_carlo
 from ..stochastic_operator import StochasticOperator
 from ._base import Study, StudyRun, register
+from ._driving import lane_change_period, sample_figure, sumo_metrics
 from ._stochastic import mc_metrics
 
 REFERENCE = {
@@ -63,55 +63,13 @@ def run(ctx: StudyRun) -> None:
         mc_metrics(ctx, mc, "mean_exit", dt=problem.dt, unit=f"_s_n{n}")
         tr = mc.trajectories[0]
         if last:
-            changes = sum(int(t.controls[:-1, 1].sum()) for t in mc.trajectories)
-            driven = sum(t.exit_time for t in mc.trajectories) * problem.dt
-            ctx.metric(f"lane_change_period_s_n{n}", round(driven / changes, 2) if changes else None)
+            ctx.metric(f"lane_change_period_s_n{n}", lane_change_period(mc.trajectories, problem.dt))
             sample_figure(ctx, tr, f"Figure 4.4 (conventional DP, n = {n}, sample run)", "figure_4_4")
-    from ..traffic import sumo_closed_loop
-
-    ep = sumo_closed_loop(problem, policy, episodes=cfg["sumo_episodes"], seed=1000,
-                          max_steps=cfg["sumo_max_steps"], progress=ctx.progress)
     n = max(cfg["grids"])
-    ctx.metric(f"sumo_mean_exit_s_n{n}", round(ep.mean, 2))
-    ctx.metric(f"sumo_mean_exit_ci95_s_n{n}", [round(v, 2) for v in ep.ci95()])
-    ctx.metric(f"sumo_censored_n{n}", int(ep.censored.sum()))
-    ctx.metric(f"sumo_lane_change_period_s_n{n}", None if ep.lane_change_period is None
-               else round(ep.lane_change_period, 2))
-    ctx.metric(f"sumo_mean_abs_accel_n{n}", round(float(ep.mean_abs_accel.mean()), 3))
-    ctx.metric(f"sumo_exit_reasons_n{n}", {r: ep.exit_reasons.count(r) for r in sorted(set(ep.exit_reasons))})
+    ep = sumo_metrics(ctx, problem, policy, episodes=cfg["sumo_episodes"], max_steps=cfg["sumo_max_steps"],
+                      suffix=f"_n{n}", progress=ctx.progress)
     ctx.metric("sumo_step_mean_ms", round(1e3 * float(ep.step_times.mean()), 3) if ep.step_times.size else None)
-    ctx.settings.update(sumo_episodes=cfg["sumo_episodes"], sumo_seed=1000, sumo_max_steps=cfg["sumo_max_steps"],
-                        sumo_x0="the scene SUMO gives after 30 s of warm-up at 80 km/h, L_0 = L_max")
-
-
-def sample_figure(ctx, tr, title: str, name: str) -> None:
-    ctx.figure(name, draw_driving_sample, states=tr.states, controls=tr.controls[:-1], exit_time=tr.exit_time,
-               title=title)
-
-
-def draw_driving_sample(d):
-    from ._plot import plt
-
-    x = np.asarray(d["states"], dtype=float)
-    u = np.asarray(d["controls"], dtype=float).reshape(-1, 2)
-    t = np.arange(x.shape[0]) * driving.DT
-    fig, ax = plt.subplots(2, 2, figsize=(9, 6))
-    ax[0, 0].plot(t, x[:, 0] / x[:, 2], lw=0.6)
-    ax[0, 0].axhline(0.5, color="r", ls=":")
-    ax[0, 0].set_ylabel("T_g,c [s]")
-    ax[0, 1].plot(t, x[:, 1] / x[:, 2], lw=0.6)
-    ax[0, 1].set_ylabel("T_g,o [s]")
-    ax[1, 0].plot(t, x[:, 2], lw=0.6)
-    for v in (driving.V_MIN, driving.V_MAX):
-        ax[1, 0].axhline(v, color="r", ls=":")
-    ax[1, 0].set_ylabel("v_m [m/s]")
-    ax[1, 1].step(t[:-1], u[:, 1], where="post", lw=0.6)
-    ax[1, 1].set_ylabel("l_m")
-    for a in ax[1]:
-        a.set_xlabel("t [s]")
-    fig.suptitle(f"{d['title']}: exit at {d['exit_time'] * driving.DT:.0f} s")
-    fig.tight_layout()
-    return fig
+    ctx.settings.update(sumo_episodes=cfg["sumo_episodes"], sumo_max_steps=cfg["sumo_max_steps"], sumo_L0="L_max")
 
 
 register(Study("driving-dp", "4.5.4", "autonomous driving, stochastic hybrid DP on a SUMO-calibrated model",

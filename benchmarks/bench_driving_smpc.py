@@ -1,0 +1,102 @@
+"""The driving SMPC of Section 5.5.3 per control step, on states of closed loops of the calibrated model (seeded):
+
+- the lane-change MILP (5.51), N = 50: as the controller solves it (the zero-control point as MIP start, and no
+  solve where that point costs 0, i.e. no node leaves G) against a plain HiGHS solve of the same program;
+- the one-lane ACC-MILP (5.55), N = 35: HiGHS without presolve (what the hybrid SMPC uses) against HiGHS's defaults;
+- the whole step of Algorithm 5.3 and of Algorithm 5.4.
+
+Medians and worst cases over the states, the same optimal objective checked for every pair (to 1e-7).
+Dissertation (MATLAB): Algorithm 5.3 mean 81 ms, worst 1.03 s; Algorithm 5.4 mean 17 ms, worst 145 ms.
+
+    python benchmarks/bench_driving_smpc.py [--states 40]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from dcoc.mathprog.solver import HighsSolver
+from dcoc.models import driving
+from dcoc.models.driving_smpc import gap_bound, lane_change_model
+from dcoc.montecarlo import monte_carlo
+from dcoc.smpc import build_tree_program
+from dcoc.smpc.driving import HybridLaneSMPC, LaneChangeSMPC, solve_from_zero
+
+
+def closed_loop_states(count: int):
+    """(x, w) pairs visited by the hybrid SMPC on the calibrated model (seed 0), every few steps."""
+    pr = driving.driving_problem(lane_limit=False)
+    mc = monte_carlo(pr, HybridLaneSMPC(N=35), driving.driving_x0(lane_limit=False), driving.driving_w0(), runs=8,
+                     seed=0, max_steps=200, record=8)
+    pairs = [(x, int(w)) for tr in mc.trajectories for x, w in zip(tr.states[:-1:3], tr.disturbances[:-1:3])]
+    return pairs[:count]
+
+
+def timed(fn):
+    t = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t, out
+
+
+def summary(name, ts):
+    ts = 1e3 * np.asarray(ts)
+    print(f"  {name:44s} median {statistics.median(ts):8.2f} ms  mean {ts.mean():8.2f}  worst {ts.max():8.2f}")
+    return float(np.median(ts)), float(ts.mean())
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--states", type=int, default=40)
+    args = ap.parse_args()
+    pairs = closed_loop_states(args.states)
+    print(f"{len(pairs)} closed-loop states of the hybrid SMPC on the calibrated model")
+    lc = LaneChangeSMPC(N=50)
+    fast, plain, skipped = [], [], 0
+    for x, w in pairs:
+        sc, so, vm = x[:3]
+        tree = lc.trees(w)
+        m = lane_change_model(big=gap_bound((sc, so), vm, int(tree.depth.max())))
+        prog = build_tree_program(m.model, tree, [sc, so, sc, vm], lc.chain.values, kind="milp", E=m.E,
+                                  beta=m.weights(0.01), links=m.links)
+        ta, a = timed(lambda: solve_from_zero(prog, HighsSolver()))
+        tb, b = timed(lambda: HighsSolver().solve(prog))
+        assert abs(a.objective - b.objective) < 1e-7, (a.objective, b.objective)
+        skipped += a.wall_time == 0.0
+        fast.append(ta)
+        plain.append(tb)
+    print("MILP (5.51), N = 50, no time limit:")
+    f = summary("MIP start, no solve where it costs 0", fast)
+    p = summary("plain HiGHS solve", plain)
+    print(f"  ratio of means {p[1] / f[1]:5.2f}x; {skipped} of {len(pairs)} states needed no solve")
+    hy = HybridLaneSMPC(N=35)
+    off, default = [], []
+    for x, w in pairs:
+        sc, vm = x[0], x[2]
+        tree = hy.trees(w)
+        m = hy.follow[0]
+        prog = build_tree_program(m.model, tree, [sc, vm], hy.chain.values, kind="milp", E=m.E,
+                                  beta=m.weights(0.01))
+        ta, a = timed(lambda: HighsSolver(options={"presolve": "off"}).solve(prog))
+        tb, b = timed(lambda: HighsSolver().solve(prog))
+        assert abs(a.objective - b.objective) < 1e-7, (a.objective, b.objective)
+        off.append(ta)
+        default.append(tb)
+    print("ACC-MILP (5.55), N = 35, lane 1:")
+    f = summary("HiGHS without presolve", off)
+    p = summary("HiGHS defaults", default)
+    print(f"  ratio of means {p[1] / f[1]:5.2f}x")
+    print("whole control steps (tree cached, programs built, solved):")
+    for name, ctl in (("Algorithm 5.3 (N = 50, t_max = 1 s)", LaneChangeSMPC(N=50)),
+                      ("Algorithm 5.4 (N = 35, t_max = 1 s)", HybridLaneSMPC(N=35))):
+        for x, w in pairs:
+            ctl(x[None, :3], np.array([0]), np.array([w]))
+        summary(name, [r.wall_time for r in ctl.records])
+        print(f"  {'':44s} fallbacks {ctl.timing()['fallbacks']} of {len(pairs)}")
+
+
+if __name__ == "__main__":
+    main()
