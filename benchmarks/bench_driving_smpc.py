@@ -42,6 +42,16 @@ def timed(fn):
     return time.perf_counter() - t, out
 
 
+def pair(prog, fast, plain, fast_times, plain_times):
+    """Time both solves of ``prog``, check they reach the same objective, and return the fast one's outcome."""
+    ta, a = timed(fast)
+    tb, b = timed(plain)
+    assert abs(a.objective - b.objective) < 1e-7, (a.objective, b.objective)
+    fast_times.append(ta)
+    plain_times.append(tb)
+    return a
+
+
 def summary(name, ts):
     ts = 1e3 * np.asarray(ts)
     print(f"  {name:44s} median {statistics.median(ts):8.2f} ms  mean {ts.mean():8.2f}  worst {ts.max():8.2f}")
@@ -62,12 +72,8 @@ def main():
         m = lane_change_model(big=gap_bound((sc, so), vm, int(tree.depth.max())))
         prog = build_tree_program(m.model, tree, [sc, so, sc, vm], lc.chain.values, kind="milp", E=m.E,
                                   beta=m.weights(0.01), links=m.links)
-        ta, a = timed(lambda: solve_from_zero(prog, HighsSolver()))
-        tb, b = timed(lambda: HighsSolver().solve(prog))
-        assert abs(a.objective - b.objective) < 1e-7, (a.objective, b.objective)
+        a = pair(prog, lambda: solve_from_zero(prog, HighsSolver()), lambda: HighsSolver().solve(prog), fast, plain)
         skipped += a.wall_time == 0.0
-        fast.append(ta)
-        plain.append(tb)
     print("MILP (5.51), N = 50, no time limit:")
     f = summary("MIP start, no solve where it costs 0", fast)
     p = summary("plain HiGHS solve", plain)
@@ -80,11 +86,8 @@ def main():
         m = hy.follow[0]
         prog = build_tree_program(m.model, tree, [sc, vm], hy.chain.values, kind="milp", E=m.E,
                                   beta=m.weights(0.01))
-        ta, a = timed(lambda: HighsSolver(options={"presolve": "off"}).solve(prog))
-        tb, b = timed(lambda: HighsSolver().solve(prog))
-        assert abs(a.objective - b.objective) < 1e-7, (a.objective, b.objective)
-        off.append(ta)
-        default.append(tb)
+        pair(prog, lambda: HighsSolver(options={"presolve": "off"}).solve(prog), lambda: HighsSolver().solve(prog),
+             off, default)
     print("ACC-MILP (5.55), N = 35, lane 1:")
     f = summary("HiGHS without presolve", off)
     p = summary("HiGHS defaults", default)

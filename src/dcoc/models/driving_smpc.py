@@ -12,8 +12,9 @@ l_eta, the same node's indicator, as in (5.60j)-(5.60k) and in the z rows (5.51f
 lane-change penalty (5.60q)-(5.60r) is sum beta_l |l_eta - l_pre(eta)| with l_pre(eta0) = 0; the previous node's
 indicator is carried as a fifth state l_p (l_p' = l, l_p,0 = 0). M_i = -m_i = ``big``: the controllers pass
 :func:`gap_bound`, a bound of |s_1|, |s_2| at every node that admissible accelerations can reach (an exact
-reformulation of (5.48), and far tighter than a fixed large M, which leaves the LP relaxation loose). The rows of G are tightened by ``margin``
-(1e-6) so that a solution on the boundary, within HiGHS's tolerance, is still in the plant's G.
+reformulation of (5.48), and far tighter than a fixed large M, which leaves the LP relaxation loose). The rows of G
+are tightened by ``margin`` (1e-6) so that a solution on the boundary, within HiGHS's tolerance, is still in the
+plant's G.
 """
 
 from __future__ import annotations

@@ -8,7 +8,8 @@ import numpy as np
 from ..models import driving
 from ..montecarlo import monte_carlo
 
-__all__ = ["model_metrics", "dp_policy", "step_metrics", "sumo_metrics", "lane_change_period", "policy_row", "sample_figure"]
+__all__ = ["model_metrics", "dp_policy", "step_metrics", "sumo_metrics", "lane_change_period", "policy_row",
+           "sample_figure"]
 
 
 def lane_change_period(trajectories, dt: float = driving.DT) -> float | None:

@@ -20,8 +20,9 @@ REFERENCE = {"iterations_vi": 6442, "iterations_delta_0.019_zeta_0.95": 2521, "m
 W0 = int(np.argmin(np.abs(acc.LEAD_SPEEDS - acc.CUT_IN_SPEED)))
 MODES = {
     "full": {"deltas": np.round(np.unique(np.concatenate([np.arange(0.0, 0.0301, 0.002), [0.001, 0.019]])),
-                                6).tolist(), "mc_runs": 1000},
-    "quick": {"deltas": [0.0, 0.01, 0.019, 0.025], "mc_runs": 100},
+                                6).tolist(), "mc_runs": 1000, "max_iter": 50_000, "curve_max_iter": 30_000,
+             "mc_max_steps": 200_000},
+    "quick": {"deltas": [0.0, 0.019], "mc_runs": 20, "max_iter": 300, "curve_max_iter": 300, "mc_max_steps": 300},
 }
 
 
@@ -39,16 +40,16 @@ def run(ctx: StudyRun) -> None:
     ctx.note("the lead-vehicle chain is this package's reconstruction (dcoc/models/data/"
              f"{acc.CHAIN_FILE}); iteration counts and exit times depend on it")
     for sweep, sfx in (("jacobi", ""), ("inplace", "_inplace")):
-        conv = stochastic_value_iteration(problem, grid, sweep=sweep, operator=op, max_iter=50_000)
+        conv = stochastic_value_iteration(problem, grid, sweep=sweep, operator=op, max_iter=cfg["max_iter"])
         ctx.metric(f"iterations_vi{sfx}", conv.iterations if conv.success else None)
         damped = stochastic_value_iteration(problem, grid, sweep=sweep, operator=op, learning_rate=0.019,
-                                            damping=0.95, max_iter=50_000)
+                                            damping=0.95, max_iter=cfg["max_iter"])
         ctx.metric(f"iterations_delta_0.019_zeta_0.95{sfx}", damped.iterations if damped.success else None)
         if sweep == "jacobi":
             solution = conv
             curves = {}
             for zeta in (None, 0.95, 0.85):
-                it, _ = delta_curve(problem, grid, op, deltas, zeta, sweep=sweep, max_iter=30_000,
+                it, _ = delta_curve(problem, grid, op, deltas, zeta, sweep=sweep, max_iter=cfg["curve_max_iter"],
                                     progress=ctx.progress)
                 z = "none" if zeta is None else f"{zeta:g}"
                 curves["no damping" if zeta is None else f"zeta = {z}"] = it
@@ -62,7 +63,7 @@ def run(ctx: StudyRun) -> None:
             ctx.metric("value_functions_agree_max_rel", round(float(gap), 6) if damped.success else None)
     x0 = acc.acc_x0()
     runs = cfg["mc_runs"]
-    mc = monte_carlo(problem, solution.policy(), x0, W0, runs=runs, seed=4, max_steps=200_000, record=1,
+    mc = monte_carlo(problem, solution.policy(), x0, W0, runs=runs, seed=4, max_steps=cfg["mc_max_steps"], record=1,
                      progress=ctx.progress)
     mc_metrics(ctx, mc, "mean_exit_time", dt=problem.dt, unit="_s")
     ctx.metric("dp_value_at_x0_s", round(float(solution.policy().value(x0[None])[0, W0]) * problem.dt, 1))

@@ -19,8 +19,9 @@ REFERENCE = {"smpc_mean_exit_s_N100": 3120.7, "dp_mean_exit_s": 2591, "smpc_mean
              "smpc_mean_exit_s_beta_0.05": 1074.1, "smpc_mean_exit_s_beta_0.1": 46.1,
              "smpc_mean_step_ms_N100": 5, "smpc_worst_step_ms_N100": 60}
 W0 = int(np.argmin(np.abs(acc.LEAD_SPEEDS - acc.CUT_IN_SPEED)))
-MODES = {"full": {"smpc_runs": 10, "smpc_cap_steps": 6000, "dp_runs": 1000},
-         "quick": {"smpc_runs": 2, "smpc_cap_steps": 300, "dp_runs": 100}}
+MODES = {"full": {"smpc_runs": 10, "smpc_cap_steps": 6000, "dp_runs": 1000, "dp_max_iter": 50_000,
+                  "dp_max_steps": 200_000},
+         "quick": {"smpc_runs": 1, "smpc_cap_steps": 60, "dp_runs": 20, "dp_max_iter": 300, "dp_max_steps": 300}}
 
 
 def run(ctx: StudyRun) -> None:
@@ -31,8 +32,9 @@ def run(ctx: StudyRun) -> None:
     ctx.settings.update(N=N, smpc_runs_per_beta=runs, max_steps=cap, dp_runs=dp_runs, seed=6, t_max_s=10.0,
                         normalized_leaf_probabilities=True, x0=x0.tolist(), w0=float(acc.LEAD_SPEEDS[W0]),
                         lead_speed_chain=acc.CHAIN_FILE)
-    dp = stochastic_value_iteration(plant, acc.acc_grid(), sweep="jacobi", max_iter=50_000)
-    mc = monte_carlo(plant, dp.policy(), x0, W0, runs=dp_runs, seed=6, max_steps=200_000, progress=ctx.progress)
+    dp = stochastic_value_iteration(plant, acc.acc_grid(), sweep="jacobi", max_iter=cfg["dp_max_iter"])
+    mc = monte_carlo(plant, dp.policy(), x0, W0, runs=dp_runs, seed=6, max_steps=cfg["dp_max_steps"],
+                     progress=ctx.progress)
     mc_metrics(ctx, mc, "dp_mean_exit", dt=acc.DT, unit="_s")
     from ..smpc import build_tree
 

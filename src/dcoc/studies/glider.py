@@ -18,8 +18,10 @@ REFERENCE = {"iterations_vi": 205, "iterations_best_zeta_0.95": 53, "iterations_
              "iterations_vi_inplace": None}
 X0 = np.array([2000.0, 2.5, 1.0])
 W0 = 2  # w_th = 0, w_d = 0
-MODES = {"full": {"delta_step": 0.0005, "printed_max_iter": 2000, "mc_runs": 1000},
-         "quick": {"delta_step": 0.002, "printed_max_iter": 200, "mc_runs": 100}}
+MODES = {"full": {"delta_step": 0.0005, "printed_max_iter": 2000, "mc_runs": 1000, "max_iter": 100_000,
+                  "curve_max_iter": 5000, "mc_max_steps": 100_000},
+         "quick": {"delta_step": 0.015, "printed_max_iter": 200, "mc_runs": 20, "max_iter": 300,
+                   "curve_max_iter": 100, "mc_max_steps": 300}}
 K0 = 1.9
 
 
@@ -32,13 +34,14 @@ def run(ctx: StudyRun) -> None:
                         eps=0.01, initial=1.0, k0=K0, deltas=deltas.tolist(), sweep_named="jacobi",
                         reading="tau = 1 acts as tau = 0 when w_th = 0")
     for sweep, sfx in (("jacobi", ""), ("inplace", "_inplace")):
-        conv = stochastic_value_iteration(problem, grid, sweep=sweep, operator=op)
+        conv = stochastic_value_iteration(problem, grid, sweep=sweep, operator=op, max_iter=cfg["max_iter"])
         ctx.metric(f"iterations_vi{sfx}", conv.iterations if conv.success else None)
-        und = stochastic_value_iteration(problem, grid, sweep=sweep, gain=K0, max_iter=5000, operator=op)
+        und = stochastic_value_iteration(problem, grid, sweep=sweep, gain=K0, max_iter=cfg["curve_max_iter"],
+                                         operator=op)
         ctx.metric(f"status_undamped_k0_1.9{sfx}", und.status)
         curves = {}
         for zeta in (0.95, 0.93):
-            it, _ = delta_curve(problem, grid, op, deltas, zeta, gain=K0, sweep=sweep, max_iter=5000,
+            it, _ = delta_curve(problem, grid, op, deltas, zeta, gain=K0, sweep=sweep, max_iter=cfg["curve_max_iter"],
                                 progress=ctx.progress)
             curves[f"zeta = {zeta:g}"] = it
             n, d = best(deltas, it)
@@ -50,7 +53,8 @@ def run(ctx: StudyRun) -> None:
                     f"figure_4_8_iterations{sfx}")
         if sweep == "jacobi":
             solution = conv
-    dhs = stochastic_value_iteration(glider_problem(d_first=True), glider_grid(d_first=True), sweep="inplace")
+    dhs = stochastic_value_iteration(glider_problem(d_first=True), glider_grid(d_first=True), sweep="inplace",
+                                     max_iter=cfg["max_iter"])
     ctx.metric("iterations_vi_inplace_order_d_h_s", dhs.iterations if dhs.success else None)
     ctx.note("in-place sweeps depend on the state order: (h, s, d, w) takes "
              f"{ctx.metrics['iterations_vi_inplace']}, (d, h, s, w) {dhs.iterations} sweeps")
@@ -62,7 +66,7 @@ def run(ctx: StudyRun) -> None:
              f"sweeps, values grow by 1 per sweep (max {printed.values.max():.0f}); the reading tau = 0 when "
              "w_th = 0 is used")
     runs = cfg["mc_runs"]
-    mc = monte_carlo(problem, solution.policy(), X0, W0, runs=runs, seed=3, max_steps=100_000, record=3,
+    mc = monte_carlo(problem, solution.policy(), X0, W0, runs=runs, seed=3, max_steps=cfg["mc_max_steps"], record=3,
                      progress=ctx.progress)
     mc_metrics(ctx, mc, "mc_mean_exit_time", dt=problem.dt / 60.0, unit="_min")
     ctx.metric("dp_value_at_x0_min", round(float(solution.policy().value(X0[None])[0, W0]) * problem.dt / 60, 2))

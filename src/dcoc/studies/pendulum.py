@@ -17,8 +17,9 @@ REFERENCE = {"iterations_vi": 1690, "iterations_delta_0.00375_zeta_0.95": 488, "
              "iterations_delta_0.00375_zeta_0.95_jacobi": None}
 X0, W0 = np.array([0.0, 0.0]), int(np.argmin(np.abs(W)))
 
-MODES = {"full": {"delta_step": 0.00025, "mc_runs": 50, "mc_cap_steps": 30_000},
-         "quick": {"delta_step": 0.001, "mc_runs": 10, "mc_cap_steps": 2000}}
+MODES = {"full": {"delta_step": 0.00025, "mc_runs": 50, "mc_cap_steps": 30_000, "max_iter": 100_000,
+                  "curve_max_iter": 20_000},
+         "quick": {"delta_step": 0.0025, "mc_runs": 5, "mc_cap_steps": 500, "max_iter": 300, "curve_max_iter": 300}}
 
 
 def run(ctx: StudyRun) -> None:
@@ -29,14 +30,15 @@ def run(ctx: StudyRun) -> None:
     ctx.settings.update(grid=list(grid.shape), controls=len(problem.U), eps=0.01, initial=1.0, gain=1.0,
                         deltas=deltas.tolist(), sweep_named="inplace (Gauss-Seidel, phi slowest, w fastest)")
     for sweep, sfx in (("inplace", ""), ("jacobi", "_jacobi")):
-        conv = stochastic_value_iteration(problem, grid, sweep=sweep, operator=op)
+        conv = stochastic_value_iteration(problem, grid, sweep=sweep, operator=op, max_iter=cfg["max_iter"])
         damped = stochastic_value_iteration(problem, grid, sweep=sweep, learning_rate=0.00375, damping=0.95,
-                                            operator=op)
+                                            operator=op, max_iter=cfg["max_iter"])
         ctx.metric(f"iterations_vi{sfx}", conv.iterations if conv.success else None)
         ctx.metric(f"iterations_delta_0.00375_zeta_0.95{sfx}", damped.iterations if damped.success else None)
         curves = {}
         for zeta, label in ((None, "no damping"), (0.95, "zeta = 0.95"), (0.75, "zeta = 0.75")):
-            it, _ = delta_curve(problem, grid, op, deltas, zeta, sweep=sweep, progress=ctx.progress)
+            it, _ = delta_curve(problem, grid, op, deltas, zeta, sweep=sweep, max_iter=cfg["curve_max_iter"],
+                                progress=ctx.progress)
             curves[label] = it
             z = "none" if zeta is None else f"{zeta:g}"
             ctx.metric(f"iterations_vs_delta_zeta_{z}{sfx}", it)

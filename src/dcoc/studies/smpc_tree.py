@@ -19,8 +19,8 @@ REFERENCE = {"dp_reference_mean_exit": 32.41, "smpc_mean_exit_N100": None, "smpc
 MODES = {
     "full": {"dp_grid_q": 301, "horizon": 300, "dp_runs": 1000, "t_max_s": 10.0,
              "smpc_runs_per_N": {10: 200, 25: 200, 50: 200, 100: 200, 200: 60, 300: 40, 500: 20}},
-    "quick": {"dp_grid_q": 41, "horizon": 120, "dp_runs": 300, "t_max_s": 2.0,
-              "smpc_runs_per_N": {10: 5, 100: 3, 300: 2, 500: 2}},
+    "quick": {"dp_grid_q": 41, "horizon": 120, "dp_runs": 300, "t_max_s": 0.5,
+              "smpc_runs_per_N": {10: 2, 100: 1, 300: 1, 500: 1}},
 }
 
 
@@ -87,8 +87,10 @@ def draw_figure_5_3(d):
     from ._plot import plt
 
     means = np.asarray(d["means"], dtype=float)
+    lo = np.asarray([m if v is None else v for m, v in zip(means, d["lo"])], dtype=float)  # None: a single run
+    hi = np.asarray([m if v is None else v for m, v in zip(means, d["hi"])], dtype=float)
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
-    ax.errorbar(d["N"], means, yerr=[means - np.asarray(d["lo"]), np.asarray(d["hi"]) - means], fmt="ko",
+    ax.errorbar(d["N"], means, yerr=[means - lo, hi - means], fmt="ko",
                 capsize=3, label="SMPC (95 % interval)")
     ax.axhline(d["dp_mean"], color="b", ls="--", label=f"DP reference {d['dp_mean']:.2f}")
     ax.set_xlabel("N")
