@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..mathprog.solver import HighsSolver, SolveOutcome
-from ..models.driving import V_MIN, DrivingCalibration
+from ..models.driving import V_MAX, V_MIN, DrivingCalibration
 from ..models.driving_smpc import (A_MAX, A_MIN, gap_bound, lane_change_model, lane_choice_model,
                                    lane_following_model, smpc_chain)
 from ..result import Status
@@ -68,8 +68,6 @@ class _DrivingSMPCBase(TreeControllerLoop):
         self.N = check_int(self.N, "N", 1)
         self.t_max = check_number(self.t_max, "t_max (seconds)", 0.0, low_inclusive=False)
         self.beta_a = check_number(self.beta_a, "beta_a", 0.0)
-        from ..models.driving import V_MAX
-
         self.v_min = V_MIN if self.v_min is None else self.v_min
         self.v_max = V_MAX if self.v_max is None else self.v_max
         self.chain = smpc_chain(self.calibration)

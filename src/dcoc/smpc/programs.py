@@ -164,7 +164,7 @@ def _penalty_terms(model: LinearDCOC, beta, penalty):
     return np.concatenate(Px), np.concatenate(Pu), np.concatenate(wts)
 
 
-def _penalty_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, inner, x0, offsets, Px, Pu) -> None:
+def _penalty_rows(rb: RowBuilder, model: LinearDCOC, inner, x0, offsets, Px, Pu) -> None:
     """gamma >= P_x x_eta + P_u u_eta and gamma >= -(P_x x_eta + P_u u_eta) for every inner node and term
     (x_eta0 = x0 is a constant); node-major, term-minor, as the columns."""
     n, p = model.n, model.p
@@ -255,7 +255,7 @@ def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t
         k, j = np.nonzero(~np.isnan(fx))
         col_lo[uo + k * p + j] = col_hi[uo + k * p + j] = fx[k, j]
     if has_g:
-        _penalty_rows(rb, model, tree, inner, x0, offsets, Px, Pu)
+        _penalty_rows(rb, model, inner, x0, offsets, Px, Pu)
     if links is not None:
         _link_rows(rb, model, tree, offsets, slot, links)
     _tree_state_rows(rb, model, tree, t0, offsets,

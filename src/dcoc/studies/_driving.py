@@ -19,6 +19,12 @@ def lane_change_period(trajectories, dt: float = driving.DT) -> float | None:
     return round(driven / changes, 2) if changes else None
 
 
+def mean_abs_accel(trajectories) -> float | None:
+    """Mean |a_m| over the steps of recorded runs (None without any step)."""
+    acc = np.concatenate([np.abs(t.controls[:-1, 0]) for t in trajectories])
+    return round(float(acc.mean()), 4) if acc.size else None
+
+
 def model_metrics(ctx, problem, controller, x0, w0, *, runs: int, seed: int, max_steps: int, prefix: str = "",
                   suffix: str = "", progress: bool = False):
     """Monte Carlo of ``controller`` on the calibrated hybrid model, every run recorded: mean_exit_s, its 95 %
@@ -36,8 +42,7 @@ def model_metrics(ctx, problem, controller, x0, w0, *, runs: int, seed: int, max
     ctx.metric(key("runs"), s["runs"])
     ctx.metric(key("censored"), s["censored"])
     ctx.metric(key("lane_change_period_s"), lane_change_period(mc.trajectories, problem.dt))
-    acc = np.concatenate([np.abs(t.controls[:-1, 0]) for t in mc.trajectories])
-    ctx.metric(key("mean_abs_accel"), round(float(acc.mean()), 4) if acc.size else None)
+    ctx.metric(key("mean_abs_accel"), mean_abs_accel(mc.trajectories))
     if s["censored"]:
         ctx.note(f"{key('mean_exit_s')}: {s['censored']} of {s['runs']} runs still in G at {max_steps} s "
                  "(censored); the mean counts them at the cap and is a lower bound")
@@ -88,10 +93,9 @@ def policy_row(mc, ep, step_ms, dt: float = driving.DT) -> dict:
     def per_min(period):
         return None if period is None else round(60.0 / period, 3)
 
-    acc = np.concatenate([np.abs(t.controls[:-1, 0]) for t in mc.trajectories])
     return {"model_mean_exit_s": round(float(mc.exit_times.mean()) * dt, 2),
             "model_lane_changes_per_min": per_min(lane_change_period(mc.trajectories, dt)),
-            "model_mean_abs_accel": round(float(acc.mean()), 4) if acc.size else None,
+            "model_mean_abs_accel": mean_abs_accel(mc.trajectories),
             "sumo_mean_exit_s": round(ep.mean, 2), "sumo_lane_changes_per_min": per_min(ep.lane_change_period),
             "sumo_mean_abs_accel": round(float(ep.mean_abs_accel.mean()), 3),
             "step_mean_ms": None if step_ms is None else round(float(step_ms), 3)}
