@@ -87,11 +87,19 @@ class GeoNSModel:
     def fine_step(self, x, u) -> np.ndarray:
         """One 10-s step of (2.77) at an integer step t = x[3]."""
         x = np.asarray(x, dtype=float)
-        u = float(np.asarray(u).reshape(-1)[0])
-        t = int(round(x[3]))
-        r, v = x[0], x[1]
-        return np.array([r + DT * v, v + DT * (-self.n0**2 * r + u + self.a_p[t]), x[2] - DT * abs(u) / U_NORM,
-                         t + 1.0])
+        return np.array(self.fine_steps(x, float(np.asarray(u).reshape(-1)[0]), 1)[0])
+
+    def fine_steps(self, x, u: float, k: int):
+        """``k`` 10-s steps of (2.77) with u held, in scalar arithmetic (bit-identical to ``fine_step``; a closed
+        loop of 10^5 steps takes seconds instead of minutes): the list of the k states, each a tuple."""
+        r, v, f, t = float(x[0]), float(x[1]), float(x[2]), int(round(float(x[3])))
+        a_p, n2, du = self.a_p, self.n0**2, DT * abs(u) / U_NORM
+        out = []
+        for _ in range(k):
+            r, v, f = r + DT * v, v + DT * (-n2 * r + u + float(a_p[t])), f - du
+            t += 1
+            out.append((r, v, f, float(t)))
+        return out
 
     @staticmethod
     def in_G(x) -> np.ndarray:

@@ -25,6 +25,8 @@ follows the printed equations (``reading='printed'``, the default); ``reading='A
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ..grid import Grid, gd
@@ -189,20 +191,26 @@ class RocketAttitudeModel:
                 & (x[..., 5] <= T_BURN + 1e-9))
 
     def problem(self) -> Problem:
-        from ..kernels import jit
-
-        lim2, t_end = THETA_LIMIT**2 * (1 + 1e-12), T_BURN + 1e-9
-
-        @jit
-        def inside(x):
-            return x[2] * x[2] + x[3] * x[3] <= lim2 and x[4] >= -1e-9 and x[5] <= t_end
-
         G = Predicate(self.in_G, 6, bounds=([-np.inf, -np.inf, -THETA_LIMIT, -THETA_LIMIT, 0.0, 0.0],
                                             [np.inf, np.inf, THETA_LIMIT, THETA_LIMIT, np.inf, T_BURN]),
-                      name="attitude cone, propellant, burn", jit_fn=inside)
+                      name="attitude cone, propellant, burn", jit_fn=_compiled_inside())
         U = control_product([-U_MOMENT, 0.0, U_MOMENT], [-U_MOMENT, 0.0, U_MOMENT])
         return Problem(self.step, G, U, name="rocket-attitude", jit_dynamics=self.jit_step(),
                        state_names=["omega1", "omega2", "theta1", "theta2", "m", "t"], dt=DT)
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled_inside():
+    """``in_G`` compiled for one state; the same for every parameter set, so compiled once."""
+    from ..kernels import jit
+
+    lim2, t_end = THETA_LIMIT**2 * (1 + 1e-12), T_BURN + 1e-9
+
+    @jit
+    def inside(x):
+        return x[2] * x[2] + x[3] * x[3] <= lim2 and x[4] >= -1e-9 and x[5] <= t_end
+
+    return inside
 
 
 def rocket_grid(n_omega: int = 29, n_theta: int = 17, n_m: int = 160, n_t: int = 40) -> Grid:

@@ -51,11 +51,12 @@ def open_loop_table(ctx, model, x0, *, milp_N, lp_N, milp_alphas, alpha_lp_for_m
     return best
 
 
-def mpc_runs(ctx, model, x0, alpha, *, runs, suffix="", extra_alphas=()):
+def mpc_runs(ctx, model, x0, alpha, *, runs, suffix="", extra_alphas=(), rebuild=True):
     """Algorithm 3.3 with N_ub = inf and tau_lb,0 = tau(x0, {0}): exit time and per-step times, with model reuse
-    (the default) and rebuilt LPs (``_rebuild``), each over ``runs`` repetitions (times pooled over all steps)."""
+    (the default) and, where ``rebuild``, rebuilt LPs (``_rebuild``), each over ``runs`` repetitions (times pooled
+    over all steps)."""
     out = {}
-    for reuse, tag in ((True, ""), (False, "_rebuild")):
+    for reuse, tag in ((True, ""), (False, "_rebuild"))[:2 if rebuild else 1]:
         steps, res = [], None
         for _ in range(runs):
             res = lp_mpc(model, x0, alpha, reuse=reuse)

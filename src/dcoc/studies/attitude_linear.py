@@ -17,8 +17,12 @@ REFERENCE = {"zero_control_exit": 54, "milp_iter_exit": 172, "lp_direct_N225_exi
              "lp_iter_alpha50_exit": 172, "lp_iter_alpha75_exit": 172, "mpc_mean_step_ms": 330,
              "mpc_worst_step_ms": 1140, "milp_direct_N225_worst_ms": 6890, "milp_iter_alpha5_worst_ms": 1390}
 
-MODES = {"full": {"timing_repeats": 10, "light_printed": False, "mpc_runs": 3},
-         "quick": {"timing_repeats": 1, "light_printed": True, "mpc_runs": 1}}
+MILP_N = (175, 200, 225)
+# quick: no printed model, no rebuilt-LP MPC, MILP-direct at N = 175 only (the keys of N = 200, 225 None)
+MODES = {"full": {"timing_repeats": 10, "printed": True, "mpc_runs": 3, "mpc_rebuild": True,
+                  "milp_direct_N": list(MILP_N)},
+         "quick": {"timing_repeats": 1, "printed": False, "mpc_runs": 1, "mpc_rebuild": False,
+                   "milp_direct_N": [175]}}
 
 
 def run(ctx: StudyRun) -> None:
@@ -28,20 +32,25 @@ def run(ctx: StudyRun) -> None:
                         mpc_alpha_lp=50, N_ub="inf", milp_time_limit_s=120,
                         linearization="Jacobian at omega = 0, wheels (190, -100), Euler angles 0; Euler, dt = 2 s")
     results = {}
-    for which, sfx in (("physical", ""), ("printed", "_printed")):
+    for which, sfx in (("physical", ""), ("printed", "_printed"))[:2 if cfg["printed"] else 1]:
         model = attitude_linear_model(which)
-        light = cfg["light_printed"] and which == "printed"  # its optimum of some 650 steps makes the MILPs slow
-        best = open_loop_table(ctx, model, X0, milp_N=() if light else (175, 200, 225), lp_N=(175, 200, 225),
-                               milp_alphas=(5,) if light else (5, 10, 15), alpha_lp_for_milp=50,
-                               lp_alphas=(50,) if light else (25, 50, 75), repeats=repeats, time_limit=120,
-                               suffix=sfx)
+        best = open_loop_table(ctx, model, X0, milp_N=tuple(cfg["milp_direct_N"]), lp_N=MILP_N,
+                               milp_alphas=(5, 10, 15), alpha_lp_for_milp=50, lp_alphas=(25, 50, 75),
+                               repeats=repeats, time_limit=120, suffix=sfx)
+        for N in sorted(set(MILP_N) - set(cfg["milp_direct_N"])):
+            for k in ("exit", "status", "worst_ms", "median_ms"):
+                ctx.metric(f"milp_direct_N{N}_{k}{sfx}", None)
         mpc = None
         if which == "physical":  # the printed model's 650-step optimum makes every MPC LP four times longer
-            mpc = mpc_runs(ctx, model, X0, 50, runs=cfg["mpc_runs"], suffix=sfx)
+            mpc = mpc_runs(ctx, model, X0, 50, runs=cfg["mpc_runs"], suffix=sfx, rebuild=cfg["mpc_rebuild"])
         results[which] = (model, best, mpc)
-    ctx.note("printed B and d (Section 3.4.1.2) differ from the linearization of the stated physics by a dropped "
-             f"leading digit; with them the optimum is {ctx.metrics['milp_iter_exit_printed']} steps, with the "
-             f"linearization {ctx.metrics['milp_iter_exit']}")
+    if cfg["printed"]:
+        ctx.note("printed B and d (Section 3.4.1.2) differ from the linearization of the stated physics by a dropped "
+                 f"leading digit; with them the optimum is {ctx.metrics['milp_iter_exit_printed']} steps, with the "
+                 f"linearization {ctx.metrics['milp_iter_exit']}")
+    if ctx.quick:
+        ctx.note("quick mode: MILP-direct at N = 175 only (N = 200, 225: None), the MPC without the rebuilt-LP "
+                 "variant, the printed matrices not run")
     _figure(ctx, results["physical"])
 
 

@@ -28,23 +28,25 @@ def closed_loop(model: GeoNSModel, policy, x0):
     x = np.asarray(x0, dtype=float).copy()
     states, controls = [x.copy()], []
     end = model.horizon + model.coast_steps
-    for t in range(end):
-        if t % STEPS == 0:
-            if t < model.horizon:
-                u = float(np.asarray(policy(x[None]))[0, 0])
-            elif x[2] < 1.0 - 1e-9:
-                u = 0.0
-            else:
-                return np.array(states), np.array(controls), None, "fuel left at the horizon"
-        controls.append(u)
-        x = model.fine_step(x, u)
-        states.append(x.copy())
-        if not model.in_G(x):
-            return np.array(states), np.array(controls), t + 1, "exit"
+    for t in range(0, end, STEPS):
+        if t < model.horizon:
+            u = float(np.asarray(policy(x[None]))[0, 0])
+        elif x[2] < 1.0 - 1e-9:
+            u = 0.0
+        else:
+            return np.array(states), np.array(controls), None, "fuel left at the horizon"
+        block = np.array(model.fine_steps(x, u, min(STEPS, end - t)))
+        out = np.flatnonzero(~model.in_G(block))
+        k = int(out[0]) + 1 if out.size else len(block)
+        controls += [u] * k
+        states += list(block[:k])
+        x = block[k - 1]
+        if out.size:
+            return np.array(states), np.array(controls), t + k, "exit"
     return np.array(states), np.array(controls), None, "inside G at the end of the coast"
 
 MODES = {"full": {"grid": "nominal", "reduced_grid": [15, 15, 11, 60]},
-         "quick": {"grid": [15, 15, 11, 60], "reduced_grid": [9, 9, 11, 30]}}
+         "quick": {"grid": [11, 11, 11, 40], "reduced_grid": [7, 7, 11, 20]}}
 
 
 def run(ctx: StudyRun) -> None:
@@ -84,7 +86,7 @@ def run(ctx: StudyRun) -> None:
              "104 GB for the conventional VI's successor operator (24 GB here); the matrix-free base-trajectory "
              "pass would fit but needs about 56 times the nominal grid's time")
     if ctx.quick:
-        ctx.note("quick mode: a 15 x 15 x 11 x 60 grid replaces the nominal one (keys filled, numbers not comparable)")
+        ctx.note("quick mode: an 11 x 11 x 11 x 40 grid replaces the nominal one (keys filled, numbers not comparable)")
     _figures(ctx, model, runs)
 
 

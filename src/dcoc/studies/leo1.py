@@ -42,7 +42,7 @@ MODES = {
              "adaptive_k0": [0.5, 1.0, 1.5, 2.0],
              "adaptive_deltas": np.round(np.arange(0.001, 0.0151, 0.001), 3).tolist(), "max_days": 400.0,
              "fuel_per_week": True},
-    "quick": {"grid": [24, 10, 8, 6], "gains": [1.0, 2.75, 3.0], "adaptive_k0": [2.0], "adaptive_deltas": [0.013],
+    "quick": {"grid": [16, 8, 6, 5], "gains": [1.0, 2.75, 3.0], "adaptive_k0": [2.0], "adaptive_deltas": [0.013],
               "max_days": 2.0, "fuel_per_week": False},
 }
 

@@ -35,9 +35,11 @@ S_WEIGHT = np.diag([1e6, 10.0, 1e6, 1e6, 1e6, 1e6])
 MPC_DT = 100.0
 CONTROLLERS = (("pwlin", "linear", True), ("pwconst", "constant", True), ("nodist", "linear", False))
 
+# quick: three sampling periods, a looser plant tolerance, no sensitivity runs (12 closed loops of the plant)
 MODES = {"full": {"dts": [10.0, 20.0, 50.0, 100.0, 200.0, 300.0, 500.0], "timing_repeats": 5,
-                  "plant_rtol": 1e-11, "plant_atol": 1e-10},
-         "quick": {"dts": [50.0, 100.0, 200.0], "timing_repeats": 1, "plant_rtol": 1e-9, "plant_atol": 1e-9}}
+                  "plant_rtol": 1e-11, "plant_atol": 1e-10, "sensitivity": True},
+         "quick": {"dts": [50.0, 100.0, 200.0], "timing_repeats": 1, "plant_rtol": 1e-9, "plant_atol": 1e-9,
+                   "sensitivity": False}}
 
 
 def case_problem(case: int):
@@ -153,7 +155,7 @@ def _mpc_results(ctx, case, orbit, model, problem, x0, T, cfg) -> dict:
             ctx.metric(f"mpc_step_worst_ms{sfx}", 1e3 * tr.max_step_time)
             ctx.metric(f"mpc_step_mean_ms{sfx}", 1e3 * tr.mean_step_time)
             out = dict(t=tr.t * dt, states=tr.states, controls=tr.controls[:-1, :3])
-    if case == 1:
+    if case == 1 and cfg["sensitivity"]:
         _sensitivity(ctx, orbit, problem, x0, T, mats, cfg)
     return out
 

@@ -39,7 +39,7 @@ def _outcome(ctx, suffix, problem_plant, policy, value_fn, *, dv_key="delta_v_cr
 
 MODES = {"full": {"grids": {name: list(GRIDS[name]) for name in ("sparse", "dense", "nominal")},
                   "readings_grid": [11, 9, 16]},
-         "quick": {"grids": {"nominal": [7, 5, 8]}, "readings_grid": [5, 5, 6]}}
+         "quick": {"grids": {"nominal": [7, 5, 8]}, "readings_grid": None}}  # quick: no readings comparison
 
 
 def run(ctx: StudyRun) -> None:
@@ -78,13 +78,14 @@ def run(ctx: StudyRun) -> None:
     for label, scale in ROBUSTNESS:  # the nominal policy on plants with scaled disturbances (Table 2.10)
         plant = RocketAttitudeModel(RocketParameters(scale=scale)).problem()
         _outcome(ctx, f"_{label}", plant, policy, vf, dv_key="delta_v")
-    _readings(ctx, cfg["readings_grid"])
+    if cfg["readings_grid"] is not None:
+        _readings(ctx, cfg["readings_grid"])
     if ctx.quick:
         for k in ("survival_s", "propellant_left_kg", "delta_v_criterion", "tcomp_s"):
             for name in ("sparse", "dense"):
                 ctx.metric(f"{k}_{name}", None)
         ctx.note("quick mode: a 7 x 7 x 5 x 5 x 160 x 8 grid replaces the nominal one, the sparse and dense grids "
-                 "are not run (keys filled, numbers not comparable)")
+                 "and the readings comparison are not run (keys filled, numbers not comparable)")
     _figure(ctx, tr, vf)
 
 

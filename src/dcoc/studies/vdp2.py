@@ -20,8 +20,9 @@ REFERENCE = {"exit_bt_nominal_1u": 627, "exit_vi_nominal_1u": 625, "exit_bt_dens
 CASES = (("1u", "nominal-1u", "nominal_1u", 150), ("1u", "dense-1u", "dense_1u", 600),
          ("2u", "nominal-2u", "nominal_2u", 100))
 
-MODES = {"full": {"coarse_grids": False, "steps_grid": [21, 21, 1001]},
-         "quick": {"coarse_grids": True, "steps_grid": [11, 11, 301]}}
+# quick: no dense grid (its keys None), a coarse two-control grid, the layer pass on the small grid only
+MODES = {"full": {"coarse_grids": False, "dense": True, "layered_on_nominal": True, "steps_grid": [21, 21, 1001]},
+         "quick": {"coarse_grids": True, "dense": False, "layered_on_nominal": False, "steps_grid": [6, 6, 301]}}
 
 
 def run(ctx: StudyRun) -> None:
@@ -30,10 +31,15 @@ def run(ctx: StudyRun) -> None:
                         omega_reading="5 rad/s in sin(omega t dt)", i_th={c[2]: c[3] for c in CASES})
     curves = {}
     for controls, grid_name, key, i_th in CASES:
+        if grid_name == "dense-1u" and not cfg["dense"]:
+            for name in ("bt", "vi"):
+                for k in ("exit", "delta_v", "tcomp_s", "iterations", "status"):
+                    ctx.metric(f"{k}_{name}_{key}", None)
+            continue
         problem = vdp2_problem(controls)
         grid = vdp2_grid(grid_name)
-        if cfg["coarse_grids"] and grid_name != "nominal-1u":
-            grid = vdp2_grid("nominal-1u") if controls == "1u" else _coarse_2u()
+        if cfg["coarse_grids"] and grid_name == "nominal-2u":
+            grid = _coarse_2u()
         base = [0.0, 5.0] if controls == "1u" else None
         results = {}
         try:
@@ -58,14 +64,14 @@ def run(ctx: StudyRun) -> None:
             ctx.metric(f"status_{name}_{key}", r.status)
             vf = r.value_function()
             curves[(key, name)] = (tr.states, vf(tr.states))
-    _layered_against_global(ctx, cfg["steps_grid"])
+    _layered_against_global(ctx, cfg["steps_grid"], cfg["layered_on_nominal"])
     if ctx.quick:
-        ctx.note("quick mode: the dense and two-control grids are replaced by coarse ones (keys filled, numbers "
-                 "not comparable)")
+        ctx.note("quick mode: the dense grid is not run (its keys None), the two-control grid is a coarse one "
+                 "(numbers not comparable), the layer pass runs on the small grid only")
     _figures(ctx, curves)
 
 
-def _layered_against_global(ctx, steps_grid):
+def _layered_against_global(ctx, steps_grid, on_nominal=True):
     """Both solver paths for the time-augmented problem: on the nominal grid and on a grid of one time step per
     layer (where the backward layer pass needs about one sweep per layer)."""
     from ..grid import Grid, gd
@@ -73,7 +79,8 @@ def _layered_against_global(ctx, steps_grid):
     problem = vdp2_problem("1u")
     q1, q2, nt = steps_grid
     fine_t = Grid([gd(1.0, 2.0, q1), gd(1.0, 2.0, q2), np.arange(0.0, float(nt))])
-    for label, grid in (("nominal_1u", vdp2_grid("nominal-1u")), ("steps_1u", fine_t)):
+    grids = (("nominal_1u", vdp2_grid("nominal-1u")), ("steps_1u", fine_t))
+    for label, grid in grids[0 if on_nominal else 1:]:
         lay = layered_value_iteration(problem, grid, 2, eps=1e-3)
         glob = value_iteration(problem, grid, initial=0.0, eps=1e-3, max_iter=20_000, sweep="inplace")
         ctx.metric(f"layered_equivalent_sweeps_{label}", lay.info["equivalent_global_sweeps"])

@@ -32,7 +32,7 @@ GAIN, EPS = 1.8, 0.1
 
 MODES = {"full": {"gains": np.round(np.arange(0.6, 4.81, 0.2), 2).tolist(), "optimize": "every", "max_iter": 500,
                   "fine_grid_q": 400, "seed": 0, "nn_max_iter": 300},
-         "quick": {"gains": [1.8, 4.2], "optimize": "never", "max_iter": 60, "fine_grid_q": 60, "seed": 0,
+         "quick": {"gains": [1.8, 4.2], "optimize": "never", "max_iter": 60, "fine_grid_q": 40, "seed": 0,
                    "nn_max_iter": 3}}
 # Algorithm 4.1's network and training settings (Section 4.5.4), applied to this deterministic problem
 NN = dict(hidden=(18, 12, 6), learning_rate=5e-4, momentum=0.85, batch_size=50)

@@ -16,8 +16,10 @@ REFERENCE = {f"exit_time_q{q}": v for q, v in zip(Q0, (52, 58, 59, 59, 59, 59))}
 REFERENCE["iterations_k1.5_q25"] = 77
 REFERENCE.update({f"exit_time_q{q}_mu1": None for q in Q0})
 REFERENCE.update(optimum_fine_dp=None, optimum_fine_dp_mu1=None)
-MODES = {"full": {"gains_q25": np.round(np.arange(0.2, 2.01, 0.05), 2).tolist(), "fine_grid_q": 400},
-         "quick": {"gains_q25": [0.5, 1.0, 1.5, 1.9, 1.95], "fine_grid_q": 100}}
+# quick: five gains, a coarser fine DP, no eigenvalue estimate of the gain limit (ARPACK, 30 s; its key None)
+MODES = {"full": {"gains_q25": np.round(np.arange(0.2, 2.01, 0.05), 2).tolist(), "fine_grid_q": 400,
+                  "gain_limit": True},
+         "quick": {"gains_q25": [0.5, 1.0, 1.5, 1.9, 1.95], "fine_grid_q": 50, "gain_limit": False}}
 
 
 VI = VISettings(initial=1.0, eps=0.1, max_iter=3000)  # Section 2.6.2.1: V0 = 1, stop at max |e| <= 0.1
@@ -46,8 +48,8 @@ def run(ctx: StudyRun) -> None:
             ctx.metric(f"tcomp_s_q{q0}{suffix}", round(res.wall_time, 3))
             if q0 == 25:
                 trajectories[mu] = traj
-                k_lim, _ = jacobi_gain_limit(problem, res.grid, res.values)
-                ctx.metric(f"jacobi_gain_limit_linearized_q25{suffix}", round(k_lim, 3))
+                k_lim = jacobi_gain_limit(problem, res.grid, res.values)[0] if cfg["gain_limit"] else None
+                ctx.metric(f"jacobi_gain_limit_linearized_q25{suffix}", None if k_lim is None else round(k_lim, 3))
                 ctx.metric(f"delta_v_dis_q25{suffix}",
                            round(delta_v_dis(float(res.value_function()(X0)), traj.exit_time), 4))
         iters, statuses = [], []
