@@ -32,7 +32,10 @@ def _calibrate_traffic(args) -> int:
 
 
 def main(argv=None) -> int:
+    from ._version import __version__
+
     parser = argparse.ArgumentParser(prog="dcoc", description="Drift counteraction optimal control")
+    parser.add_argument("--version", action="version", version=f"dcoc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("studies", help="list the case studies")
     run = sub.add_parser("run", help="run a case study")
