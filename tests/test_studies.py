@@ -106,3 +106,33 @@ def test_compare_finds_changed_metrics(tmp_path, capsys):
     (b / "results.json").write_text(json.dumps(res))
     assert main(["compare", str(a), str(b)]) == 1
     assert "exit_time_optimal: 17 -> 16" in capsys.readouterr().out
+
+
+def test_set_overrides_settings_checked_recorded_and_kept_apart(tmp_path, capsys, monkeypatch):
+    def echo(ctx):
+        ctx.metric("x", sum(ctx.config["xs"]) * ctx.config["scale"])
+
+    modes = {"full": {"xs": [1, 2], "scale": 1.0, "name": "a"}, "quick": {"xs": [1], "scale": 1.0, "name": "a"}}
+    register(Study("_echo", "0", "test", {"x": None}, echo, modes))
+    try:
+        res = run_study("_echo", out=tmp_path / "o", progress=False, log=lambda s: None,
+                        overrides={"xs": [1, 2, 3], "scale": 2})
+        assert res["metrics"]["x"] == 12.0 and res["settings"]["overrides"] == {"xs": [1, 2, 3], "scale": 2}
+        assert res["settings"]["config"] == {"xs": [1, 2, 3], "scale": 2.0, "name": "a"}
+        assert REGISTRY["_echo"].config(False)["xs"] == [1, 2]  # the study's own settings are untouched
+        for bad, word in (({"nope": 1}, "no setting 'nope'"), ({"xs": 3}, "expects a list"),
+                          ({"scale": "big"}, "expects a number"), ({"name": True}, "expects a string")):
+            with pytest.raises(ValueError, match=word):
+                run_study("_echo", out=tmp_path / "bad", progress=False, log=lambda s: None, overrides=bad)
+        assert not (tmp_path / "bad").exists()  # refused before anything was written
+        monkeypatch.chdir(tmp_path)
+        assert main(["run", "_echo", "--set", "xs=[5]", "--set", "name=b", "--no-progress"]) == 0
+        on_disk = json.loads((tmp_path / "results" / "_echo-set" / "results.json").read_text())
+        assert on_disk["metrics"]["x"] == 5.0 and on_disk["settings"]["config"]["name"] == "b"
+        assert not (tmp_path / "results" / "_echo").exists()  # never in the folder of the study's own settings
+        capsys.readouterr()
+        assert main(["run", "_echo", "--set", "xs"]) == 2 and "KEY=VALUE" in capsys.readouterr().err
+        assert main(["run", "_echo", "--set", "runs=3"]) == 2 and "no setting 'runs'" in capsys.readouterr().err
+        assert main(["run", "all", "--set", "xs=[1]"]) == 2 and "one study" in capsys.readouterr().err
+    finally:
+        REGISTRY.pop("_echo")

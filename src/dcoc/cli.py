@@ -43,6 +43,9 @@ def main(argv=None) -> int:
     run.add_argument("--quick", action="store_true", help="smaller grids / fewer runs, finishes in seconds")
     run.add_argument("--out", default=None, help="output folder (default results/STUDY, results/STUDY-quick)")
     run.add_argument("--no-progress", action="store_true", help="no progress bars")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="replace one of the mode's settings (VALUE in JSON, e.g. runs=100 or grids=[2,3]; "
+                          "repeatable); the run goes to results/STUDY-set unless --out is given")
     plot = sub.add_parser("plot", help="redraw the figures of a run from its results.json")
     plot.add_argument("dir", help="the output folder of a run (holding results.json)")
     cmp_ = sub.add_parser("compare", help="compare the metrics of two runs (or two folders of runs) key by key")
@@ -103,6 +106,10 @@ def main(argv=None) -> int:
     if args.study == "all":
         from pathlib import Path
 
+        if args.set:
+            print("dcoc: --set applies to one study, not to 'all'", file=sys.stderr)
+            return 2
+
         from .studies.report import write_report
 
         root = Path(args.out or ("results/all-quick" if args.quick else "results/all"))
@@ -118,7 +125,13 @@ def main(argv=None) -> int:
         print(f"dcoc: unknown study {args.study!r}; known: {', '.join(REGISTRY)}", file=sys.stderr)
         return 2
     try:
-        run_study(args.study, quick=args.quick, out=args.out, progress=not args.no_progress)
+        overrides = _overrides(args.set)
+        REGISTRY[args.study].config(args.quick, overrides)  # a bad setting is refused before any work
+    except ValueError as exc:
+        print(f"dcoc: {exc}", file=sys.stderr)
+        return 2
+    try:
+        run_study(args.study, quick=args.quick, out=args.out, progress=not args.no_progress, overrides=overrides)
     except KeyboardInterrupt:
         print("dcoc: interrupted; no results file was written", file=sys.stderr)
         return 130
@@ -126,6 +139,22 @@ def main(argv=None) -> int:
         print(f"dcoc: {exc}", file=sys.stderr)
         return 2
     return 0
+
+
+def _overrides(items) -> dict:
+    """``KEY=VALUE`` pairs of ``--set``, each VALUE read as JSON (a bare word stays a string)."""
+    import json
+
+    out = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--set expects KEY=VALUE, got {item!r}")
+        try:
+            out[key.strip()] = json.loads(text)
+        except json.JSONDecodeError:
+            out[key.strip()] = text
+    return out
 
 
 if __name__ == "__main__":  # pragma: no cover

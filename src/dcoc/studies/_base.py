@@ -69,8 +69,31 @@ class Study:
         if missing:
             raise ValueError(f"study {self.id}: the modes declare different settings {sorted(missing)}")
 
-    def config(self, quick: bool) -> Mapping:
-        return MappingProxyType(dict(self.modes["quick" if quick else "full"]))
+    def config(self, quick: bool, overrides: Mapping | None = None) -> Mapping:
+        """The mode's settings, with ``overrides`` (a subset of its keys, each of the default's kind) applied."""
+        cfg = dict(self.modes["quick" if quick else "full"])
+        for key, value in (overrides or {}).items():
+            if key not in cfg:
+                raise ValueError(f"study {self.id} has no setting {key!r}; its settings: {', '.join(sorted(cfg))}")
+            default = cfg[key]
+            if default is not None and _kind(value) != _kind(default):
+                raise ValueError(f"setting {key!r} of study {self.id} expects a {_kind(default)} like "
+                                 f"{json.dumps(default)}, got {json.dumps(value)}")
+            cfg[key] = float(value) if isinstance(default, float) and _kind(value) == "number" else value
+        return MappingProxyType(cfg)
+
+
+def _kind(value) -> str:
+    """The JSON kind of a setting: overrides keep it (a number may stand for a number, a list for a list)."""
+    if isinstance(value, bool):
+        return "boolean"
+    if isinstance(value, (int, float)):
+        return "number"
+    if isinstance(value, (list, tuple)):
+        return "list"
+    if isinstance(value, dict):
+        return "mapping"
+    return "string" if isinstance(value, str) else ("null" if value is None else type(value).__name__)
 
 
 REGISTRY: dict[str, Study] = {}
@@ -191,17 +214,25 @@ def _fmt(v, width: int = 36) -> str:
 
 
 def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None = None, progress: bool = True,
-              log: Callable[[str], None] = print) -> dict:
-    """Run a study and write DIR/results.json (atomically, last) and its figures; returns the results dict."""
+              log: Callable[[str], None] = print, overrides: Mapping | None = None) -> dict:
+    """Run a study and write DIR/results.json (atomically, last) and its figures; returns the results dict.
+    ``overrides`` replaces some of the mode's settings (``dcoc run STUDY --set KEY=VALUE``); results.json records
+    them, and such a run goes to results/STUDY-set (results/STUDY-quick-set) unless ``out`` is given, so that it
+    never replaces a run of the study's own settings."""
     if study_id not in REGISTRY:
         raise KeyError(f"unknown study {study_id!r}; known: {', '.join(sorted(REGISTRY))}")
     study = REGISTRY[study_id]
-    out = Path(out) if out is not None else Path("results") / (f"{study_id}-quick" if quick else study_id)
+    config = study.config(quick, overrides)  # checked before anything is written
+    if out is None:
+        out = Path("results") / (study_id + ("-quick" if quick else "") + ("-set" if overrides else ""))
+    out = Path(out)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"--out {out} is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    run = StudyRun(quick=quick, out=out, progress=progress, log=log, config=study.config(quick))
+    run = StudyRun(quick=quick, out=out, progress=progress, log=log, config=config)
     run.settings["config"] = dict(run.config)
+    if overrides:
+        run.settings["overrides"] = dict(overrides)
     t0 = time.perf_counter()
     study.run(run)
     wall = time.perf_counter() - t0
