@@ -19,15 +19,22 @@ def _calibrate_traffic(args) -> int:
     from .traffic import calibrate_from_sumo
 
     try:
-        cal = calibrate_from_sumo(args.steps, args.seed, episode_steps=args.episode_steps, progress=True)
+        if args.acc_lead:
+            from .traffic import calibrate_lead_speed
+
+            text = calibrate_lead_speed(args.steps, args.seed, episode_steps=args.episode_steps, progress=True)
+            summary = "lead-speed transition counts"
+        else:
+            cal = calibrate_from_sumo(args.steps, args.seed, episode_steps=args.episode_steps, progress=True)
+            text, summary = cal.to_json(), cal.coverage()
     except (ValueError, ImportError) as exc:
         print(f"dcoc: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out)
+    out = Path(args.out or ("acc_lead_speed_sumo.json" if args.acc_lead else "driving_calibration.json"))
     tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(cal.to_json())
+    tmp.write_text(text)
     os.replace(tmp, out)
-    print(f"wrote {out}: {cal.coverage()}")
+    print(f"wrote {out}: {summary}")
     return 0
 
 
@@ -59,7 +66,10 @@ def main(argv=None) -> int:
     cal.add_argument("--seed", type=int, default=0)
     cal.add_argument("--steps", type=int, default=200_000)
     cal.add_argument("--episode-steps", type=int, default=2000)
-    cal.add_argument("--out", default="driving_calibration.json", help="the JSON file to write")
+    cal.add_argument("--out", default=None, help="the JSON file to write (default driving_calibration.json, with "
+                     "--acc-lead acc_lead_speed_sumo.json)")
+    cal.add_argument("--acc-lead", action="store_true",
+                     help="count the ACC lead-speed chain (Sections 4.6.3, 5.5.2) instead of the driving model")
     args = parser.parse_args(argv)
 
     if args.command == "calibrate-traffic":

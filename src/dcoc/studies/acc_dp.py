@@ -1,7 +1,7 @@
 """Study ``acc-dp``: adaptive cruise control by stochastic DP, Section 4.6.3, (4.69), with the cut-in event as a
 hybrid mode (Section 4.5.2): Figure 4.9 (iterations against delta with and without damping), the mean first exit
 time over 1000 closed-loop runs and Figure 4.10. The lead-speed chain is reconstructed (not printed); see
-:mod:`dcoc.models.acc`."""
+:mod:`dcoc.models.acc`. Beside it, the DP and its Monte Carlo with the chain counted in SUMO traffic."""
 
 from __future__ import annotations
 
@@ -71,6 +71,21 @@ def run(ctx: StudyRun) -> None:
     ctx.settings.update(mc_runs=runs, mc_seed=4, x0=x0.tolist(), w0=float(acc.LEAD_SPEEDS[W0]),
                         x0_reading="not printed: v_f = v_l = 28.85 m/s, T_g = 1.5 s")
     acc_sample_figure(ctx, mc.trajectories[0], "Figure 4.10 (ACC by DP, sample run)", "figure_4_10")
+    _sumo_chain(ctx, cfg, x0)
+
+
+def _sumo_chain(ctx, cfg, x0):
+    """The same DP and Monte Carlo with the lead-speed chain counted in SUMO traffic (dcoc.models.acc)."""
+    problem = acc.acc_problem(chain="sumo")
+    conv = stochastic_value_iteration(problem, acc.acc_grid(), sweep="jacobi", max_iter=cfg["max_iter"])
+    ctx.metric("iterations_vi_sumo_chain", conv.iterations if conv.success else None)
+    mc = monte_carlo(problem, conv.policy(), x0, W0, runs=cfg["mc_runs"], seed=4, max_steps=cfg["mc_max_steps"],
+                     progress=ctx.progress)
+    mc_metrics(ctx, mc, "mean_exit_time_sumo_chain", dt=problem.dt, unit="_s")
+    src = acc.sumo_lead_speed_file()["source"]
+    ctx.note(f"with the chain counted in SUMO traffic ({src['observations']} transitions, "
+             f"{100 * src['fraction_outside_W']:.0f} % of the speeds below W and binned to its lowest speed): "
+             f"mean exit time {ctx.metrics['mean_exit_time_sumo_chain_s']} s")
 
 
 register(Study("acc-dp", "4.6.3", "adaptive cruise control, stochastic hybrid DP", REFERENCE, run, MODES))

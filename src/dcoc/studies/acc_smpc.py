@@ -1,7 +1,8 @@
 """Study ``acc-smpc``: adaptive cruise control by tree-based SMPC, Section 5.5.2: N = 100, the control-penalty
 sweep of Table 5.1, Figure 5.5, beside the DP policy of Section 4.6.3 evaluated on the same plant in this run.
 The SMPC's model is linear and ignores the cut-in; the plant has it (the hybrid model of ``acc-dp``) and the
-same reconstructed lead-vehicle chain."""
+same reconstructed lead-vehicle chain. Beside it, the same DP and SMPC on other lead-speed chains (the chain counted
+in SUMO traffic and the reconstruction made more persistent), which shows where the tree SMPC overtakes DP."""
 
 from __future__ import annotations
 
@@ -19,53 +20,91 @@ REFERENCE = {"smpc_mean_exit_s_N100": 3120.7, "dp_mean_exit_s": 2591, "smpc_mean
              "smpc_mean_exit_s_beta_0.05": 1074.1, "smpc_mean_exit_s_beta_0.1": 46.1,
              "smpc_mean_step_ms_N100": 5, "smpc_worst_step_ms_N100": 60}
 W0 = int(np.argmin(np.abs(acc.LEAD_SPEEDS - acc.CUT_IN_SPEED)))
+# chains: the lead-speed chains run beside the reconstruction (DP and SMPC N = 100 on each; see dcoc.models.acc)
 MODES = {"full": {"smpc_runs": 10, "smpc_cap_steps": 6000, "dp_runs": 1000, "dp_max_iter": 50_000,
-                  "dp_max_steps": 200_000},
-         "quick": {"smpc_runs": 1, "smpc_cap_steps": 60, "dp_runs": 20, "dp_max_iter": 300, "dp_max_steps": 300}}
+                  "dp_max_steps": 200_000,
+                  "chains": ["sumo", "persistent-0.5", "persistent-0.8", "persistent-0.95"]},
+         "quick": {"smpc_runs": 1, "smpc_cap_steps": 60, "dp_runs": 20, "dp_max_iter": 300, "dp_max_steps": 300,
+                   "chains": ["sumo"]}}
+N = 100
+
+
+def _dp_mean(ctx, cfg, plant, x0, key):
+    """The DP policy of ``plant`` (Jacobi VI) in the Monte Carlo of the same plant; returns the mean [s]."""
+    dp = stochastic_value_iteration(plant, acc.acc_grid(), sweep="jacobi", max_iter=cfg["dp_max_iter"])
+    mc = monte_carlo(plant, dp.policy(), x0, W0, runs=cfg["dp_runs"], seed=6, max_steps=cfg["dp_max_steps"],
+                     progress=ctx.progress)
+    mc_metrics(ctx, mc, key, dt=acc.DT, unit="_s")
+    return mc.summary(acc.DT)["mean"]
+
+
+def _smpc_mean(ctx, cfg, plant, x0, chain, beta, key, tag):
+    """Algorithm 5.2 with N = 100 on ``plant`` (the tree from ``chain``); returns the first run and the mean [s]."""
+    runs, cap = cfg["smpc_runs"], cfg["smpc_cap_steps"]
+    ctl = SMPCController(acc.acc_linear_model(), acc.lead_speed_chain(chain), N, t_max=10.0, E=acc.ACC_E,
+                         beta=beta, normalize_leaves=True)
+    res = monte_carlo(plant, ctl, x0, W0, runs=runs, seed=6, max_steps=cap, record=1, progress=ctx.progress)
+    s = res.summary(acc.DT)
+    ctx.metric(key, round(s["mean"], 1))
+    ctx.metric(f"{key}_ci95", [round(v, 1) for v in s["ci95"]])
+    ctx.metric(f"{key}_runs", s["runs"])
+    ctx.metric(f"{key}_censored", s["censored"])
+    tm = ctl.timing()
+    ctx.metric(f"smpc_mean_step_ms_{tag}", round(tm["mean_ms"], 2))
+    ctx.metric(f"smpc_worst_step_ms_{tag}", round(tm["worst_ms"], 2))
+    ctx.metric(f"smpc_lp_fallbacks_{tag}", tm["lp_fallbacks"])
+    ctx.metric(f"mean_abs_accel_{tag}", round(float(np.mean(np.abs(res.trajectories[0].controls[:-1]))), 4))
+    if s["censored"]:
+        ctx.note(f"{key}: {s['censored']} of {s['runs']} runs still in G at {cap} s (censored); the mean "
+                 "counts them at the cap and is a lower bound")
+    return res.trajectories[0], s["mean"]
+
+
+def _tree_depth(chain):
+    from ..smpc import build_tree
+
+    return int(build_tree(acc.lead_speed_chain(chain), W0, N).depth.max())
 
 
 def run(ctx: StudyRun) -> None:
     cfg = ctx.config
-    N = 100
-    runs, cap, dp_runs = cfg["smpc_runs"], cfg["smpc_cap_steps"], cfg["dp_runs"]
     plant, x0 = acc.acc_problem(), acc.acc_x0()
-    ctx.settings.update(N=N, smpc_runs_per_beta=runs, max_steps=cap, dp_runs=dp_runs, seed=6, t_max_s=10.0,
-                        normalized_leaf_probabilities=True, x0=x0.tolist(), w0=float(acc.LEAD_SPEEDS[W0]),
-                        lead_speed_chain=acc.CHAIN_FILE)
-    dp = stochastic_value_iteration(plant, acc.acc_grid(), sweep="jacobi", max_iter=cfg["dp_max_iter"])
-    mc = monte_carlo(plant, dp.policy(), x0, W0, runs=dp_runs, seed=6, max_steps=cfg["dp_max_steps"],
-                     progress=ctx.progress)
-    mc_metrics(ctx, mc, "dp_mean_exit", dt=acc.DT, unit="_s")
-    from ..smpc import build_tree
-
-    depth = int(build_tree(acc.lead_speed_chain(), W0, N).depth.max())
+    ctx.settings.update(N=N, smpc_runs_per_beta=cfg["smpc_runs"], max_steps=cfg["smpc_cap_steps"],
+                        dp_runs=cfg["dp_runs"], seed=6, t_max_s=10.0, normalized_leaf_probabilities=True,
+                        x0=x0.tolist(), w0=float(acc.LEAD_SPEEDS[W0]), lead_speed_chain=acc.CHAIN_FILE,
+                        other_chains=list(cfg["chains"]))
+    _dp_mean(ctx, cfg, plant, x0, "dp_mean_exit")
+    depth = _tree_depth("reconstructed")
     ctx.metric(f"tree_depth_N{N}", depth)
     ctx.note(f"with the reconstructed chain (largest transition probability {acc.lead_speed_matrix().max():.2f}) the "
              f"most likely {N + 1} nodes reach only {depth} steps ahead: the MILP sees exits only that far")
     samples = {}
     for beta in (0.0, 0.01, 0.05, 0.1):
-        ctl = SMPCController(acc.acc_linear_model(), acc.lead_speed_chain(), N, t_max=10.0, E=acc.ACC_E, beta=beta,
-                             normalize_leaves=True)
-        res = monte_carlo(plant, ctl, x0, W0, runs=runs, seed=6, max_steps=cap, record=1, progress=ctx.progress)
         key = f"smpc_mean_exit_s_N{N}" if beta == 0 else f"smpc_mean_exit_s_beta_{beta:g}"
-        s = res.summary(acc.DT)
-        ctx.metric(key, round(s["mean"], 1))
-        ctx.metric(f"{key}_ci95", [round(v, 1) for v in s["ci95"]])
-        ctx.metric(f"{key}_runs", s["runs"])
-        ctx.metric(f"{key}_censored", s["censored"])
-        tm = ctl.timing()
         tag = f"N{N}" if beta == 0 else f"beta_{beta:g}"
-        ctx.metric(f"smpc_mean_step_ms_{tag}", round(tm["mean_ms"], 2))
-        ctx.metric(f"smpc_worst_step_ms_{tag}", round(tm["worst_ms"], 2))
-        ctx.metric(f"smpc_lp_fallbacks_{tag}", tm["lp_fallbacks"])
-        ctx.metric(f"mean_abs_accel_{tag}", round(float(np.mean(np.abs(res.trajectories[0].controls[:-1]))), 4))
-        if s["censored"]:
-            ctx.note(f"{key}: {s['censored']} of {s['runs']} runs still in G at {cap} s (censored); the mean "
-                     "counts them at the cap and is a lower bound")
-        samples[beta] = res.trajectories[0]
-    ctx.note(f"SMPC means over {runs} runs per beta (the dissertation: 1000), to fit the MILP solves into a run "
-             "here; the lead-vehicle chain is reconstructed, so the numbers are not comparable one for one")
+        samples[beta], _ = _smpc_mean(ctx, cfg, plant, x0, "reconstructed", beta, key, tag)
+    ctx.note(f"SMPC means over {cfg['smpc_runs']} runs per beta (the dissertation: 1000), to fit the MILP solves "
+             "into a run here; the lead-vehicle chain is reconstructed, so the numbers are not comparable one for one")
+    _other_chains(ctx, cfg, x0)
     acc_sample_figure(ctx, samples[0.01], "Figure 5.5 (SMPC, beta_a = 0.01)", "figure_5_5")
+
+
+def _other_chains(ctx, cfg, x0):
+    """Issue of the unprinted chain: DP and SMPC (N = 100, beta = 0) on the plant with each other lead-speed chain
+    (the SUMO counts; the reconstruction made persistent, (1 - B) P + B I), the SMPC's tree from the same chain."""
+    ratios = {}
+    for chain in cfg["chains"]:
+        plant = acc.acc_problem(chain=chain)
+        tag = chain.replace("-", "_")
+        dp = _dp_mean(ctx, cfg, plant, x0, f"dp_mean_exit_{tag}")
+        _, smpc = _smpc_mean(ctx, cfg, plant, x0, chain, 0.0, f"smpc_mean_exit_s_N{N}_{tag}", f"N{N}_{tag}")
+        ctx.metric(f"tree_depth_N{N}_{tag}", _tree_depth(chain))
+        ctx.metric(f"smpc_over_dp_{tag}", round(smpc / dp, 3) if dp > 0 else None)
+        ratios[chain] = smpc / dp if dp > 0 else None
+    over = [c for c, r in ratios.items() if r is not None and r > 1]
+    ctx.note("SMPC (N = 100) against DP on each lead-speed chain: " + ", ".join(
+        f"{c} {r:.2f}" if r is not None else f"{c} -" for c, r in ratios.items())
+        + ("; the SMPC lives longer than DP on " + ", ".join(over) if over else "; DP lives longer on every chain"))
 
 
 register(Study("acc-smpc", "5.5.2", "adaptive cruise control by tree-based SMPC", REFERENCE, run, MODES))

@@ -80,28 +80,37 @@ class TrafficLog:
 def collect(steps: int, seed: int = 0, settings: TrafficSettings | None = None, episode_steps: int = 2000,
             policy: ExploringPolicy | None = None, progress: bool = False) -> TrafficLog:
     """Drive ``steps`` steps of SUMO traffic (episodes of ``episode_steps``, seeds seed, seed + 1, ...)."""
+    rows = {k: [] for k in _FIELDS}
+    for episode, scene, (a, l), _ in drive(steps, seed, settings or TrafficSettings(),
+                                           policy or ExploringPolicy(seed=seed), episode_steps, progress):
+        for k, v in zip(_FIELDS, (episode, scene.lane, scene.s_c, scene.s_o, scene.v_m, scene.v_c, scene.v_o,
+                                  scene.id_c, scene.id_o, a, l)):
+            rows[k].append(v)
+    return TrafficLog({k: np.asarray(v) for k, v in rows.items()})
+
+
+def drive(steps: int, seed: int, settings: TrafficSettings, driver, episode_steps: int = 2000,
+          progress: bool = False, desc: str = "SUMO traffic"):
+    """Drive the ego by ``driver(scene) -> (a, l)`` for ``steps`` steps of SUMO traffic, in episodes of
+    ``episode_steps`` (seeds seed, seed + 1, ...; an episode also ends near the road's end); yields
+    (episode, scene, (a, l), next scene) for every step."""
     steps = check_int(steps, "steps", 1)
     episode_steps = check_int(episode_steps, "episode_steps", 2)
-    settings = settings or TrafficSettings()
-    policy = policy or ExploringPolicy(seed=seed)
-    rows = {k: [] for k in _FIELDS}
     done, episode = 0, 0
     with (TrafficSimulation(settings) as sim,
-          progress_bar(steps, enabled=progress, desc="SUMO traffic", unit="step") as bar):
+          progress_bar(steps, enabled=progress, desc=desc, unit="step") as bar):
         while done < steps:
             scene = sim.reset(seed=seed + episode)
             for _ in range(min(episode_steps, steps - done)):
-                a, l = policy(scene)
-                for k, v in zip(_FIELDS, (episode, scene.lane, scene.s_c, scene.s_o, scene.v_m, scene.v_c,
-                                          scene.v_o, scene.id_c, scene.id_o, a, l)):
-                    rows[k].append(v)
-                scene = sim.step(a, l)
+                u = driver(scene)
+                nxt = sim.step(*u)
+                yield episode, scene, u, nxt
+                scene = nxt
                 done += 1
                 bar.update(1)
                 if sim.near_road_end:
                     break
             episode += 1
-    return TrafficLog({k: np.asarray(v) for k, v in rows.items()})
 
 
 def calibrate(log: TrafficLog, source: dict | None = None) -> DrivingCalibration:
