@@ -136,3 +136,18 @@ def test_set_overrides_settings_checked_recorded_and_kept_apart(tmp_path, capsys
         assert main(["run", "all", "--set", "xs=[1]"]) == 2 and "one study" in capsys.readouterr().err
     finally:
         REGISTRY.pop("_echo")
+
+
+def test_table_marks_matches_reasons_and_quick_mode():
+    from dcoc.studies._base import format_table
+
+    st = Study("_t", "0", "test", {"a": 17, "b": 100, "solve_ms": 5.0, "c": None, "d": 3}, lambda ctx: None)
+    rows = {line.split()[0]: line.split()[1:] for line in format_table(
+        st, {"a": 17, "b": 150, "solve_ms": 9.0, "c": 2}).splitlines()[3:]}
+    assert rows["a"] == ["17", "17", "yes"]
+    assert rows["b"][:3] == ["150", "100", "no"] and "notes" in " ".join(rows["b"])
+    assert rows["solve_ms"][2] == "no" and "wall-clock" in " ".join(rows["solve_ms"])
+    assert rows["c"] == ["2", "-", "-"] and rows["d"][:2] == ["missing", "3"]
+    quick = format_table(st, {"a": 17, "b": 150}, quick=True)
+    assert "quick mode" in quick.splitlines()[0] and "quick settings" in quick
+    assert "quick" not in format_table(st, {"a": 17}).splitlines()[0]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -188,19 +189,31 @@ def _plain(v, digits: int | None = None):
     return v
 
 
-def format_table(study: Study, metrics: dict) -> str:
+def format_table(study: Study, metrics: dict, quick: bool = False) -> str:
+    """Ours beside the dissertation's, key by key, with a column saying whether they match (within the report's
+    1 %) and, where they differ for a reason every study shares, that reason (quick settings, a wall-clock time);
+    the study's notes, printed after the table, give the others."""
+    from .report import compare_value
+
     keys = list(study.reference) + [k for k in metrics if k not in study.reference]
-    rows = [("key", "ours", "dissertation")]
+    rows = [("key", "ours", "dissertation", "match", "")]
     for k in keys:
         ours = metrics.get(k, "missing")
         ref = study.reference.get(k)
-        rows.append((k, _fmt(ours), "-" if ref is None else _fmt(ref)))
-    w = [max(len(r[i]) for r in rows) for i in range(3)]
-    lines = [f"{study.id}: {study.title} (Section {study.section})"]
+        verdict = compare_value(ours, ref) if k in metrics else "differs"
+        why = ""
+        if verdict == "differs":
+            why = "quick settings" if quick else ("wall-clock time, this machine" if re.search(TIMING_KEYS, k)
+                                                  else "see the notes")
+        rows.append((k, _fmt(ours), "-" if ref is None else _fmt(ref),
+                     {"matches": "yes", "differs": "no", None: "-"}[verdict], why))
+    w = [max(len(r[i]) for r in rows) for i in range(5)]
+    mode = " [quick mode: reduced settings, numbers not comparable]" if quick else ""
+    lines = [f"{study.id}: {study.title} (Section {study.section}){mode}"]
     for i, r in enumerate(rows):
-        lines.append(f"  {r[0]:<{w[0]}}  {r[1]:>{w[1]}}  {r[2]:>{w[2]}}")
+        lines.append(f"  {r[0]:<{w[0]}}  {r[1]:>{w[1]}}  {r[2]:>{w[2]}}  {r[3]:>{w[3]}}  {r[4]}".rstrip())
         if i == 0:
-            lines.append("  " + "-" * (sum(w) + 4))
+            lines.append("  " + "-" * (sum(w) + 8))
     return "\n".join(lines)
 
 
@@ -254,7 +267,7 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
     tmp = out / ".results.json.tmp"
     tmp.write_text(json.dumps(results, indent=2, allow_nan=False))
     os.replace(tmp, out / "results.json")
-    log(format_table(study, run.metrics))
+    log(format_table(study, run.metrics, quick))
     for n in run.notes:
         log(f"  note: {n}")
     log(f"  wrote {out / 'results.json'} and {len(run.figures)} figure(s) in {wall:.1f} s")

@@ -11,7 +11,7 @@ import math
 import os
 from pathlib import Path
 
-__all__ = ["write_report", "find_results", "REL_TOL"]
+__all__ = ["write_report", "find_results", "compare_value", "REL_TOL"]
 
 REL_TOL = 0.01  # a number within 1 % of the dissertation's counts as matching (marked otherwise)
 
@@ -35,7 +35,7 @@ def find_results(root: str | os.PathLike) -> list[Path]:
     return sorted(root.rglob("results.json"))
 
 
-def _compare(ours, ref) -> str | None:
+def compare_value(ours, ref) -> str | None:
     """'matches', 'differs', or None where there is nothing to compare (no reference, or not numbers)."""
     if ref is None:
         return None
@@ -71,7 +71,7 @@ def _study_section(path: Path, res: dict) -> tuple[str, dict]:
     rows = []
     for k in keys:
         ours = metrics.get(k, "missing")
-        verdict = _compare(ours, ref.get(k)) if k in metrics else "differs"
+        verdict = compare_value(ours, ref.get(k)) if k in metrics else "differs"
         if verdict is not None:
             counts["compared"] += 1
             counts["differ"] += verdict == "differs"
