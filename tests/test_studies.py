@@ -151,3 +151,19 @@ def test_table_marks_matches_reasons_and_quick_mode():
     quick = format_table(st, {"a": 17, "b": 150}, quick=True)
     assert "quick mode" in quick.splitlines()[0] and "quick settings" in quick
     assert "quick" not in format_table(st, {"a": 17}).splitlines()[0]
+
+
+def test_figure_formats(tmp_path, capsys):
+    from dcoc.studies.report import write_report
+
+    res = run_study("intro", out=tmp_path, progress=False, log=lambda s: None, figure_format="svg")
+    assert res["figures"] == ["figure_1_1.svg"] and (tmp_path / "figure_1_1.svg").read_text().lstrip().startswith("<")
+    assert main(["plot", str(tmp_path), "--format", "pdf"]) == 0
+    assert (tmp_path / "figure_1_1.pdf").read_bytes()[:4] == b"%PDF"
+    assert "data:image/svg+xml;base64," in write_report(tmp_path).read_text()
+    with pytest.raises(ValueError, match="figure format"):
+        run_study("intro", out=tmp_path / "x", progress=False, log=lambda s: None, figure_format="jpg")
+    assert not (tmp_path / "x").exists()
+    with pytest.raises(SystemExit):
+        main(["run", "intro", "--format", "jpg"])
+    assert "invalid choice" in capsys.readouterr().err

@@ -50,11 +50,13 @@ def main(argv=None) -> int:
     run.add_argument("--quick", action="store_true", help="smaller grids / fewer runs, finishes in seconds")
     run.add_argument("--out", default=None, help="output folder (default results/STUDY, results/STUDY-quick)")
     run.add_argument("--no-progress", action="store_true", help="no progress bars")
+    run.add_argument("--format", default="png", choices=("png", "svg", "pdf"), help="figure file format (png)")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="replace one of the mode's settings (VALUE in JSON, e.g. runs=100 or grids=[2,3]; "
                           "repeatable); the run goes to results/STUDY-set unless --out is given")
     plot = sub.add_parser("plot", help="redraw the figures of a run from its results.json")
     plot.add_argument("dir", help="the output folder of a run (holding results.json)")
+    plot.add_argument("--format", default="png", choices=("png", "svg", "pdf"), help="figure file format (png)")
     cmp_ = sub.add_parser("compare", help="compare the metrics of two runs (or two folders of runs) key by key")
     cmp_.add_argument("a")
     cmp_.add_argument("b")
@@ -102,7 +104,7 @@ def main(argv=None) -> int:
 
     if args.command == "plot":
         try:
-            redraw(args.dir)
+            redraw(args.dir, fmt=args.format)
         except (FileNotFoundError, ValueError, KeyError) as exc:
             print(f"dcoc: {exc}", file=sys.stderr)
             return 2
@@ -125,7 +127,8 @@ def main(argv=None) -> int:
         root = Path(args.out or ("results/all-quick" if args.quick else "results/all"))
         try:
             for sid in REGISTRY:
-                run_study(sid, quick=args.quick, out=root / sid, progress=not args.no_progress)
+                run_study(sid, quick=args.quick, out=root / sid, progress=not args.no_progress,
+                          figure_format=args.format)
         except KeyboardInterrupt:
             print("dcoc: interrupted; the studies finished so far keep their results files", file=sys.stderr)
             return 130
@@ -141,7 +144,8 @@ def main(argv=None) -> int:
         print(f"dcoc: {exc}", file=sys.stderr)
         return 2
     try:
-        run_study(args.study, quick=args.quick, out=args.out, progress=not args.no_progress, overrides=overrides)
+        run_study(args.study, quick=args.quick, out=args.out, progress=not args.no_progress, overrides=overrides,
+                  figure_format=args.format)
     except KeyboardInterrupt:
         print("dcoc: interrupted; no results file was written", file=sys.stderr)
         return 130

@@ -34,6 +34,7 @@ class StudyRun:
     figures: list = field(default_factory=list)
     figure_data: dict = field(default_factory=dict)
     log: Callable[[str], None] = print
+    figure_format: str = "png"
 
     def metric(self, key: str, value) -> None:
         self.metrics[key] = _plain(value)
@@ -46,8 +47,7 @@ class StudyRun:
         ``draw(data) -> matplotlib Figure``: the same path ``dcoc plot DIR`` takes to redraw it without recomputing."""
         plain = json.loads(json.dumps(_plain(data, digits=7), allow_nan=False))
         self.figure_data[name] = {"draw": _draw_name(draw), "data": plain}
-        save_figure(draw(plain), self.out, name)
-        self.figures.append(f"{name}.png")
+        self.figures.append(save_figure(draw(plain), self.out, name, self.figure_format))
 
 
 @dataclass
@@ -100,14 +100,25 @@ def _kind(value) -> str:
 REGISTRY: dict[str, Study] = {}
 
 
-def save_figure(fig, out: Path, name: str) -> None:
-    """Save a matplotlib figure as DIR/name.png atomically and close it."""
+FIGURE_FORMATS = ("png", "svg", "pdf")
+
+
+def check_figure_format(fmt: str) -> str:
+    if fmt not in FIGURE_FORMATS:
+        raise ValueError(f"figure format must be one of {', '.join(FIGURE_FORMATS)}, got {fmt!r}")
+    return fmt
+
+
+def save_figure(fig, out: Path, name: str, fmt: str = "png") -> str:
+    """Save a matplotlib figure as DIR/name.FMT (png, svg or pdf) atomically, close it, return the file name."""
     from ._plot import plt
 
-    tmp = out / f".{name}.tmp.png"
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    os.replace(tmp, out / f"{name}.png")
+    check_figure_format(fmt)
+    tmp = out / f".{name}.tmp.{fmt}"
+    fig.savefig(tmp, dpi=110, bbox_inches="tight", format=fmt)
+    os.replace(tmp, out / f"{name}.{fmt}")
     plt.close(fig)
+    return f"{name}.{fmt}"
 
 
 def _draw_name(draw) -> str:
@@ -126,8 +137,9 @@ def _resolve_draw(name: str):
     return getattr(importlib.import_module(module), qual)
 
 
-def redraw(out: str | os.PathLike, log: Callable[[str], None] = print) -> list[str]:
-    """Draw every figure of the run in ``out`` again from its results.json (nothing is recomputed)."""
+def redraw(out: str | os.PathLike, log: Callable[[str], None] = print, fmt: str = "png") -> list[str]:
+    """Draw every figure of the run in ``out`` again from its results.json (nothing is recomputed), as ``fmt``."""
+    check_figure_format(fmt)
     out = Path(out)
     path = out / "results.json"
     if not path.exists():
@@ -135,8 +147,7 @@ def redraw(out: str | os.PathLike, log: Callable[[str], None] = print) -> list[s
     results = json.loads(path.read_text())
     drawn = []
     for name, rec in results.get("figure_data", {}).items():
-        save_figure(_resolve_draw(rec["draw"])(rec["data"]), out, name)
-        drawn.append(f"{name}.png")
+        drawn.append(save_figure(_resolve_draw(rec["draw"])(rec["data"]), out, name, fmt))
     log(f"redrew {len(drawn)} figure(s) of {results.get('study')} in {out}")
     return drawn
 
@@ -227,7 +238,8 @@ def _fmt(v, width: int = 36) -> str:
 
 
 def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None = None, progress: bool = True,
-              log: Callable[[str], None] = print, overrides: Mapping | None = None) -> dict:
+              log: Callable[[str], None] = print, overrides: Mapping | None = None,
+              figure_format: str = "png") -> dict:
     """Run a study and write DIR/results.json (atomically, last) and its figures; returns the results dict.
     ``overrides`` replaces some of the mode's settings (``dcoc run STUDY --set KEY=VALUE``); results.json records
     them, and such a run goes to results/STUDY-set (results/STUDY-quick-set) unless ``out`` is given, so that it
@@ -236,13 +248,14 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
         raise KeyError(f"unknown study {study_id!r}; known: {', '.join(sorted(REGISTRY))}")
     study = REGISTRY[study_id]
     config = study.config(quick, overrides)  # checked before anything is written
+    check_figure_format(figure_format)
     if out is None:
         out = Path("results") / (study_id + ("-quick" if quick else "") + ("-set" if overrides else ""))
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"--out {out} is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    run = StudyRun(quick=quick, out=out, progress=progress, log=log, config=config)
+    run = StudyRun(quick=quick, out=out, progress=progress, log=log, config=config, figure_format=figure_format)
     run.settings["config"] = dict(run.config)
     if overrides:
         run.settings["overrides"] = dict(overrides)

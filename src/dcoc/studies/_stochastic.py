@@ -48,6 +48,15 @@ def draw_curves(d):
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
     for (label, it), mk in zip(d["curves"].items(), ("ko", "rx", "go", "bs")):
         ax.plot(d["deltas"], np.asarray(it, dtype=float), mk, mfc="none", label=label)
+    from matplotlib.ticker import MaxNLocator
+
+    deltas = np.asarray(d["deltas"], dtype=float)
+    if deltas.size > 1:
+        ax.set_xlim(deltas.min(), deltas.max())
+    if not any(np.isfinite(np.asarray(it, dtype=float)).any() for it in d["curves"].values()):
+        ax.text(0.5, 0.5, "no setting converged within the iteration cap", ha="center", transform=ax.transAxes)
+    ax.xaxis.set_major_locator(MaxNLocator(6))  # small deltas (5e-3 and below) ran their labels together
+    ax.tick_params(axis="x", labelrotation=30)
     ax.set_xlabel("learning rate delta")
     ax.set_ylabel(d["ylabel"])
     ax.set_title(d["title"])

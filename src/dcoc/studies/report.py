@@ -1,6 +1,7 @@
 """``dcoc report DIR``: one self-contained HTML page from every results.json under DIR: the studies as a table,
 then per study our numbers beside the dissertation's with the difference marked, the notes, the settings and wall
-time, and the figures embedded (PNG as data URIs). Written atomically (a temporary file, then a rename)."""
+time, and the figures embedded as data URIs (PNG and SVG as images, PDF as a download link). Written atomically (a
+temporary file, then a rename)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from pathlib import Path
 __all__ = ["write_report", "find_results", "compare_value", "REL_TOL"]
 
 REL_TOL = 0.01  # a number within 1 % of the dissertation's counts as matching (marked otherwise)
+_MIME = {".png": "image/png", ".svg": "image/svg+xml", ".pdf": "application/pdf"}
 
 _STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2em; max-width: 1100px; }
@@ -81,11 +83,13 @@ def _study_section(path: Path, res: dict) -> tuple[str, dict]:
                     f"<td>{_difference(ours, ref.get(k)) if k in metrics else ''}</td></tr>")
     figs = []
     for name in res.get("figures", []):
-        png = path.parent / name
-        if png.exists():
-            data = base64.b64encode(png.read_bytes()).decode("ascii")
-            figs.append(f'<figure><img alt="{html.escape(name)}" src="data:image/png;base64,{data}">'
-                        f"<figcaption>{html.escape(name)}</figcaption></figure>")
+        fig = path.parent / name
+        if fig.exists():
+            data = base64.b64encode(fig.read_bytes()).decode("ascii")
+            mime = _MIME.get(fig.suffix.lower(), "application/octet-stream")
+            shown = (f'<img alt="{html.escape(name)}" src="data:{mime};base64,{data}">' if mime.startswith("image/")
+                     else f'<a download="{html.escape(name)}" href="data:{mime};base64,{data}">{html.escape(name)}</a>')
+            figs.append(f"<figure>{shown}<figcaption>{html.escape(name)}</figcaption></figure>")
     notes = "".join(f"<li>{html.escape(n)}</li>" for n in res.get("notes", []))
     body = (f'<h2 id="{html.escape(sid)}">{html.escape(sid)} <small>({html.escape(res.get("mode", "?"))}, '
             f'{res.get("wall_time_s", float("nan")):.1f} s, dcoc {html.escape(str(res.get("dcoc_version")))})'

@@ -88,15 +88,16 @@ def draw_figure_5_3(d):
 
     means = np.asarray(d["means"], dtype=float)
     lo = np.asarray([m if v is None else v for m, v in zip(means, d["lo"])], dtype=float)  # None: a single run
+    lo = np.maximum(lo, 0.0)  # an exit time is >= 0: the normal interval is cut there
     hi = np.asarray([m if v is None else v for m, v in zip(means, d["hi"])], dtype=float)
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
     ax.errorbar(d["N"], means, yerr=[means - lo, hi - means], fmt="ko",
                 capsize=3, label="SMPC (95 % interval)")
     ax.axhline(d["dp_mean"], color="b", ls="--", label=f"DP reference {d['dp_mean']:.2f}")
     ax.set_xlabel("N")
-    ax.set_ylabel("mean first exit time")
+    ax.set_ylabel("mean first exit time [steps]")
     ax.legend(fontsize=8)
-    ax.set_title("Figure 5.3")
+    ax.set_title("Figure 5.3 (mean exit time against the tree size N)")
     return fig
 
 
