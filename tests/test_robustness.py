@@ -269,3 +269,24 @@ def test_item6_more_integer_arguments():
     p = Problem(lambda x, u: x + 1.0 - u, Box([0.0], [10.0]), FiniteControls([[0.0]]))
     with pytest.warns(UserWarning, match="outside G"):
         assert simulate(p, lambda x, t: np.zeros((len(x), 1)), [11.0], 5).exit_time == 0
+
+
+def test_progress_without_a_terminal_prints_lines_per_phase(capsys):
+    import io
+
+    from dcoc.progress import LineProgress, bar
+
+    out = io.StringIO()
+    with LineProgress(10, desc="sweeps", unit="sweep", every=0.0, stream=out) as p:
+        p.update(3)
+        p.set_postfix_str("max|e|=0.5")
+        p.update(2)
+    lines = out.getvalue().splitlines()
+    assert lines[0] == "[dcoc] sweeps: started (10 sweep at most)"
+    assert lines[1].startswith("[dcoc] sweeps: 3/10 sweep") and "5/10 sweep" in lines[2] and "max|e|=0.5" in lines[2]
+    assert lines[-1].startswith("[dcoc] sweeps: done, 5/10 sweep") and len(lines) == 4
+    b = bar(5, enabled=True, desc="x")          # pytest captures stderr: no terminal, so lines
+    assert isinstance(b, LineProgress)
+    b.close()
+    assert "[dcoc] x: done" in capsys.readouterr().err
+    assert bar(5, enabled=False).disable       # asked for nothing: silent

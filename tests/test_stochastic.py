@@ -60,3 +60,12 @@ def test_stochastic_argument_errors():
     with pytest.raises(TypeError, match="MarkovChain"):
         StochasticProblem(lambda x, u, w: x, Box([0.0], [1.0]), FiniteControls([[0.0]]), np.eye(2))
     np.testing.assert_allclose(stochastic_value_iteration(P, g, initial=0.0, eps=1e-12).value[:, 0], [4, 3, 2, 1])
+
+
+def test_monte_carlo_repr_names_its_unit_and_interval():
+    import dcoc
+
+    chain = dcoc.MarkovChain([-1.0, 1.0], [[0.5, 0.5], [0.5, 0.5]])
+    pr = dcoc.StochasticProblem(lambda x, u, w: x + w, dcoc.Box([0.0], [4.0]), dcoc.FiniteControls([[0.0]]), chain)
+    text = repr(dcoc.monte_carlo(pr, lambda x, t, w: np.zeros((len(x), 1)), [2.0], 0, runs=50, seed=1, max_steps=3))
+    assert "steps [" in text and "(95 %)" in text and "censored at 3 steps" in text

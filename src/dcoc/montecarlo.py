@@ -76,8 +76,9 @@ class MonteCarloResult(SolveResult):
 
     def __repr__(self) -> str:
         lo, hi = self.ci95
-        c = f", {self.n_censored} censored at {self.max_steps} (mean is a lower bound)" if self.n_censored else ""
-        return f"MonteCarloResult(runs={self.runs}, mean exit time {self.mean:.4g} [{lo:.4g}, {hi:.4g}]{c})"
+        c = f", {self.n_censored} censored at {self.max_steps} steps (mean is a lower bound)" if self.n_censored else ""
+        return (f"MonteCarloResult(runs={self.runs}, mean exit time {self.mean:.4g} steps "
+                f"[{lo:.4g}, {hi:.4g}] (95 %){c})")
 
 
 def monte_carlo(problem: StochasticProblem, controller, x0, w0, *, runs: int = 1000, seed: int | None = 0,
