@@ -8,6 +8,7 @@ from .disturbances import MarkovChain, ModeModel, StateDependentChain, nearest_n
 from .closed_loop import FunctionPlant, Trajectory, run_closed_loop
 from .dp import (BaseTrajectorySettings, RunOptions, StochasticVISettings, VISettings, backward_induction,
                  stochastic_value_iteration, value_iteration)
+from .dp.result import GridResult, StochasticVIResult, TimeIndexedResult, VIResult
 from .grid import Grid, gd, lhs
 from .interpolation import ValueFunction
 from .io import SolutionFileError, read_solution, save_solution
@@ -25,5 +26,6 @@ __all__ = [
     "exit_time", "delta_v_dis", "save_solution", "read_solution", "load_solution", "StateDependentChain",
     "ModeModel", "nearest_neighbor", "monte_carlo", "MonteCarloResult", "StochasticGreedyPolicy", "SolveResult",
     "Status", "Trajectory", "FunctionPlant", "run_closed_loop", "VISettings", "StochasticVISettings",
-    "BaseTrajectorySettings", "RunOptions", "SolutionFileError",
+    "BaseTrajectorySettings", "RunOptions", "SolutionFileError", "GridResult", "VIResult", "StochasticVIResult",
+    "TimeIndexedResult",
 ]
