@@ -135,11 +135,18 @@ class ReferenceBackend:
         if V_write is not V_read:  # Jacobi: every state from the previous iterate
             e, dv = _apply_gain(V_read, V_write, s0 + rows, self._q_max(mats, block.gy, block.gconst, V_read, rows),
                                 gain)
-        else:  # Gauss-Seidel in lexicographic order
+        else:  # Gauss-Seidel in lexicographic order; each state's rows read straight from the CSR arrays (slicing
+            # a scipy matrix per state and control cost 30x more)
+            A = sp.vstack(mats, format="csr")
+            ptr, idx, dat, J = A.indptr, A.indices, A.data, len(mats)
             e, dv = np.empty(rows.size), np.empty(rows.size)
+            q = np.empty(J)
             for i, r in enumerate(rows):
-                best = self._q_max(mats, block.gy, block.gconst, V_read, np.array([r]))
-                ei, di = _apply_gain(V_read, V_write, np.array([s0 + r]), best, gain)
+                for j in range(J):
+                    a, b = ptr[j * S + r], ptr[j * S + r + 1]
+                    q[j] = dat[a:b] @ V_read[idx[a:b]]
+                best = (q + (block.gy[r] if block.gy is not None else block.gconst)).max()
+                ei, di = _apply_gain(V_read, V_write, np.array([s0 + r]), np.array([best]), gain)
                 e[i], dv[i] = ei[0], di[0]
         return _finish(V_read, V_write, active, s0, S, e, dv)
 
