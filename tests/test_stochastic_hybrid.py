@@ -242,3 +242,27 @@ def test_acc_linear_model_is_the_nonlinear_model_without_cut_in(s, vf, a, w):
     np.testing.assert_allclose(y_hyb, y_lin, rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(y_plain, y_lin, rtol=1e-12, atol=1e-9)
     assert lin.in_G(x[0]) == bool(acc.acc_G().contains(x)[0]) or abs(s / vf - 0.5) < 1e-6 or abs(s / vf - 2.5) < 1e-6
+
+
+def test_dp_value_is_the_monte_carlo_mean_of_its_own_greedy_policy():
+    """On a grid that holds every successor (x' = x + w + u + a mode jump, all on the integers), the hybrid VI's
+    value V(x0, w0) is the expected exit time of its greedy policy; the Monte Carlo of that policy on the same
+    hybrid plant must find it within its 95 % interval (a control choice, state-dependent modes, a per-mode chain)."""
+    base = _walk(modes=True)
+
+    def f(x, u, w, theta):
+        return x + w + u - 2.0 * (theta == 1)[..., None]
+
+    prob = StochasticProblem(f, base.G, FiniteControls([[-1.0], [0.0]]), base.disturbance, modes=base.modes)
+    grid = Grid([np.arange(N + 1.0)])
+    res = stochastic_value_iteration(prob, grid, initial=0.0, eps=1e-10, max_iter=100_000)
+    assert res.success
+    pol = res.policy()
+    for x0, w0 in ((4.0, 0), (7.0, 1)):
+        v = float(pol.value(np.array([[x0]]))[0, w0])
+        mc = monte_carlo(prob, pol, [x0], w0, runs=6000, seed=3)
+        lo, hi = mc.ci95
+        assert mc.n_censored == 0 and lo <= v <= hi, (x0, w0, v, mc)
+    # the choice matters: holding u = 0 gives a different (smaller) expected exit time from the same state
+    hold = monte_carlo(prob, lambda x, t, w: np.zeros((len(x), 1)), [4.0], 0, runs=6000, seed=3)
+    assert hold.ci95[1] < float(pol.value(np.array([[4.0]]))[0, 0])
