@@ -18,10 +18,11 @@ REFERENCE = {"iterations_vi": 205, "iterations_best_zeta_0.95": 53, "iterations_
              "iterations_vi_inplace": None}
 X0 = np.array([2000.0, 2.5, 1.0])
 W0 = 2  # w_th = 0, w_d = 0
+# quick: no state-order and printed-reading runs (each a few hundred sweeps; the printed reading is unit-tested)
 MODES = {"full": {"delta_step": 0.0005, "printed_max_iter": 2000, "mc_runs": 1000, "max_iter": 100_000,
-                  "curve_max_iter": 5000, "mc_max_steps": 100_000},
+                  "curve_max_iter": 5000, "mc_max_steps": 100_000, "readings": True},
          "quick": {"delta_step": 0.015, "printed_max_iter": 200, "mc_runs": 20, "max_iter": 300,
-                   "curve_max_iter": 100, "mc_max_steps": 300}}
+                   "curve_max_iter": 60, "mc_max_steps": 300, "readings": False}}
 K0 = 1.9
 
 
@@ -53,6 +54,19 @@ def run(ctx: StudyRun) -> None:
                     f"figure_4_8_iterations{sfx}")
         if sweep == "jacobi":
             solution = conv
+    if cfg["readings"]:
+        _readings(ctx, cfg, grid)
+    runs = cfg["mc_runs"]
+    mc = monte_carlo(problem, solution.policy(), X0, W0, runs=runs, seed=3, max_steps=cfg["mc_max_steps"], record=3,
+                     progress=ctx.progress)
+    mc_metrics(ctx, mc, "mc_mean_exit_time", dt=problem.dt / 60.0, unit="_min")
+    ctx.metric("dp_value_at_x0_min", round(float(solution.policy().value(X0[None])[0, W0]) * problem.dt / 60, 2))
+    ctx.settings.update(mc_runs=runs, mc_seed=3, x0=X0.tolist(), w0=problem.disturbance.values[W0].tolist())
+    _figure_4_8(ctx, mc.trajectories, problem.dt)
+
+
+def _readings(ctx, cfg, grid):
+    """In-place sweeps in another state order, and VI on the printed (4.68)."""
     dhs = stochastic_value_iteration(glider_problem(d_first=True), glider_grid(d_first=True), sweep="inplace",
                                      max_iter=cfg["max_iter"])
     ctx.metric("iterations_vi_inplace_order_d_h_s", dhs.iterations if dhs.success else None)
@@ -65,13 +79,6 @@ def run(ctx: StudyRun) -> None:
     ctx.note(f"printed (4.68) (climbing a zero thermal holds h): VI {printed.status} after {printed.iterations} "
              f"sweeps, values grow by 1 per sweep (max {printed.values.max():.0f}); the reading tau = 0 when "
              "w_th = 0 is used")
-    runs = cfg["mc_runs"]
-    mc = monte_carlo(problem, solution.policy(), X0, W0, runs=runs, seed=3, max_steps=cfg["mc_max_steps"], record=3,
-                     progress=ctx.progress)
-    mc_metrics(ctx, mc, "mc_mean_exit_time", dt=problem.dt / 60.0, unit="_min")
-    ctx.metric("dp_value_at_x0_min", round(float(solution.policy().value(X0[None])[0, W0]) * problem.dt / 60, 2))
-    ctx.settings.update(mc_runs=runs, mc_seed=3, x0=X0.tolist(), w0=problem.disturbance.values[W0].tolist())
-    _figure_4_8(ctx, mc.trajectories, problem.dt)
 
 
 def _figure_4_8(ctx, trajs, dt):
