@@ -43,13 +43,13 @@ def plot_curves(ctx, deltas, curves: dict, title: str, name: str, ylabel="iterat
 
 
 def draw_curves(d):
+    from matplotlib.ticker import MaxNLocator
+
     from ._plot import plt
 
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
     for (label, it), mk in zip(d["curves"].items(), ("ko", "rx", "go", "bs")):
         ax.plot(d["deltas"], np.asarray(it, dtype=float), mk, mfc="none", label=label)
-    from matplotlib.ticker import MaxNLocator
-
     deltas = np.asarray(d["deltas"], dtype=float)
     if deltas.size > 1:
         ax.set_xlim(deltas.min(), deltas.max())

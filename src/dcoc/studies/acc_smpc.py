@@ -99,8 +99,8 @@ def _other_chains(ctx, cfg, x0):
         dp = _dp_mean(ctx, cfg, plant, x0, f"dp_mean_exit_{tag}")
         _, smpc = _smpc_mean(ctx, cfg, plant, x0, chain, 0.0, f"smpc_mean_exit_s_N{N}_{tag}", f"N{N}_{tag}")
         ctx.metric(f"tree_depth_N{N}_{tag}", _tree_depth(chain))
-        ctx.metric(f"smpc_over_dp_{tag}", round(smpc / dp, 3) if dp > 0 else None)
         ratios[chain] = smpc / dp if dp > 0 else None
+        ctx.metric(f"smpc_over_dp_{tag}", None if ratios[chain] is None else round(ratios[chain], 3))
     over = [c for c, r in ratios.items() if r is not None and r > 1]
     ctx.note("SMPC (N = 100) against DP on each lead-speed chain: " + ", ".join(
         f"{c} {r:.2f}" if r is not None else f"{c} -" for c, r in ratios.items())

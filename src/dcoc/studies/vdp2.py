@@ -33,8 +33,7 @@ def run(ctx: StudyRun) -> None:
     for controls, grid_name, key, i_th in CASES:
         if grid_name == "dense-1u" and not cfg["dense"]:
             for name in ("bt", "vi"):
-                for k in ("exit", "delta_v", "tcomp_s", "iterations", "status"):
-                    ctx.metric(f"{k}_{name}_{key}", None)
+                _not_run(ctx, name, key)
             continue
         problem = vdp2_problem(controls)
         grid = vdp2_grid(grid_name)
@@ -51,8 +50,7 @@ def run(ctx: StudyRun) -> None:
                                         progress=ctx.progress)
         for name in ("bt", "vi"):
             if name not in results:
-                for k in ("exit", "delta_v", "tcomp_s", "iterations"):
-                    ctx.metric(f"{k}_{name}_{key}", None)
+                _not_run(ctx, name, key)
                 continue
             r = results[name]
             tr = simulate(problem, r.policy(), X0, 5000)
@@ -69,6 +67,12 @@ def run(ctx: StudyRun) -> None:
         ctx.note("quick mode: the dense grid is not run (its keys None), the two-control grid is a coarse one "
                  "(numbers not comparable), the layer pass runs on the small grid only")
     _figures(ctx, curves)
+
+
+def _not_run(ctx, name, key):
+    """The keys of a solver not run on a grid, as None (every key a run writes, its status too)."""
+    for k in ("exit", "delta_v", "tcomp_s", "iterations", "status"):
+        ctx.metric(f"{k}_{name}_{key}", None)
 
 
 def _layered_against_global(ctx, steps_grid, on_nominal=True):

@@ -81,12 +81,14 @@ def calibrate_lead_speed(steps: int = 50_000, seed: int = 0, episode_steps: int 
     from importlib.metadata import version
 
     settings = settings or ACC_TRAFFIC
-    v0, v1 = collect_lead_speeds(steps, seed, settings, episode_steps, progress=progress)
+    driver = FollowingDriver(s_max=settings.s_max)
+    v0, v1 = collect_lead_speeds(steps, seed, settings, episode_steps, driver, progress=progress)
     counts = lead_speed_counts(v0, v1)
-    outside = float(np.mean((v0 < LEAD_SPEEDS[0] - 0.1225) | (v0 > LEAD_SPEEDS[-1] + 0.1225))) if v0.size else 0.0
+    half_bin = 0.5 * (LEAD_SPEEDS[1] - LEAD_SPEEDS[0])
+    outside = float(np.mean((v0 < LEAD_SPEEDS[0] - half_bin) | (v0 > LEAD_SPEEDS[-1] + half_bin))) if v0.size else 0.0
     source = {"command": f"dcoc calibrate-traffic --acc-lead --seed {seed} --steps {steps} "
                          f"--episode-steps {episode_steps}",
-              "sumo": version("eclipse-sumo"), "settings": asdict(settings), "driver": asdict(FollowingDriver()),
+              "sumo": version("eclipse-sumo"), "settings": asdict(settings), "driver": asdict(driver),
               "observations": int(v0.size), "fraction_outside_W": round(outside, 6),
               "reading": "desired speeds spread over W (the driving study's V lies below W); rows never observed "
                          "keep the speed"}
