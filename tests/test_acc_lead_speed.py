@@ -55,6 +55,9 @@ def test_sumo_lead_speeds_are_seeded_and_the_command_is_recorded():
     assert args[:3] == ["dcoc", "calibrate-traffic", "--acc-lead"] and "--seed" in args
     v0, v1 = collect_lead_speeds(60, seed=1)
     assert v0.shape == v1.shape and v0.size > 0 and np.all((v0 >= 0) & (v1 >= 0) & (v1 <= 40.0))
+    for bad in ({"steps": 0}, {"steps": 10, "episode_steps": 1}):
+        with pytest.raises(ValueError, match="steps"):
+            collect_lead_speeds(**bad)
 
 
 @pytest.mark.slow
