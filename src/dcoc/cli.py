@@ -51,6 +51,10 @@ def main(argv=None) -> int:
     run.add_argument("--out", default=None, help="output folder (default results/STUDY, results/STUDY-quick)")
     run.add_argument("--no-progress", action="store_true", help="no progress bars")
     run.add_argument("--format", default="png", choices=("png", "svg", "pdf"), help="figure file format (png)")
+    run.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="run on a Dask cluster: a scheduler's address, or 'local' for a LocalCluster here "
+                          "(needs the extra dcoc[cluster]; the results are those of a local run)")
+    run.add_argument("--workers", type=int, default=2, help="workers of --scheduler local (2)")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="replace one of the mode's settings (VALUE in JSON, e.g. runs=100 or grids=[2,3]; "
                           "repeatable); the run goes to results/STUDY-set unless --out is given")
@@ -115,6 +119,23 @@ def main(argv=None) -> int:
         for sid, st in REGISTRY.items():
             print(f"{sid:<{width}}  Section {st.section:<8}  {st.title}")
         return 0
+    if args.scheduler is None:
+        return _run_command(args, REGISTRY, run_study)
+    import contextlib
+
+    from .parallel import use_cluster
+
+    with contextlib.ExitStack() as stack:
+        try:
+            stack.enter_context(use_cluster(args.scheduler, workers=args.workers))
+        except (ImportError, ValueError, OSError, TimeoutError) as exc:
+            print(f"dcoc: --scheduler {args.scheduler}: {exc}", file=sys.stderr)
+            return 2
+        return _run_command(args, REGISTRY, run_study)
+
+
+def _run_command(args, REGISTRY, run_study) -> int:
+    """``dcoc run STUDY|all`` (on the cluster of ``--scheduler`` when given)."""
     if args.study == "all":
         from pathlib import Path
 

@@ -179,10 +179,12 @@ def _plant(plant):
 class _Streams:
     """Per-run uniform streams, drawn in blocks."""
 
-    def __init__(self, seed: int, runs: int, block: int = 512):
-        self.gens = [np.random.Generator(np.random.PCG64(s)) for s in np.random.SeedSequence(seed).spawn(runs)]
+    def __init__(self, seed: int, ids, block: int = 512):
+        """The streams of the runs ``ids`` (SeedSequence(seed).spawn(n)[i] is SeedSequence(seed, spawn_key=(i,)))."""
+        self.gens = [np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(int(i),))))
+                     for i in ids]
         self.block = block
-        self.buf = np.empty((runs, block, 2))
+        self.buf = np.empty((len(self.gens), block, 2))
 
     def draw(self, t: int, alive: np.ndarray) -> np.ndarray:
         k = t % self.block
@@ -226,13 +228,15 @@ class _Recorder:
 
 def run_closed_loop(plant, controller, X0, W0=None, *, max_steps: int, t0: int = 0, record=None,
                     record_every: int = 1, seed: int = 0, progress: bool = False, desc: str = "closed loop",
-                    time_steps: bool = False, initial_check: bool = True):
+                    time_steps: bool = False, initial_check: bool = True, run_ids=None):
     """Run ``controller`` on ``plant`` from the states X0 (N, n) (and disturbance indices W0 (N,) on a
     stochastic plant) until each run leaves G or ``max_steps`` steps are done.
 
     record : the runs (indices) to keep as :class:`Trajectory` (None: all). ``time_steps`` times every
     controller call (a run's ``step_times``). With ``initial_check`` a run that starts outside G ends at once
-    (tau = 0); without, the first step is taken regardless (an MPC that recovers from outside G). Returns
+    (tau = 0); without, the first step is taken regardless (an MPC that recovers from outside G). ``run_ids``
+    (default 0 .. N - 1) number the runs' random streams: a batch of a larger Monte Carlo passes its runs' numbers
+    and draws exactly what those runs draw in the whole. Returns
     (exit times (N,), censored (N,), total yields (N,), {run: Trajectory}, wall time)."""
     P = _plant(plant)
     X = np.array(X0, dtype=float).reshape(-1, P.n)
@@ -240,7 +244,8 @@ def run_closed_loop(plant, controller, X0, W0=None, *, max_steps: int, t0: int =
     W = np.zeros(N, dtype=np.int64) if W0 is None else np.array(W0, dtype=np.int64).reshape(N)
     record = range(N) if record is None else record
     rec = _Recorder(record, record_every, P.stochastic, N)
-    streams = _Streams(seed, N) if P.stochastic else None
+    ids = range(N) if run_ids is None else np.asarray(run_ids, dtype=np.int64).reshape(N)
+    streams = _Streams(seed, ids) if P.stochastic else None
     exit_times = np.full(N, max_steps, dtype=np.int64)
     censored = np.ones(N, dtype=bool)
     totals = np.zeros(N)

@@ -79,12 +79,17 @@ class Grid:
         mesh = np.meshgrid(*self.axes, indexing="ij")
         return np.stack([m.ravel() for m in mesh], axis=-1)
 
-    def point_chunks(self, chunk: int):
-        """Yield (start, points) blocks of at most ``chunk`` points without building the whole array."""
-        for start in range(0, self.size, chunk):
-            flat = np.arange(start, min(start + chunk, self.size))
-            idx = np.unravel_index(flat, self.shape)
-            yield start, np.stack([ax[i] for ax, i in zip(self.axes, idx)], axis=-1)
+    def points_at(self, flat) -> np.ndarray:
+        """The grid points of the flat indices ``flat`` (in grid order), as an (len(flat), d) array."""
+        idx = np.unravel_index(np.asarray(flat, dtype=np.int64), self.shape)
+        return np.stack([ax[i] for ax, i in zip(self.axes, idx)], axis=-1)
+
+    def point_chunks(self, chunk: int, start: int = 0, stop: int | None = None):
+        """Yield (start, points) blocks of at most ``chunk`` points of the flat range start .. stop - 1 (default
+        the whole grid) without building the whole array."""
+        stop = self.size if stop is None else int(stop)
+        for lo in range(int(start), stop, chunk):
+            yield lo, self.points_at(np.arange(lo, min(lo + chunk, stop)))
 
     def describe(self) -> dict:
         return {"shape": list(self.shape), "axes": [a.tolist() for a in self.axes]}

@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .closed_loop import Trajectory, run_closed_loop
+from .parallel.executor import current_executor
+from .progress import bar
 from .problem import StochasticProblem
 from .result import SolveResult
 from .validation import check_int
@@ -81,6 +83,29 @@ class MonteCarloResult(SolveResult):
                 f"[{lo:.4g}, {hi:.4g}] (95 %){c})")
 
 
+def _batch(ids, *, problem, controller, X, W, max_steps, record, seed):
+    """The runs ``ids`` of a Monte Carlo (their own random streams): (exit times, censored, trajectories)."""
+    exit_times, censored, _, trajs, _ = run_closed_loop(
+        problem, controller, X[ids], W[ids], max_steps=max_steps, record=[k for k, i in enumerate(ids) if i < record],
+        seed=seed, run_ids=ids)
+    return exit_times, censored, {int(ids[k]): tr for k, tr in trajs.items()}
+
+
+def _on_cluster(executor, problem, controller, X, W, max_steps, record, seed, progress):
+    """The runs in contiguous batches (four per worker) on the workers of ``executor``; bit-identical to one local
+    call, since each run draws from its own stream and the controller sees each run's state as it would here."""
+    import time
+
+    tic = time.perf_counter()
+    batches = np.array_split(np.arange(X.shape[0]), min(X.shape[0], 4 * len(executor.workers)))
+    with bar(len(batches), enabled=progress, desc="Monte Carlo (batches)", unit="batch") as pb:
+        out = executor.map(_batch, batches, tick=pb, problem=problem, controller=controller, X=X, W=W,
+                           max_steps=max_steps, record=record, seed=seed)
+    trajs = {i: tr for _, _, part in out for i, tr in part.items()}
+    return (np.concatenate([e for e, _, _ in out]), np.concatenate([c for _, c, _ in out]), trajs,
+            time.perf_counter() - tic)
+
+
 def monte_carlo(problem: StochasticProblem, controller, x0, w0, *, runs: int = 1000, seed: int | None = 0,
                 max_steps: int = 1_000_000, record: int = 1, progress: bool = False) -> MonteCarloResult:
     """Simulate ``runs`` closed loops x_{t+1} = f(x_t, u_t, w_t, theta_t), u_t = controller(x_t, t, w_t), until each
@@ -110,9 +135,14 @@ def monte_carlo(problem: StochasticProblem, controller, x0, w0, *, runs: int = 1
     if not np.issubdtype(W.dtype, np.integer) or W.min() < 0 or W.max() >= nW:
         raise ValueError(f"w0 must be disturbance indices in 0 .. {nW - 1}, got {np.unique(W)[:5].tolist()}")
     record = min(int(record), runs)
-    exit_times, censored, _, trajs, wall = run_closed_loop(
-        problem, controller, X, W.astype(np.int64), max_steps=int(max_steps), record=range(record), seed=int(seed),
-        progress=progress, desc="Monte Carlo")
+    executor = current_executor()
+    if executor.name == "local" or runs < 2:
+        exit_times, censored, _, trajs, wall = run_closed_loop(
+            problem, controller, X, W.astype(np.int64), max_steps=int(max_steps), record=range(record),
+            seed=int(seed), progress=progress, desc="Monte Carlo")
+    else:
+        exit_times, censored, trajs, wall = _on_cluster(executor, problem, controller, X, W.astype(np.int64),
+                                                        int(max_steps), record, int(seed), progress)
     return MonteCarloResult(exit_times=exit_times, censored=censored, seed=int(seed), max_steps=int(max_steps),
                             wall_time=wall, trajectories=[trajs[i] for i in range(record)], nit=int(runs),
                             message=f"{runs} runs, {int(censored.sum())} censored at {int(max_steps)} steps",

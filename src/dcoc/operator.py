@@ -96,6 +96,19 @@ def _successor_block(problem: Problem, grid: Grid, points: np.ndarray, in_g: np.
                         offsets)
 
 
+def stencil_range(problem: Problem, grid: Grid, start: int, stop: int, t, offsets, chunk: int,
+                  beyond_grid: str) -> tuple[np.ndarray, StencilBlock]:
+    """``in_G`` and the stencil of the grid states start .. stop - 1, built ``chunk`` states at a time."""
+    blocks, in_g = [], []
+    for _, pts in grid.point_chunks(chunk, start, stop):
+        ing = problem.in_G(pts)
+        in_g.append(ing)
+        blocks.append(_successor_block(problem, grid, pts, ing, t, offsets, beyond_grid))
+    cat = (lambda name: np.concatenate([getattr(b, name) for b in blocks]))
+    return np.concatenate(in_g), StencilBlock(cat("base"), cat("frac"), None if blocks[0].gy is None else cat("gy"),
+                                              blocks[0].gconst, offsets)
+
+
 class _Operator:
     """What every successor operator holds: the problem, the grid, the time layer t, ``in_G`` per grid state.
 
@@ -139,14 +152,7 @@ class StencilOperator(_Operator):
 
     def __init__(self, problem: Problem, grid: Grid, t=None, chunk: int = 200_000, beyond_grid: str = "clamp"):
         super().__init__(problem, grid, t, chunk, beyond_grid)
-        blocks = []
-        for start, pts in grid.point_chunks(chunk):
-            ing = problem.in_G(pts)
-            self.in_G[start:start + len(pts)] = ing
-            blocks.append(_successor_block(problem, grid, pts, ing, t, self.offsets, beyond_grid))
-        cat = (lambda name: np.concatenate([getattr(b, name) for b in blocks]))
-        self.block = StencilBlock(cat("base"), cat("frac"), None if blocks[0].gy is None else cat("gy"),
-                                  blocks[0].gconst, self.offsets)
+        self.in_G[:], self.block = stencil_range(problem, grid, 0, grid.size, t, self.offsets, chunk, beyond_grid)
 
     def blocks(self):
         yield 0, self.block
@@ -214,7 +220,8 @@ def _warn_if_grid_misses_G(problem: Problem, grid: Grid, beyond_grid: str) -> No
 def build_operator(problem: Problem, grid: Grid, kind: str = "auto", t=None, memory_limit: int | None = None,
                    beyond_grid: str = "clamp"):
     """Pick the operator: the in-memory stencil when it fits in ``memory_limit`` bytes (default half the free
-    memory), else matrix-free. Returns (operator, message)."""
+    memory), else matrix-free; ``kind='sharded'``: held by the workers of the current Dask cluster
+    (:class:`dcoc.parallel.ShardedOperator`). Returns (operator, message)."""
     need = stencil_bytes(grid, len(problem.U), problem.constant_yield is not None)
     _warn_if_grid_misses_G(problem, grid, beyond_grid)
     if memory_limit is not None:
@@ -233,8 +240,14 @@ def build_operator(problem: Problem, grid: Grid, kind: str = "auto", t=None, mem
         msg = f"successor operator in memory ({need / 2**20:.1f} MiB)"
     elif kind == "matrix-free":
         msg = "successors recomputed in every sweep (matrix-free, as requested)"
+    elif kind == "sharded":
+        from .parallel import ShardedOperator
+
+        op = ShardedOperator(problem, grid, t, beyond_grid=beyond_grid)
+        return op, (f"successor operator ({need / 2**20:.1f} MiB) held by {len(op.ranges)} Dask workers in slabs of "
+                    f"the first axis, {op.values_moved} values moved per sweep")
     else:
-        raise ValueError(f"operator must be 'auto', 'stencil' or 'matrix-free', got {kind!r}")
+        raise ValueError(f"operator must be 'auto', 'stencil', 'matrix-free' or 'sharded', got {kind!r}")
     cls = StencilOperator if kind == "stencil" else MatrixFreeOperator
     op = cls(problem, grid, t, beyond_grid=beyond_grid)
     return op, msg

@@ -79,7 +79,8 @@ def value_iteration(problem: Problem, grid: Grid, settings: VISettings | None = 
     settings : :class:`dcoc.dp.VISettings` (gain, learning_rate, damping, gain_bounds, sweep, eps, max_iter,
         initial, hold_k0, divergence_threshold, beyond_grid, backend); any of its fields may also be given as a
         keyword, overriding it (``value_iteration(problem, grid, gain=1.5, eps=0.1)``).
-    operator : 'auto', 'stencil', 'matrix-free', or a prebuilt operator of this problem and grid (it brings its own
+    operator : 'auto', 'stencil', 'matrix-free', 'sharded' (held by the workers of a Dask cluster,
+        :class:`dcoc.parallel.ShardedOperator`), or a prebuilt operator of this problem and grid (it brings its own
         ``beyond_grid``); ``memory_limit`` (bytes) decides 'auto' (default half the free memory).
     options, or progress, callback, checkpoint, checkpoint_every, resume, threads : the run options
         (:class:`dcoc.dp.RunOptions`); they do not change the answer.

@@ -26,7 +26,7 @@ import importlib
 from .common import (GAIN_ADAPTIVE, GAIN_CONSTANT, GAIN_DAMPED, METHOD_CUBIC, METHOD_LINEAR,  # noqa: F401
                      METHOD_NEAREST, GainState, corner_offsets)
 
-__all__ = ["get_backend", "register_backend", "available_backends", "jit", "is_compiled", "GainState", "corner_offsets",
+__all__ = ["get_backend", "register_backend", "unregister_backend", "set_default_backend", "available_backends", "jit", "is_compiled", "GainState", "corner_offsets",
            "DEFAULT_BACKEND", "BACKEND_METHODS"]
 
 DEFAULT_BACKEND = "numba"
@@ -34,6 +34,7 @@ BACKEND_METHODS = ("sweep", "stochastic_sweep", "backup", "interpolate", "simula
                    "base_trajectory_sweep", "staged_level", "set_threads", "threads")
 _MODULES = {"numba": "dcoc.kernels.compiled", "numpy": "dcoc.kernels.reference"}
 _REGISTERED: dict = {}
+_DEFAULT = [DEFAULT_BACKEND]
 
 
 def register_backend(name: str, backend) -> None:
@@ -44,14 +45,29 @@ def register_backend(name: str, backend) -> None:
     _REGISTERED[str(name)] = backend
 
 
+def unregister_backend(name: str):
+    """Remove the backend registered as ``name``; returns it (None if there was none)."""
+    return _REGISTERED.pop(str(name), None)
+
+
+def set_default_backend(name: str) -> str:
+    """Make ``name`` the backend of ``backend=None`` (what :func:`dcoc.parallel.use_cluster` does for its block);
+    returns the previous default."""
+    if name not in _MODULES and name not in _REGISTERED:
+        raise ValueError(f"backend must be one of {available_backends()}, got {name!r}")
+    previous, _DEFAULT[0] = _DEFAULT[0], str(name)
+    return previous
+
+
 def available_backends() -> list[str]:
     return sorted(set(_MODULES) | set(_REGISTERED))
 
 
 def get_backend(backend=None):
-    """The backend named ``backend`` (None: the default, ``"numba"``), or ``backend`` itself if it is one."""
+    """The backend named ``backend`` (None: the default, ``"numba"`` unless :func:`set_default_backend` chose
+    another), or ``backend`` itself if it is one."""
     if backend is None:
-        backend = DEFAULT_BACKEND
+        backend = _DEFAULT[0]
     if not isinstance(backend, str):
         missing = [m for m in BACKEND_METHODS if not callable(getattr(backend, m, None))]
         if missing:

@@ -42,6 +42,20 @@ class StudyRun:
     def note(self, text: str) -> None:
         self.notes.append(text)
 
+    def map(self, fn: Callable, items, **common) -> list:
+        """[fn(item, progress=..., **common) for item in items], on the workers of the Dask cluster of
+        ``dcoc run --scheduler`` where there is one (each task then without its own progress bar: one bar counts
+        the tasks), else here, each with this run's progress setting."""
+        from ..parallel import current_executor
+        from ..progress import bar
+
+        items = list(items)
+        executor = current_executor()
+        if executor.name == "local":
+            return executor.map(fn, items, progress=self.progress, **common)
+        with bar(len(items), enabled=self.progress, desc=f"{len(items)} tasks on the cluster", unit="task") as pb:
+            return executor.map(fn, items, tick=pb, **common)
+
     def figure(self, name: str, draw: Callable[[dict], object], **data) -> None:
         """Record the data of figure ``name`` (plain JSON) in results.json and draw it from that record with
         ``draw(data) -> matplotlib Figure``: the same path ``dcoc plot DIR`` takes to redraw it without recomputing."""
@@ -152,7 +166,7 @@ def redraw(out: str | os.PathLike, log: Callable[[str], None] = print, fmt: str 
     return drawn
 
 
-TIMING_KEYS = r"(tcomp|_s$|_s_|solve_s|_ms|wall|build_s|fallbacks)"
+TIMING_KEYS = r"(tcomp|_s$|_s_|solve_s|_ms|wall|build_s|fallbacks|_seconds)"
 
 
 def compare_runs(a: str | os.PathLike, b: str | os.PathLike, ignore: str = TIMING_KEYS) -> dict:
@@ -259,6 +273,11 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
     run.settings["config"] = dict(run.config)
     if overrides:
         run.settings["overrides"] = dict(overrides)
+    from ..parallel import current_executor
+
+    executor = current_executor()
+    if executor.name != "local":
+        run.settings["cluster"] = {"executor": executor.name, "workers": len(executor.workers)}
     t0 = time.perf_counter()
     study.run(run)
     wall = time.perf_counter() - t0

@@ -10,19 +10,24 @@ from ..dp.stochastic import stochastic_value_iteration
 
 def delta_curve(problem, grid, operator, deltas, damping, *, gain=1.0, sweep="inplace", eps=0.01, initial=1.0,
                 max_iter=20_000, progress=False):
-    """Iterations to convergence for each delta (None where it did not converge) and the statuses."""
+    """Iterations to convergence for each delta (None where it did not converge) and the statuses; the solves are
+    independent, so they run on the workers of a Dask cluster where one is in use (``dcoc run --scheduler``)."""
+    from ..parallel import current_executor
     from ..progress import bar
 
-    iters, statuses = [], []
-    pb = bar(len(deltas), enabled=progress, desc=f"delta sweep zeta={damping}")
-    for d in deltas:
-        r = stochastic_value_iteration(problem, grid, gain=gain, learning_rate=float(d), damping=damping,
-                                       sweep=sweep, eps=eps, initial=initial, max_iter=max_iter, operator=operator)
-        iters.append(r.iterations if r.success else None)
-        statuses.append(r.status)
-        pb.update(1)
-    pb.close()
-    return iters, statuses
+    if operator.problem is not problem or operator.grid != grid:
+        raise ValueError("the prebuilt operator was built for another problem or grid")
+    with bar(len(deltas), enabled=progress, desc=f"delta sweep zeta={damping}") as pb:
+        out = current_executor().map(_delta_run, [float(d) for d in deltas], tick=pb, operator=operator,
+                                     settings=dict(gain=gain, damping=damping, sweep=sweep, eps=eps, initial=initial,
+                                                   max_iter=max_iter))
+    return [n for n, _ in out], [st for _, st in out]
+
+
+def _delta_run(delta, *, operator, settings):
+    """One point of :func:`delta_curve`: (iterations or None, status)."""
+    r = stochastic_value_iteration(operator.problem, operator.grid, learning_rate=delta, operator=operator, **settings)
+    return (r.iterations if r.success else None), r.status
 
 
 def first_failure(deltas, iters):

@@ -66,9 +66,10 @@ def run(ctx: StudyRun) -> None:
         return value_iteration(problem, grid, gain=k, learning_rate=delta, initial="exit-sets", eps=1e-3,
                                max_iter=max_iter, sweep=sweep, operator=op, progress=ctx.progress)
 
+    # the gains are independent solves: on the workers of a Dask cluster under `dcoc run --scheduler`
+    solved = ctx.map(_solve, [float(k) for k in gains], operator=op, max_iter=max_iter)
     results = {}
-    for k in gains:
-        res = solve(float(k))
+    for k, res in zip(gains, solved):
         results[float(k)] = res
         ctx.metric(f"iterations_k{_key_k(k)}", res.iterations if res.success else None)
         ctx.metric(f"status_k{_key_k(k)}", res.status)
@@ -132,6 +133,12 @@ def run(ctx: StudyRun) -> None:
         ctx.note(f"quick mode: coarse grid {grid.shape} and lifetimes capped at {max_days:g} days "
                  "(censored values are lower bounds)")
     _figures(ctx, gains, results, k0s, deltas, adaptive, runs)
+
+
+def _solve(k, *, operator, max_iter, progress=False):
+    """Proportional-feedback VI with gain k on the prebuilt operator (Section 2.6.1's settings)."""
+    return value_iteration(operator.problem, operator.grid, gain=k, initial="exit-sets", eps=1e-3, max_iter=max_iter,
+                           sweep="jacobi", operator=operator, progress=progress)
 
 
 def _figures(ctx, gains, results, k0s, deltas, adaptive, runs):

@@ -1,0 +1,115 @@
+"""Scale-out on a two-worker Dask LocalCluster: every result equals the local one, bit for bit."""
+
+import sys
+
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")
+import cloudpickle  # noqa: E402
+
+from dcoc import Grid, MarkovChain, Problem, StochasticProblem, kernels, monte_carlo  # noqa: E402
+from dcoc.dp import stochastic_value_iteration, value_iteration  # noqa: E402
+from dcoc.dp.base_trajectory import base_trajectory_vi  # noqa: E402
+from dcoc.grid import gd  # noqa: E402
+from dcoc.models.geo_ns import GeoNSModel  # noqa: E402
+from dcoc.operator import build_operator  # noqa: E402
+from dcoc.parallel import DaskBackend, LocalExecutor, ShardedOperator, current_executor, use_cluster  # noqa: E402
+from dcoc.sets import Box, FiniteControls  # noqa: E402
+
+cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers cannot import this test module
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with use_cluster("local", workers=2) as executor:
+        yield executor
+
+
+def _walk():
+    chain = MarkovChain(np.array([-1.5, 0.0, 1.5]), np.array([[0.5, 0.3, 0.2], [0.3, 0.4, 0.3], [0.2, 0.3, 0.5]]))
+    return StochasticProblem(lambda x, u, w: x + w + u, Box([0.0], [10.0]),
+                             FiniteControls([[-0.5], [0.0], [0.5]]), chain, name="walk")
+
+
+def _drift():
+    """x' = (x0 + 0.7 - 0.4 u0 + 0.1 x1, 0.9 x1 + u1): a 2-D drift out of G whose successors cross the slabs of the
+    slowest axis."""
+    f = (lambda x, u: np.stack([x[..., 0] + 0.7 - 0.4 * u[..., 0] + 0.1 * x[..., 1], 0.9 * x[..., 1] + u[..., 1]],
+                               axis=-1))
+    U = FiniteControls([[0.0, 0.0], [1.0, 0.0], [0.0, 0.5], [1.0, -0.5]])
+    return Problem(f, Box([0.0, -2.0], [10.0, 2.0]), U, name="drift-2d")
+
+
+def test_outside_a_cluster_the_work_is_local():
+    assert isinstance(current_executor(), LocalExecutor)
+    assert current_executor().map(lambda x, k: x * k, [1, 2, 3], k=2) == [2, 4, 6]
+    with pytest.raises(TypeError, match="needs a Dask cluster"):
+        ShardedOperator(_drift(), Grid([gd(0, 10, 5), gd(-2, 2, 5)]))
+    with pytest.raises(ValueError, match="scheduler must be"):
+        with use_cluster(42):
+            pass
+
+
+def test_monte_carlo_batches_are_bit_identical(cluster):
+    problem = _walk()
+    policy = stochastic_value_iteration(problem, Grid([np.arange(11.0)]), eps=1e-6).policy()
+    remote = monte_carlo(problem, policy, [5.0], 1, runs=37, seed=11, max_steps=400, record=3)
+    assert current_executor() is cluster and kernels.get_backend().name == "dask"
+    with pytest.MonkeyPatch.context() as mp:  # the same call, run here
+        mp.setattr("dcoc.montecarlo.current_executor", lambda: LocalExecutor())
+        here = monte_carlo(problem, policy, [5.0], 1, runs=37, seed=11, max_steps=400, record=3)
+    np.testing.assert_array_equal(remote.exit_times, here.exit_times)
+    np.testing.assert_array_equal(remote.censored, here.censored)
+    assert len(remote.trajectories) == 3
+    for a, b in zip(remote.trajectories, here.trajectories):
+        np.testing.assert_array_equal(a.states, b.states)
+        np.testing.assert_array_equal(a.disturbances, b.disturbances)
+    assert remote.exit_times.std() > 0  # the runs differ: each drew its own stream
+
+
+def test_a_gain_sweep_maps_over_the_workers(cluster):
+    problem = _drift()
+    grid = Grid([gd(0.0, 10.0, 21), gd(-2.0, 2.0, 9)])
+    op, _ = build_operator(problem, grid)
+
+    def solve(k, operator):  # the operator travels once per worker and brings its problem and grid
+        return value_iteration(operator.problem, operator.grid, gain=k, eps=1e-6, operator=operator).values
+
+    remote = cluster.map(solve, [0.5, 1.0, 1.5], operator=op)
+    here = LocalExecutor().map(solve, [0.5, 1.0, 1.5], operator=op)
+    for a, b in zip(remote, here):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("rule", [{"gain": 1.0}, {"gain": 1.0, "learning_rate": 0.005}])
+def test_the_sharded_sweep_is_the_local_sweep(cluster, rule):
+    problem = _drift()
+    grid = Grid([gd(0.0, 10.0, 41), gd(-2.0, 2.0, 17)])
+    local = value_iteration(problem, grid, eps=1e-8, max_iter=2000, operator="stencil", **rule)
+    op, msg = build_operator(problem, grid, kind="sharded")
+    assert "2 Dask workers" in msg and op.kind == "sharded"
+    lo, hi = zip(*op.halos)
+    assert lo[0] == 0 and hi[-1] == grid.size and hi[0] > op.ranges[0][1]  # the halo reaches the next slab
+    remote = value_iteration(problem, grid, eps=1e-8, max_iter=2000, operator=op, **rule)
+    assert remote.iterations == local.iterations and remote.success
+    np.testing.assert_array_equal(remote.values, local.values)
+    np.testing.assert_array_equal(remote.max_error, local.max_error)
+    np.testing.assert_array_equal(remote.delta_v, local.delta_v)
+    with pytest.raises(ValueError, match="Jacobi only"):
+        value_iteration(problem, grid, eps=1e-8, max_iter=10, operator=op, sweep="inplace")
+    op.close()
+
+
+def test_the_sharded_level_pass_is_the_local_pass(cluster):
+    model = GeoNSModel(horizon=12_000)
+    problem = model.problem()
+    grid = Grid([gd(-7400.0, 7400.0, 7), gd(-0.65, 0.65, 7), np.arange(3.0), gd(0.0, 12_000.0, 9)])
+    local = base_trajectory_vi(problem, grid, stage_axis=2, backend="numba")
+    backend = DaskBackend(cluster, min_states=1)  # shard even these small levels
+    remote = base_trajectory_vi(problem, grid, stage_axis=2, backend=backend)
+    np.testing.assert_array_equal(remote.values, local.values)
+    assert remote.info["longest_base_trajectory"] == local.info["longest_base_trajectory"]
+    # the first level sends the whole array once, each later level only what changed
+    assert grid.size * 2 <= backend.values_sent < grid.size * 2 * 2
+    backend.release()
