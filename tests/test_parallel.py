@@ -1,5 +1,6 @@
 """Scale-out on a two-worker Dask LocalCluster: every result equals the local one, bit for bit."""
 
+import json
 import sys
 
 import numpy as np
@@ -113,3 +114,14 @@ def test_the_sharded_level_pass_is_the_local_pass(cluster):
     # the first level sends the whole array once, each later level only what changed
     assert grid.size * 2 <= backend.values_sent < grid.size * 2 * 2
     backend.release()
+
+
+def test_dcoc_run_on_a_running_cluster(cluster, tmp_path):
+    from dcoc.cli import main
+
+    address = cluster.client.scheduler.address
+    assert main(["run", "intro", "--quick", "--no-progress", "--out", str(tmp_path), "--scheduler", address]) == 0
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert data["settings"]["cluster"] == {"executor": "dask", "workers": 2}
+    assert current_executor() is cluster and kernels.get_backend().executor is cluster  # the outer block is back
+    assert main(["run", "intro", "--quick", "--out", str(tmp_path / "x"), "--scheduler", ""]) == 2

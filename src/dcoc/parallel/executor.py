@@ -24,7 +24,8 @@ class LocalExecutor:
         return ["local"]
 
     def map(self, fn: Callable, items: Iterable, *, tick=None, **common) -> list:
-        """[fn(item, **common) for item in items]; ``tick`` (a progress bar) is advanced once per finished task."""
+        """``[fn(item, **common) for item in items]``; ``tick`` (a progress bar) is advanced once per finished
+        task."""
         out = []
         for item in items:
             out.append(fn(item, **common))
@@ -77,21 +78,24 @@ def current_executor():
 
 
 def _connect(scheduler: Any, workers: int):
-    """A ``distributed.Client`` (and the LocalCluster it started, or None) for ``scheduler``."""
+    """A ``distributed.Client`` for ``scheduler`` and what to close at the end (the client and the LocalCluster
+    made here; nothing for a client given)."""
     try:
         from distributed import Client, LocalCluster
     except ImportError as exc:  # pragma: no cover - the extra is installed by the test command
         raise ImportError("a Dask cluster needs the optional extra: pip install 'dcoc[cluster]'") from exc
     if isinstance(scheduler, Client):
-        return scheduler, None
+        return scheduler, []
     if scheduler == "local":
         from ..validation import check_int
 
         n = check_int(workers, "workers", 1)
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
-        return Client(cluster), cluster
+        client = Client(cluster)
+        return client, [client, cluster]
     if isinstance(scheduler, str) and scheduler:
-        return Client(scheduler), None
+        client = Client(scheduler)
+        return client, [client]
     raise ValueError(f"scheduler must be a scheduler address (e.g. 'tcp://10.0.0.5:8786'), 'local' (a LocalCluster "
                      f"on this machine) or a distributed.Client, got {scheduler!r}")
 
@@ -100,15 +104,16 @@ def _connect(scheduler: Any, workers: int):
 def use_cluster(scheduler: Any = "local", *, workers: int = 2):
     """Run the solvers, Monte Carlo and gain sweeps of this block on a Dask cluster.
 
-    scheduler : an address of a running scheduler, ``"local"`` (a ``LocalCluster`` of ``workers`` processes with
-        one thread each, closed at the end of the block), or a ``distributed.Client`` (left open).
+    scheduler : an address of a running scheduler (its client closed at the end of the block), ``"local"`` (a
+        ``LocalCluster`` of ``workers`` processes with one thread each, closed at the end of the block), or a
+        ``distributed.Client`` (left open).
     Inside the block :func:`current_executor` is a :class:`DaskExecutor` and the default kernel backend is
     ``"dask"`` (:mod:`dcoc.parallel.backend`): the base-trajectory level pass shards its start states over the
     workers, and ``build_operator`` offers the sharded successor operator. Yields the executor."""
     from .. import kernels
     from .backend import DaskBackend
 
-    client, cluster = _connect(scheduler, workers)
+    client, owned = _connect(scheduler, workers)
     executor = DaskExecutor(client)
     backend = DaskBackend(executor)
     registered = kernels.unregister_backend("dask")
@@ -124,6 +129,5 @@ def use_cluster(scheduler: Any = "local", *, workers: int = 2):
         if registered is not None:
             kernels.register_backend("dask", registered)
         backend.release()
-        if cluster is not None:
-            client.close()
-            cluster.close()
+        for thing in owned:
+            thing.close()

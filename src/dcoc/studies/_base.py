@@ -43,7 +43,7 @@ class StudyRun:
         self.notes.append(text)
 
     def map(self, fn: Callable, items, **common) -> list:
-        """[fn(item, progress=..., **common) for item in items], on the workers of the Dask cluster of
+        """``[fn(item, progress=..., **common) for item in items]``, on the workers of the Dask cluster of
         ``dcoc run --scheduler`` where there is one (each task then without its own progress bar: one bar counts
         the tasks), else here, each with this run's progress setting."""
         from ..parallel import current_executor
