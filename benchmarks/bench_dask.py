@@ -4,7 +4,7 @@ Jacobi sweep of a sharded operator (LEO 1, slabs of the first axis with halo exc
 time (numba on 1 and on all threads), the time on 1 and on 2 workers (one thread each), the ratio, whether the
 results are bit-identical, the values moved and the peak memory of this process and of each worker.
 
-    python benchmarks/bench_dask.py [--repeats 3] [--size small|medium]
+    python benchmarks/bench_dask.py [--repeats 3] [--size small|medium] [--only monte-carlo|gain-sweep|...]
 
 The scaling rule printed for the sharded sweep: t(N) = c / N + l + 8 B(N) / r, with c the compute time of one sweep
 on one worker, l the per-sweep latency (one task per shard, measured from the 1- and 2-worker times), B(N) the
@@ -35,9 +35,9 @@ from dcoc.parallel import DaskBackend, LocalExecutor, ShardedOperator, use_clust
 from dcoc.parallel.executor import DaskExecutor
 
 ACC_W0 = int(np.argmin(np.abs(acc.LEAD_SPEEDS - acc.CUT_IN_SPEED)))  # acc-dp's initial lead speed
-SIZES = {"small": {"mc_runs": 400, "leo": (30, 12, 10, 6), "gains": [0.75, 1.0, 1.25, 1.5], "geo": (11, 11, 11, 40),
+SIZES = {"small": {"mc_runs": 400, "leo": (16, 8, 6, 5), "gains": [1.0, 1.25, 1.5, 1.75], "geo": (11, 11, 11, 40),
                    "sweep": (60, 24, 16, 8), "sweeps": 20},
-         "medium": {"mc_runs": 2000, "leo": (45, 16, 12, 8), "gains": [0.75, 1.0, 1.25, 1.5], "geo": (15, 15, 11, 60),
+         "medium": {"mc_runs": 2000, "leo": (30, 12, 10, 6), "gains": [0.75, 1.0, 1.25, 1.5], "geo": (15, 15, 11, 60),
                     "sweep": (90, 30, 20, 10), "sweeps": 20}}
 
 
@@ -154,13 +154,14 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--size", choices=list(SIZES), default="small")
+    ap.add_argument("--only", choices=["monte-carlo", "gain-sweep", "level-pass", "sharded-sweep"], default=None)
     args = ap.parse_args()
     cfg = SIZES[args.size]
     print(f"{os.cpu_count()} cores; medians of {args.repeats} after a warm-up call")
-    bench_monte_carlo(cfg, args.repeats)
-    bench_gain_sweep(cfg, args.repeats)
-    bench_level_pass(cfg, args.repeats)
-    bench_sharded_sweep(cfg, args.repeats)
+    for name, fn in (("monte-carlo", bench_monte_carlo), ("gain-sweep", bench_gain_sweep),
+                     ("level-pass", bench_level_pass), ("sharded-sweep", bench_sharded_sweep)):
+        if args.only in (None, name):
+            fn(cfg, args.repeats)
 
 
 if __name__ == "__main__":

@@ -92,12 +92,13 @@ def _batch(ids, *, problem, controller, X, W, max_steps, record, seed):
 
 
 def _on_cluster(executor, problem, controller, X, W, max_steps, record, seed, progress):
-    """The runs in contiguous batches (four per worker) on the workers of ``executor``; bit-identical to one local
-    call, since each run draws from its own stream and the controller sees each run's state as it would here."""
+    """The runs in one contiguous batch per worker (the runs of a batch advance together, vectorized: more
+    batches would repeat the per-step overhead) on the workers of ``executor``; bit-identical to one local call,
+    since each run draws from its own stream and the controller sees each run's state as it would here."""
     import time
 
     tic = time.perf_counter()
-    batches = np.array_split(np.arange(X.shape[0]), min(X.shape[0], 4 * len(executor.workers)))
+    batches = np.array_split(np.arange(X.shape[0]), min(X.shape[0], len(executor.workers)))
     with bar(len(batches), enabled=progress, desc="Monte Carlo (batches)", unit="batch") as pb:
         out = executor.map(_batch, batches, tick=pb, problem=problem, controller=controller, X=X, W=W,
                            max_steps=max_steps, record=record, seed=seed)
