@@ -127,7 +127,7 @@ def bench_level_pass(cfg, repeats):
 def bench_sharded_sweep(cfg, repeats):
     problem, grid = leo_problem(), leo_grid(cfg["sweep"])
     n_sweeps = cfg["sweeps"]
-    solve = (lambda op: value_iteration(problem, grid, gain=1.0, initial="exit-sets", eps=0.0, max_iter=n_sweeps,
+    solve = (lambda op: value_iteration(problem, grid, gain=1.0, initial="exit-sets", eps=1e-12, max_iter=n_sweeps,
                                         operator=op))
     local, _ = build_operator(problem, grid, kind="stencil", beyond_grid="zero")
     ref = solve(local)

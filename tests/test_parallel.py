@@ -125,3 +125,21 @@ def test_dcoc_run_on_a_running_cluster(cluster, tmp_path):
     assert data["settings"]["cluster"] == {"executor": "dask", "workers": 2}
     assert current_executor() is cluster and kernels.get_backend().executor is cluster  # the outer block is back
     assert main(["run", "intro", "--quick", "--out", str(tmp_path / "x"), "--scheduler", ""]) == 2
+
+
+def test_an_smpc_monte_carlo_brings_its_step_records_back(cluster):
+    from dcoc.models import smpc_example as S
+    from dcoc.smpc import SMPCController
+
+    def run(mc_executor):
+        ctl = SMPCController(S.linear_model(), S.chain(), 8, t_max=10.0, E=S.E, state_map=lambda x: (x[:2], x[2]))
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr("dcoc.montecarlo.current_executor", lambda: mc_executor)
+            mc = monte_carlo(S.plant(), ctl, np.append(S.X0, 0.0), S.W0, runs=4, seed=5, max_steps=12, record=1)
+        return mc, ctl
+
+    remote, remote_ctl = run(cluster)
+    here, here_ctl = run(LocalExecutor())
+    np.testing.assert_array_equal(remote.exit_times, here.exit_times)
+    assert remote_ctl.timing()["steps"] == here_ctl.timing()["steps"] == int(here.exit_times.sum())
+    assert [r.program for r in remote_ctl.records] == [r.program for r in here_ctl.records]

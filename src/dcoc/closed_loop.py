@@ -8,6 +8,8 @@ The controller protocol (greedy grid policies, stochastic policies, :class:`dcoc
 - ``controller.reset(x0, w0, t0)`` (optional) before each run;
 - ``controller.vectorized`` (optional, default True): False for controllers that keep per-run state (an MPC's warm
   start), which then see one run at a time;
+- ``controller.merge(copy)`` (optional): fold in what a copy of the controller recorded (step timings) while it ran
+  some of the runs elsewhere -- the batches of a Monte Carlo on a Dask cluster, :mod:`dcoc.parallel`;
 - ``controller.fast_loop(problem, x0, max_steps, t0, record_every, progress)`` (optional): a compiled closed loop
   the controller declares for a deterministic plant; returns a :class:`Trajectory`, or None where it has none.
 

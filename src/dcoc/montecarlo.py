@@ -88,7 +88,9 @@ def _batch(ids, *, problem, controller, X, W, max_steps, record, seed):
     exit_times, censored, _, trajs, _ = run_closed_loop(
         problem, controller, X[ids], W[ids], max_steps=max_steps, record=[k for k, i in enumerate(ids) if i < record],
         seed=seed, run_ids=ids)
-    return exit_times, censored, {int(ids[k]): tr for k, tr in trajs.items()}
+    # a controller that records its steps (an SMPC's timings) comes back, to be merged into the caller's
+    return exit_times, censored, {int(ids[k]): tr for k, tr in trajs.items()}, \
+        (controller if callable(getattr(controller, "merge", None)) else None)
 
 
 def _on_cluster(executor, problem, controller, X, W, max_steps, record, seed, progress):
@@ -102,8 +104,11 @@ def _on_cluster(executor, problem, controller, X, W, max_steps, record, seed, pr
     with bar(len(batches), enabled=progress, desc="Monte Carlo (batches)", unit="batch") as pb:
         out = executor.map(_batch, batches, tick=pb, problem=problem, controller=controller, X=X, W=W,
                            max_steps=max_steps, record=record, seed=seed)
-    trajs = {i: tr for _, _, part in out for i, tr in part.items()}
-    return (np.concatenate([e for e, _, _ in out]), np.concatenate([c for _, c, _ in out]), trajs,
+    trajs = {i: tr for _, _, part, _ in out for i, tr in part.items()}
+    for *_, copy in out:  # in the order of the runs, as a local run would have recorded them
+        if copy is not None:
+            controller.merge(copy)
+    return (np.concatenate([e for e, *_ in out]), np.concatenate([c for _, c, *_ in out]), trajs,
             time.perf_counter() - tic)
 
 

@@ -83,6 +83,13 @@ class HighsSolver:
         self.h = None
         self.prog = None
 
+    def __getstate__(self) -> dict:
+        """A copy (pickled to a Dask worker) carries the settings, not the loaded model: a HiGHS instance cannot be
+        pickled, so the copy loads or solves a program before it resolves one."""
+        state = dict(self.__dict__)
+        state["h"], state["prog"] = None, None
+        return state
+
     def _new(self):
         h = _new_highs()
         h.setOptionValue("output_flag", False)

@@ -90,7 +90,7 @@ def _connect(scheduler: Any, workers: int):
         from ..validation import check_int
 
         n = check_int(workers, "workers", 1)
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0")
         client = Client(cluster)
         return client, [client, cluster]
     if isinstance(scheduler, str) and scheduler:

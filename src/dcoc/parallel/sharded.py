@@ -19,7 +19,7 @@ import weakref
 import numpy as np
 
 from ..grid import Grid
-from ..operator import _Operator, stencil_bytes
+from ..operator import _Operator
 from ..problem import Problem
 from . import _worker
 from .executor import DaskExecutor, current_executor
@@ -31,7 +31,10 @@ SCATTER_BYTES = 1 << 20  # halos above this are scattered before the task, small
 
 class ShardedOperator(_Operator):
     """The stencil of ``grid`` built and kept by the workers of ``executor`` (default: the current
-    :func:`dcoc.parallel.use_cluster` block), ``shards`` slabs of the first axis (default one per worker)."""
+    :func:`dcoc.parallel.use_cluster` block), ``shards`` slabs of the first axis (default one per worker).
+
+    ``ranges`` are the slabs' flat state ranges, ``halos`` the value ranges their sweeps read, ``nbytes`` the bytes
+    of stencil the workers hold in all, :attr:`values_moved` the values sent and gathered per sweep."""
 
     kind = "sharded"
 
@@ -70,11 +73,6 @@ class ShardedOperator(_Operator):
     def values_moved(self) -> int:
         """Value entries sent and gathered per sweep (halos out, slabs back)."""
         return sum(hi - lo for lo, hi in self.halos) + self.grid.size
-
-    @staticmethod
-    def stencil_bytes(problem: Problem, grid: Grid) -> int:
-        """Bytes of the whole stencil, spread over the workers."""
-        return stencil_bytes(grid, len(problem.U), problem.constant_yield is not None)
 
     def sweep(self, backend, V_read, V_write, active, gain, nchunks: int = 8):
         """One Jacobi sweep over the shards (``backend`` is not used here: the workers run their numba kernels)."""

@@ -47,6 +47,11 @@ class TreeControllerLoop:
     def reset(self, x0=None, w0=None, t0: int = 0) -> None:
         """The trees and the step records are kept across runs (the trees depend only on w)."""
 
+    def merge(self, other: "TreeControllerLoop") -> None:
+        """Append the step records of ``other``, a copy of this controller that ran some of the runs elsewhere
+        (a Monte-Carlo batch on a Dask worker), so that :meth:`timing` counts every step."""
+        self.records.extend(other.records)
+
     def timing(self) -> dict:
         """Steps, mean and worst wall time per control [ms], and how often each fallback answered."""
         ts = np.array([r.wall_time for r in self.records])
