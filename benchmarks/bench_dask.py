@@ -120,8 +120,8 @@ def bench_level_pass(cfg, repeats):
     switches, longest = ref.info["switch_controls"], ref.info["longest_base_trajectory"]
     _line(f"level pass (geo-ns {grid.shape}, {grid.size} start states)", local1, local_all, times, same,
           f"; per start state <= {longest} base steps x {switches} switches x {2 ** grid.ndim} corners; "
-          f"{sent} values sent to 2 workers over {repeats + 2} passes ({grid.size} per pass in all: the first "
-          "pass sends the array, later ones its changes)")
+          f"{sent} values sent to 2 workers over {repeats + 2} passes (each level's new values to each worker; "
+          f"the values of one pass: {grid.size})")
 
 
 def bench_sharded_sweep(cfg, repeats):

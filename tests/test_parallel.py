@@ -111,8 +111,10 @@ def test_the_sharded_level_pass_is_the_local_pass(cluster):
     remote = base_trajectory_vi(problem, grid, stage_axis=2, backend=backend)
     np.testing.assert_array_equal(remote.values, local.values)
     assert remote.info["longest_base_trajectory"] == local.info["longest_base_trajectory"]
-    # the first level sends the whole array once, each later level only what changed
-    assert grid.size * 2 <= backend.values_sent < grid.size * 2 * 2
+    # each level's new values go to each of the 2 workers before the next level, nothing else (the pass starts
+    # from zeros made there; the top level is read by none)
+    below_top = local.values.reshape(grid.shape)[:, :, :-1, :]
+    assert backend.values_sent == 2 * np.count_nonzero(below_top)
     backend.release()
 
 

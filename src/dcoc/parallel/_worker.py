@@ -47,6 +47,10 @@ def replica_set(token, values, dask_worker=None) -> None:
     _STORE[(_address(dask_worker), token)] = np.array(values, dtype=float)
 
 
+def replica_zeros(token, size, dask_worker=None) -> None:
+    _STORE[(_address(dask_worker), token)] = np.zeros(int(size))
+
+
 def replica_update(token, idx, vals, dask_worker=None) -> None:
     _STORE[(_address(dask_worker), token)][idx] = vals
 

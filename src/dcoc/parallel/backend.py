@@ -3,7 +3,7 @@ are sharded over the workers of a Dask cluster.
 
 Each worker keeps a replica of the value array. Before a level's shards run, the entries that changed since the
 last call (the level just finished: a level reads only the lower ones) are sent to every worker, not the whole
-array; the first call sends it once. Per level that is workers x (changed entries) values out and the level's
+array; a pass starts from zeros, which the workers make themselves. Per level that is workers x (changed entries) values out and the level's
 values back, against the level's successors x 2^d interpolation reads done on the workers (the count the issue
 asks for, printed by ``benchmarks/bench_dask.py``). The start states of a level are cut into one contiguous shard
 per worker; each shard is the local kernel's call on its states, so the values are bit-identical to the local pass.
@@ -81,9 +81,12 @@ class DaskBackend:
         entry = self._replicas.get(id(V))
         if entry is None or entry[1].shape != V.shape:
             token = f"values-{uuid.uuid4().hex}"
-            client.run(_worker.replica_set, token, V)
+            if V.any():
+                client.run(_worker.replica_set, token, V)
+                self.values_sent += V.size * workers
+            else:  # a pass starts from zeros: the workers make them
+                client.run(_worker.replica_zeros, token, V.size)
             self._replicas[id(V)] = (token, V.copy())
-            self.values_sent += V.size * workers
             return token
         token, sent = entry
         idx = np.flatnonzero(V != sent)
@@ -97,7 +100,7 @@ class DaskBackend:
         """:meth:`dcoc.kernels.compiled.NumbaBackend.staged_level` with the start states sharded over the workers:
         (best value per start state, longest base trajectory)."""
         workers = self.executor.workers
-        if len(pts) < self.min_states or len(workers) < 2:
+        if len(pts) < self.min_states:
             return self.local.staged_level(problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps)
         client = self.executor.client
         token = self._sync(V)
