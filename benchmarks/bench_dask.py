@@ -1,8 +1,9 @@
 """Scale-out on a Dask LocalCluster (dcoc.parallel) against the local kernels, in the same process: a Monte Carlo
-(acc-dp's policy), a gain sweep (leo1's), the base-trajectory level pass (geo-ns, start states sharded) and the
-Jacobi sweep of a sharded operator (LEO 1, slabs of the first axis with halo exchange). Each line gives the local
-time (numba on 1 and on all threads), the time on 1 and on 2 workers (one thread each), the ratio, whether the
-results are bit-identical, the values moved and the peak memory of this process and of each worker.
+(acc-dp's policy), a Monte Carlo of a tree SMPC (a MILP per step), a gain sweep (leo1's), the base-trajectory
+level pass (geo-ns, start states sharded) and the Jacobi sweep of a sharded operator (LEO 1, slabs of the first
+axis with halo exchange). Each line gives the local time (numba on 1 and on all threads), the time on 1 and on 2
+workers (one thread each), the ratio, whether the results are bit-identical, the values moved and the peak memory
+of this process and of each worker.
 
     python benchmarks/bench_dask.py [--repeats 3] [--size small|medium] [--only monte-carlo|gain-sweep|...]
 
@@ -35,10 +36,11 @@ from dcoc.parallel import DaskBackend, LocalExecutor, ShardedOperator, use_clust
 from dcoc.parallel.executor import DaskExecutor
 
 ACC_W0 = int(np.argmin(np.abs(acc.LEAD_SPEEDS - acc.CUT_IN_SPEED)))  # acc-dp's initial lead speed
-SIZES = {"small": {"mc_runs": 400, "leo": (16, 8, 6, 5), "gains": [1.0, 1.25, 1.5, 1.75], "geo": (11, 11, 11, 40),
-                   "sweep": (60, 24, 16, 8), "sweeps": 20},
-         "medium": {"mc_runs": 2000, "leo": (30, 12, 10, 6), "gains": [0.75, 1.0, 1.25, 1.5], "geo": (15, 15, 11, 60),
-                    "sweep": (90, 30, 20, 10), "sweeps": 20}}
+SIZES = {"small": {"smpc_runs": 8, "smpc_N": 30, "smpc_steps": 40, "mc_runs": 400, "leo": (16, 8, 6, 5),
+                   "gains": [1.0, 1.25, 1.5, 1.75], "geo": (11, 11, 11, 40), "sweep": (60, 24, 16, 8), "sweeps": 20},
+         "medium": {"smpc_runs": 16, "smpc_N": 50, "smpc_steps": 60, "mc_runs": 2000, "leo": (30, 12, 10, 6),
+                    "gains": [0.75, 1.0, 1.25, 1.5], "geo": (15, 15, 11, 60), "sweep": (90, 30, 20, 10),
+                    "sweeps": 20}}
 
 
 def _worker_rss(executor) -> str:
@@ -80,6 +82,36 @@ def bench_monte_carlo(cfg, repeats):
             rss = _worker_rss(ex)
     _line(f"Monte Carlo ({cfg['mc_runs']} runs of acc-dp's policy)", local1, local_all, times, same,
           f"; mean {ref.mean:.1f} steps{rss}; peak here {peak_mb(run):.1f} MB")
+
+
+def bench_smpc_monte_carlo(cfg, repeats):
+    """Runs of a controller that solves a tree MILP every step (vectorized = False): each run costs seconds."""
+    from dcoc.models import smpc_example as S
+    from dcoc.smpc import SMPCController
+
+    x0 = np.append(S.X0, 0.0)
+    made = []
+
+    def run():
+        ctl = SMPCController(S.linear_model(), S.chain(), cfg["smpc_N"], t_max=10.0, E=S.E,
+                             state_map=_smpc_state_map)
+        made.append(ctl)
+        return monte_carlo(S.plant(), ctl, x0, S.W0, runs=cfg["smpc_runs"], seed=5, max_steps=cfg["smpc_steps"])
+
+    ref = run()
+    local1, local_all = _local_both(run, repeats)
+    times, same = [], True
+    for n in (1, 2):
+        with use_cluster("local", workers=n):
+            times.append(median_time(run, repeats))
+            same &= bool(np.array_equal(run().exit_times, ref.exit_times))
+            same &= made[-1].timing()["steps"] == int(ref.exit_times.sum())  # every step's record came back
+    _line(f"SMPC Monte Carlo ({cfg['smpc_runs']} runs of N = {cfg['smpc_N']} tree MILPs, up to "
+          f"{cfg['smpc_steps']} steps)", local1, local_all, times, same, f"; mean {ref.mean:.1f} steps")
+
+
+def _smpc_state_map(x):
+    return x[:2], x[2]
 
 
 def bench_gain_sweep(cfg, repeats):
@@ -154,11 +186,13 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--size", choices=list(SIZES), default="small")
-    ap.add_argument("--only", choices=["monte-carlo", "gain-sweep", "level-pass", "sharded-sweep"], default=None)
+    ap.add_argument("--only", choices=["monte-carlo", "smpc-monte-carlo", "gain-sweep", "level-pass",
+                                       "sharded-sweep"], default=None)
     args = ap.parse_args()
     cfg = SIZES[args.size]
     print(f"{os.cpu_count()} cores; medians of {args.repeats} after a warm-up call")
-    for name, fn in (("monte-carlo", bench_monte_carlo), ("gain-sweep", bench_gain_sweep),
+    for name, fn in (("monte-carlo", bench_monte_carlo), ("smpc-monte-carlo", bench_smpc_monte_carlo),
+                     ("gain-sweep", bench_gain_sweep),
                      ("level-pass", bench_level_pass), ("sharded-sweep", bench_sharded_sweep)):
         if args.only in (None, name):
             fn(cfg, args.repeats)

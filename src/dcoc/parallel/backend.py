@@ -3,10 +3,11 @@ are sharded over the workers of a Dask cluster.
 
 Each worker keeps a replica of the value array. Before a level's shards run, the entries that changed since the
 last call (the level just finished: a level reads only the lower ones) are sent to every worker, not the whole
-array; a pass starts from zeros, which the workers make themselves. Per level that is workers x (changed entries) values out and the level's
-values back, against the level's successors x 2^d interpolation reads done on the workers (the count the issue
-asks for, printed by ``benchmarks/bench_dask.py``). The start states of a level are cut into one contiguous shard
-per worker; each shard is the local kernel's call on its states, so the values are bit-identical to the local pass.
+array; a pass starts from zeros, which the workers make themselves. Per level that is workers x (changed
+entries) values out and the level's values back, against the level's successors x 2^d interpolation reads done
+on the workers (the count printed by ``benchmarks/bench_dask.py``). The start states of a level are cut into one
+contiguous shard per worker; each shard is the local kernel's call on its states, so the values are bit-identical
+to the local pass.
 
 Sweeps, backups, interpolation and the closed loops stay local (a sweep of a grid too large for one machine is the
 job of :class:`dcoc.parallel.ShardedOperator`); a level with fewer than ``min_states`` start states too.
