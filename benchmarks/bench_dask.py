@@ -38,7 +38,7 @@ from dcoc.parallel.executor import DaskExecutor
 ACC_W0 = int(np.argmin(np.abs(acc.LEAD_SPEEDS - acc.CUT_IN_SPEED)))  # acc-dp's initial lead speed
 SIZES = {"small": {"smpc_runs": 8, "smpc_N": 30, "smpc_steps": 40, "mc_runs": 400, "leo": (16, 8, 6, 5),
                    "gains": [1.0, 1.25, 1.5, 1.75], "geo": (11, 11, 11, 40), "sweep": (60, 24, 16, 8), "sweeps": 20},
-         "medium": {"smpc_runs": 16, "smpc_N": 50, "smpc_steps": 60, "mc_runs": 2000, "leo": (30, 12, 10, 6),
+         "medium": {"smpc_runs": 16, "smpc_N": 100, "smpc_steps": 60, "mc_runs": 2000, "leo": (30, 12, 10, 6),
                     "gains": [0.75, 1.0, 1.25, 1.5], "geo": (15, 15, 11, 60), "sweep": (90, 30, 20, 10),
                     "sweeps": 20}}
 
