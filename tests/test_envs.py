@@ -68,3 +68,28 @@ def test_bad_env_input_is_refused():
         env.step(99)
     with pytest.raises(TypeError, match="no dcoc model"):
         problem_of(object())
+
+
+@pytest.mark.parametrize("env_id", ["dcoc/RocketAttitude-v0", "dcoc/GeoNS-v0"])
+def test_the_spacecraft_envs_step_the_studies_models(env_id):
+    """A constant control in the env exits when the closed-loop engine's run of the same model exits."""
+    env = gym.make(env_id)
+    problem = problem_of(env)
+    u = problem.U.points[len(problem.U) // 3]
+    hold = (lambda x, t: np.broadcast_to(u, (len(x), problem.p)))
+    steps, ret = act(env, hold, seed=0)
+    tr = dcoc.simulate(problem, hold, env.unwrapped._x0, env.unwrapped.max_steps)
+    assert steps == tr.exit_time == ret and 0 < steps < env.unwrapped.max_steps
+
+
+def test_the_driving_env_is_the_hybrid_model():
+    env = gym.make("dcoc/Driving-v0")
+    problem = problem_of(env)
+    assert isinstance(problem, dcoc.StochasticProblem) and problem.modes is not None
+    obs, info = env.reset(seed=4)
+    assert obs.shape == (problem.n + np.asarray(problem.disturbance.values).reshape(len(problem.disturbance), -1)
+                         .shape[1],)
+    keep = int(np.argmin(np.linalg.norm(problem.U.points, axis=1)))
+    runs = [act(env, lambda x, t, w: np.broadcast_to(problem.U.points[keep], (len(x), problem.p)), seed=s)
+            for s in (1, 1, 2)]
+    assert runs[0] == runs[1] and all(0 < n < env.unwrapped.max_steps for n, _ in runs)

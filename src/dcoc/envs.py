@@ -168,12 +168,34 @@ def _leo2():
     return leo2_problem(), circular_orbit(300e3, M2_0)
 
 
+def _rocket():
+    from .models.rocket_attitude import X0, RocketAttitudeModel
+
+    return RocketAttitudeModel().problem(), X0
+
+
+def _geo_ns():
+    from .models.geo_ns import X0, GeoNSModel
+
+    return GeoNSModel().problem(), X0
+
+
+def _driving():
+    from .models import driving
+
+    return driving.driving_problem(), driving.driving_x0(), driving.driving_w0()
+
+
 # id -> (builder, default max_steps); a builder returns (problem, x0[, w0]): the plants of the studies intro,
-# vdp-dp / vdp-adp, vdp2, leo1, leo2, pendulum, glider, acc-dp and smpc-tree, from the studies' initial states
+# vdp-dp / vdp-adp, vdp2, leo1, leo2, pendulum, glider, acc-dp, smpc-tree, rocket-attitude, geo-ns (its decision
+# steps) and driving-dp (the hybrid driving model with the lane-change limit, the shipped SUMO calibration), from
+# the studies' initial states
 ENVIRONMENTS = {"dcoc/Intro-v0": (_intro, 1_000), "dcoc/VDP-v0": (_vdp, 2_000), "dcoc/VDP2-v0": (_vdp2, 5_000),
                 "dcoc/LEO-v0": (_leo, 400 * 86400), "dcoc/LEO2-v0": (_leo2, 45 * 43200),
                 "dcoc/Pendulum-v0": (_pendulum, 20_000), "dcoc/Glider-v0": (_glider, 100_000),
-                "dcoc/ACC-v0": (_acc, 200_000), "dcoc/SMPCExample-v0": (_smpc, 300)}
+                "dcoc/ACC-v0": (_acc, 200_000), "dcoc/SMPCExample-v0": (_smpc, 300),
+                "dcoc/RocketAttitude-v0": (_rocket, 1_000), "dcoc/GeoNS-v0": (_geo_ns, 20_000),
+                "dcoc/Driving-v0": (_driving, 100_000)}
 
 
 def make_env(env_id: str, max_steps: int | None = None) -> DCOCEnv:
