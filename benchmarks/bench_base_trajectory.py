@@ -1,5 +1,7 @@
 """Algorithm 2.3 as the dissertation computes it (the successors of every base-trajectory state stored, V_0 from
-Algorithm 2.2, sweeps until max |V_n - V_{n-1}| < eps, the maximizing pair frozen after i_th sweeps by Remark 2.8)
+Algorithm 2.2 or, as Section 2.6.4.4 does for rocket-attitude, 1 on K0 and 2 elsewhere, sweeps until
+max |V_n - V_{n-1}| < eps, the maximizing pair frozen after i_th sweeps by Remark 2.8: uniform, or rocket-attitude's
+"i_th(x) = 8 for all x with m >= 0.77 kg")
 beside the exact per-level pass (``stage_axis``: one matrix-free pass per resource level), on rocket-attitude and
 geo-ns grids on which the stored form fits in memory, in the same process: time, sweeps, the memory of the stored
 successors, and the largest difference of the values.
@@ -24,7 +26,12 @@ from dcoc.models.geo_ns import STEPS, GeoNSModel
 from dcoc.models.rocket_attitude import DT, T_BURN, RocketAttitudeModel, rocket_grid
 
 
-def compare(name, problem, grid, stage_axis, i_ths, max_steps, repeats):
+def rocket_i_th(X):
+    """Section 2.6.4.4: "i_th(x) = 8 is used for all x with m >= 0.77 kg" (never frozen below)."""
+    return np.where(X[:, 4] >= 0.77, 8.0, np.inf)
+
+
+def compare(name, problem, grid, stage_axis, i_ths, max_steps, repeats, initial="base-exit"):
     staged = base_trajectory_vi(problem, grid, stage_axis=stage_axis, max_steps=max_steps)
     t_staged = median_time(lambda: base_trajectory_vi(problem, grid, stage_axis=stage_axis, max_steps=max_steps),
                            repeats)
@@ -32,12 +39,13 @@ def compare(name, problem, grid, stage_axis, i_ths, max_steps, repeats):
           f"longest base trajectory {staged.info['longest_base_trajectory']} steps)")
     for i_th in i_ths:
         run = (lambda: base_trajectory_vi(problem, grid, i_th=i_th, eps=1e-3, max_iter=2000, max_steps=max_steps,
-                                          memory_limit=12e9))
+                                          memory_limit=12e9, initial=initial))
         stored = run()
         t_stored = median_time(run, repeats)
         K, M = stored.info["trajectory_states"], stored.info["switch_controls"]
         gap = float(np.max(np.abs(stored.values - staged.values)))
-        print(f"  Algorithm 2.3 stored, i_th = {i_th}: {t_stored:.2f} s ({stored.iterations} sweeps, "
+        label = "8 for m >= 0.77 kg" if callable(i_th) else i_th
+        print(f"  Algorithm 2.3 stored, V_0 {initial}, i_th = {label}: {t_stored:.2f} s ({stored.iterations} sweeps, "
               f"{stored.status}; build {stored.info['build_s']:.1f} s; {K} trajectory states x {M} controls = "
               f"{K * M * (4 + 4 * grid.ndim) / 2**30:.2f} GiB stored), {t_stored / t_staged:.1f}x the per-level "
               f"pass; max |V_stored - V_levels| = {gap:.3g} steps")
@@ -48,8 +56,11 @@ def main():
     ap.add_argument("--repeats", type=int, default=1)
     args = ap.parse_args()
     rocket = RocketAttitudeModel().problem()
-    compare("rocket-attitude", rocket, rocket_grid(5, 5, 160, 8), 4, (None, 8),
-            int(np.ceil(T_BURN / DT - 1e-9)) + 5, args.repeats)
+    steps = int(np.ceil(T_BURN / DT - 1e-9)) + 5
+    compare("rocket-attitude", rocket, rocket_grid(5, 5, 160, 8), 4, (None, 8), steps, args.repeats)
+    # the dissertation's own computation of Section 2.6.4.4: V_0 = 1 on K0 and 2 elsewhere, i_th(x) per state
+    compare("rocket-attitude", rocket, rocket_grid(5, 5, 160, 8), 4, (rocket_i_th,), steps, args.repeats,
+            initial="exit-sets")
     model = GeoNSModel()
     geo = model.problem()
     grid = Grid([gd(-7400.0, 7400.0, 15), gd(-0.65, 0.65, 15), np.arange(11.0), gd(0.0, float(model.horizon), 60)])

@@ -161,7 +161,7 @@ def test_base_trajectory_sweep_matches_reference(backend):
         base[:, j], frac[:, j] = b, fr
     active = p.in_G(g.points())
     V = V0 + rng.random(g.size)
-    for frozen in (False, True):
+    for frozen in (np.zeros(g.size, bool), np.ones(g.size, bool), rng.random(g.size) < 0.5):  # per state
         outs = []
         best0 = rng.integers(0, 2, g.size) + ptr[:-1] * 2
         for b in (get_backend(backend), REF):

@@ -46,6 +46,38 @@ def test_frozen_pairs_and_other_base_policy():
     np.testing.assert_allclose(other.value, exact)
 
 
+def test_per_state_freezing_and_exit_set_start():
+    """Remark 2.8's i_th(x) per state and Section 2.6.4.4's V_0 (1 on K0, 2 elsewhere): a per-state threshold acts
+    exactly like the uniform one on the states it names; frozen at 0 sweeps, a state keeps its V_1 pair."""
+    p, g = _budget_problem()
+    exact = base_trajectory_vi(p, g, eps=0.5).value
+    X = g.points()
+    per_state = base_trajectory_vi(p, g, eps=0.5, i_th=lambda X: np.where(X[:, 1] >= 2, 2, np.inf)).value
+    np.testing.assert_allclose(per_state, exact)
+    # frozen after the first sweep where b = 0, never elsewhere: the b = 0 states keep their first maximizer,
+    # which from V_0 = tau is already optimal there (no budget: only the base trajectory counts)
+    early = base_trajectory_vi(p, g, eps=0.5, i_th=lambda X: np.where(X[:, 1] == 0, 1, np.inf))
+    np.testing.assert_allclose(early.value, exact)
+    start = base_trajectory_vi(p, g, eps=1e-12, max_iter=1, initial="exit-sets")
+    # V_1 from V_0 = 2 (1 on K0): one switch then the values of V_0; K0 here: a = 5 with b = 0 (every control exits)
+    assert start.settings["initial"] == "exit-sets"
+    v0 = np.where((X[:, 0] == 5) & (X[:, 1] == 0), 1.0, 2.0)
+    manual = []
+    for a, b in X:
+        best = 6 - a  # the base exit time
+        for k in range(int(6 - a)):  # switch after k base steps: k + 1 + V_0(a + k, b - 1)
+            if b >= 1:
+                best = max(best, k + 1 + v0[int((a + k) * 4 + b - 1)])
+        manual.append(best)
+    np.testing.assert_allclose(start.values, manual)
+    with pytest.raises(ValueError, match="one threshold"):
+        base_trajectory_vi(p, g, i_th=lambda X: np.ones(3))
+    with pytest.raises(ValueError, match="one threshold >= 1"):
+        base_trajectory_vi(p, g, i_th=lambda X: np.zeros(len(X)))
+    with pytest.raises(ValueError, match="initial must be"):
+        base_trajectory_vi(p, g, initial="zeros")
+
+
 def test_bad_inputs():
     p, g = _budget_problem()
     with pytest.raises(ValueError, match="no zero control"):
@@ -54,7 +86,7 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match="still in G"):
         base_trajectory_vi(hold, Grid([np.arange(4.0)]), max_steps=50)
     with pytest.raises(ValueError, match="i_th"):
-        base_trajectory_vi(p, g, i_th=-1)
+        base_trajectory_vi(p, g, i_th=0)  # the pair is computed in the first sweep: i_th >= 1
 
 
 def test_layered_pass_equals_global_sweeps():

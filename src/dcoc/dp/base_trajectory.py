@@ -118,14 +118,21 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
         b, f = locate(grid, Y)
         b[~inside] = -1
         base[:, jj], frac[:, jj] = b, f
-    active = problem.in_G(grid.points())
+    points = grid.points()
+    active = problem.in_G(points)
     offsets = corner_offsets(grid.strides, grid.shape)
+    if settings.initial == "exit-sets":  # Section 2.6.4.4: 1 on K0 (every switch and the base step leave G), 2 else
+        k0 = np.zeros(grid.size, dtype=bool)
+        first = ptr[:-1][active]  # a trajectory's first point is the state itself
+        k0[active] = np.all(base[first] < 0, axis=1) & (V0[active] == 1)
+        V0 = np.where(active, np.where(k0, 1.0, 2.0), 0.0)
     it = {"V": V0.copy(), "other": V0.copy(), "n": 0}
     best = np.zeros(grid.size, dtype=np.int64)
+    thresholds = _thresholds(settings.i_th, points)
     t_build = time.perf_counter() - t_start
 
     def step():
-        frozen = settings.i_th is not None and it["n"] >= settings.i_th
+        frozen = it["n"] >= thresholds  # per state (Remark 2.8's i_th(x))
         e = backend.base_trajectory_sweep(it["V"], it["other"], ptr, tsteps, base, frac, offsets, active, best,
                                           frozen)
         it["V"], it["other"] = it["other"], it["V"]
@@ -140,6 +147,19 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
     return VIResult(problem=problem, grid=grid, values=it["V"], status=status, message=message, nit=n,
                     max_error=np.asarray(monitor.errs), delta_v=np.asarray(monitor.dvs),
                     wall_time=time.perf_counter() - t_start, settings=settings.record(), info=info)
+
+
+def _thresholds(i_th, points: np.ndarray) -> np.ndarray:
+    """The sweep count after which each grid state's maximizer is frozen (inf: never)."""
+    if i_th is None:
+        return np.full(points.shape[0], np.inf)
+    if not callable(i_th):
+        return np.full(points.shape[0], float(i_th))
+    out = np.asarray(i_th(points), dtype=float)
+    if out.shape != (points.shape[0],) or np.any(np.isnan(out)) or np.any(out < 1):
+        raise ValueError(f"i_th(X) must return one threshold >= 1 (or inf) per grid state, shape "
+                         f"({points.shape[0]},); got shape {out.shape}")
+    return out
 
 
 def _check_levels(problem: Problem, x: np.ndarray, axis: int, lower, base_control, U_switch) -> None:

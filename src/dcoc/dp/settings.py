@@ -166,8 +166,13 @@ class BaseTrajectorySettings(_Iterative):
     """The most sweeps of Algorithm 2.3."""
     base_control: object = None
     """The base policy: None (u = 0, Assumption 2.3), a control vector, or a callable pi_0(x)."""
-    i_th: int | None = None
-    """Freeze the maximizing pair after i_th sweeps (Remark 2.8); None: never."""
+    i_th: object = None
+    """Freeze the maximizing pair after i_th >= 1 sweeps (Remark 2.8): an int for every state, a callable
+    ``i_th(X) -> (S,)`` of the grid states giving each its own (``np.inf``: never; rocket-attitude's "i_th(x) = 8
+    for all x with m >= 0.77 kg"), or None: never."""
+    initial: str = "base-exit"
+    """V_0: 'base-exit' (tau(x, pi_0), Algorithm 2.2, line 1 of Algorithm 2.3) or 'exit-sets' (1 on K0 of (2.27),
+    2 elsewhere in G: the initialization of Section 2.6.4.4)."""
     max_steps: int = 1_000_000
     """The longest base trajectory allowed (Assumption 2.4 needs a finite exit time)."""
     stage_axis: int | None = None
@@ -179,8 +184,10 @@ class BaseTrajectorySettings(_Iterative):
 
     def __post_init__(self):
         super().__post_init__()
-        if self.i_th is not None:
-            object.__setattr__(self, "i_th", check_int(self.i_th, "i_th", 0))
+        if self.i_th is not None and not callable(self.i_th):
+            object.__setattr__(self, "i_th", check_int(self.i_th, "i_th (an int >= 1, a callable of X, or None)", 1))
+        if self.initial not in ("base-exit", "exit-sets"):
+            raise ValueError(f"initial must be 'base-exit' or 'exit-sets', got {self.initial!r}")
         object.__setattr__(self, "max_steps", check_int(self.max_steps, "max_steps", 1))
         object.__setattr__(self, "chunk", check_int(self.chunk, "chunk", 1))
 
@@ -188,6 +195,8 @@ class BaseTrajectorySettings(_Iterative):
         out = super().record()
         b = self.base_control
         out["base_control"] = "callable" if callable(b) else (None if b is None else np.asarray(b).tolist())
+        if callable(self.i_th):
+            out["i_th"] = "callable"
         return out
 
 

@@ -3,7 +3,7 @@
 For grid state s, its base trajectory holds the points k = ptr[s] .. ptr[s + 1] - 1, point k being t_k steps
 from x_s; for every point and every switching control j the successor f(x_k, u_j) is stored as a lower-corner
 index (-1 outside G) and d fractions. V_new[s] = max over (k, j) of F(f(x_k, u_j)) + t_k + 1, the t_{x*}(x) of
-(2.45) being t_k + 1. With ``frozen`` (Remark 2.8) only the stored maximizer best[s] is evaluated.
+(2.45) being t_k + 1. Where ``frozen[s]`` (Remark 2.8) only the stored maximizer best[s] is evaluated.
 
 ``staged_pass`` is the matrix-free form for exact resource levels: it simulates each base trajectory with the
 problem's compiled dynamics and interpolates the successors on the fly, storing nothing but the values.
@@ -21,7 +21,7 @@ from .cpu import _stencil_value as _interp
 @njit(parallel=True, cache=True)
 def base_trajectory_sweep(V_read, V_write, ptr, tsteps, base, frac, offsets, active, best, frozen):
     """One sweep; returns max |V_new - V_read| over active states. ``best`` (S,) holds the flat (k, j) maximizer
-    k * M + j of each state, written when not ``frozen`` and read when ``frozen``."""
+    k * M + j of each state, written where not ``frozen`` (S,) and read where ``frozen``."""
     S = ptr.shape[0] - 1
     M = base.shape[1]
     err = np.zeros(S)
@@ -29,7 +29,7 @@ def base_trajectory_sweep(V_read, V_write, ptr, tsteps, base, frac, offsets, act
         if not active[s]:
             V_write[s] = V_read[s]
             continue
-        if frozen:
+        if frozen[s]:
             kj = best[s]
             k, j = kj // M, kj % M
             b = base[k, j]

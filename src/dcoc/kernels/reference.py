@@ -282,7 +282,7 @@ class ReferenceBackend:
     # -- base-trajectory VI -----------------------------------------------------------------------------------
     def base_trajectory_sweep(self, V_read, V_write, ptr, tsteps, base, frac, offsets, active, best, frozen):
         """(2.57): V_new(s) = max over the states k of s's base trajectory and the switching controls j of
-        t_k + 1 + F(f(x_k, u_j)); with ``frozen`` only the stored maximizer best[s] = k M + j."""
+        t_k + 1 + F(f(x_k, u_j)); where ``frozen[s]`` only the stored maximizer best[s] = k M + j."""
         K, M = base.shape
         w = corner_weights(frac, offsets.size)
         b = base.astype(np.int64)
@@ -291,7 +291,7 @@ class ReferenceBackend:
         S = ptr.size - 1
         err = np.zeros(S)
         for s in np.nonzero(active[:S])[0]:
-            if frozen:
+            if frozen[s]:
                 v = q[best[s]]
             else:
                 seg = q[ptr[s] * M:ptr[s + 1] * M]
