@@ -23,7 +23,9 @@ from _timing import median_time
 from dcoc.dp.base_trajectory import base_trajectory_vi
 from dcoc.grid import Grid, gd
 from dcoc.models.geo_ns import STEPS, GeoNSModel
+from dcoc.models.geo_ns import X0 as GEO_X0
 from dcoc.models.rocket_attitude import DT, T_BURN, RocketAttitudeModel, rocket_grid
+from dcoc.models.rocket_attitude import X0 as ROCKET_X0
 
 
 def rocket_i_th(X):
@@ -31,7 +33,7 @@ def rocket_i_th(X):
     return np.where(X[:, 4] >= 0.77, 8.0, np.inf)
 
 
-def compare(name, problem, grid, stage_axis, i_ths, max_steps, repeats, initial="base-exit"):
+def compare(name, problem, grid, stage_axis, i_ths, max_steps, repeats, x0, initial="base-exit"):
     staged = base_trajectory_vi(problem, grid, stage_axis=stage_axis, max_steps=max_steps)
     t_staged = median_time(lambda: base_trajectory_vi(problem, grid, stage_axis=stage_axis, max_steps=max_steps),
                            repeats)
@@ -44,11 +46,13 @@ def compare(name, problem, grid, stage_axis, i_ths, max_steps, repeats, initial=
         t_stored = median_time(run, repeats)
         K, M = stored.info["trajectory_states"], stored.info["switch_controls"]
         gap = float(np.max(np.abs(stored.values - staged.values)))
+        at_x0 = (float(stored.value_function()(x0)), float(staged.value_function()(x0)))
         label = "8 for m >= 0.77 kg" if callable(i_th) else i_th
         print(f"  Algorithm 2.3 stored, V_0 {initial}, i_th = {label}: {t_stored:.2f} s ({stored.iterations} sweeps, "
               f"{stored.status}; build {stored.info['build_s']:.1f} s; {K} trajectory states x {M} controls = "
               f"{K * M * (4 + 4 * grid.ndim) / 2**30:.2f} GiB stored), {t_stored / t_staged:.1f}x the per-level "
-              f"pass; max |V_stored - V_levels| = {gap:.3g} steps")
+              f"pass; max |V_stored - V_levels| = {gap:.3g} steps; at the study's x0 {at_x0[0]:.2f} against "
+              f"{at_x0[1]:.2f} steps")
 
 
 def main():
@@ -57,14 +61,14 @@ def main():
     args = ap.parse_args()
     rocket = RocketAttitudeModel().problem()
     steps = int(np.ceil(T_BURN / DT - 1e-9)) + 5
-    compare("rocket-attitude", rocket, rocket_grid(5, 5, 160, 8), 4, (None, 8), steps, args.repeats)
+    compare("rocket-attitude", rocket, rocket_grid(5, 5, 160, 8), 4, (None, 8), steps, args.repeats, ROCKET_X0)
     # the dissertation's own computation of Section 2.6.4.4: V_0 = 1 on K0 and 2 elsewhere, i_th(x) per state
     compare("rocket-attitude", rocket, rocket_grid(5, 5, 160, 8), 4, (rocket_i_th,), steps, args.repeats,
-            initial="exit-sets")
+            ROCKET_X0, initial="exit-sets")
     model = GeoNSModel()
     geo = model.problem()
     grid = Grid([gd(-7400.0, 7400.0, 15), gd(-0.65, 0.65, 15), np.arange(11.0), gd(0.0, float(model.horizon), 60)])
-    compare("geo-ns", geo, grid, 2, (None, 30), 2 * model.horizon // STEPS, args.repeats)
+    compare("geo-ns", geo, grid, 2, (None, 30), 2 * model.horizon // STEPS, args.repeats, GEO_X0)
 
 
 if __name__ == "__main__":

@@ -75,10 +75,11 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
 
     settings : :class:`dcoc.dp.BaseTrajectorySettings`, or its fields as keywords: base_control (None: u = 0,
         Assumption 2.3; a control vector; a callable pi_0(x)), eps (stop when max |V_n - V_{n-1}| < eps, Algorithm
-        2.3, line 3), i_th (freeze the maximizing pair after i_th sweeps, Remark 2.8), stage_axis (a state component
-        on exact resource levels, see the module docstring: one matrix-free pass per level, in chunks of ``chunk``
-        trajectories; ``nit`` is then the number of levels and i_th has no effect), max_steps, memory_limit,
-        beyond_grid, backend.
+        2.3, line 3), i_th (freeze the maximizing pair after i_th sweeps, Remark 2.8; per grid state through a
+        callable i_th(X)), initial (V_0: 'base-exit', Algorithm 2.2, or 'exit-sets', 1 on K0 and 2 elsewhere as in
+        Section 2.6.4.4), stage_axis (a state component on exact resource levels, see the module docstring: one
+        matrix-free pass per level, in chunks of ``chunk`` trajectories; ``nit`` is then the number of levels and
+        i_th and initial have no effect), max_steps, memory_limit, beyond_grid, backend.
     """
     from .value_iteration import check_problem_grid
 
