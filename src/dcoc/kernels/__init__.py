@@ -26,8 +26,8 @@ import importlib
 from .common import (GAIN_ADAPTIVE, GAIN_CONSTANT, GAIN_DAMPED, METHOD_CUBIC, METHOD_LINEAR,  # noqa: F401
                      METHOD_NEAREST, GainState, corner_offsets)
 
-__all__ = ["get_backend", "register_backend", "unregister_backend", "set_default_backend", "available_backends", "jit", "is_compiled", "GainState", "corner_offsets",
-           "DEFAULT_BACKEND", "BACKEND_METHODS"]
+__all__ = ["get_backend", "register_backend", "unregister_backend", "set_default_backend", "available_backends",
+           "jit", "is_compiled", "GainState", "corner_offsets", "DEFAULT_BACKEND", "BACKEND_METHODS"]
 
 DEFAULT_BACKEND = "numba"
 BACKEND_METHODS = ("sweep", "stochastic_sweep", "backup", "interpolate", "simulate_greedy",
