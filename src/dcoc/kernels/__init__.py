@@ -16,7 +16,8 @@ The interface every backend provides (arrays are NumPy arrays; V flat, in grid o
 Backends: ``"numba"`` (:mod:`dcoc.kernels.compiled`, the default, compiled and parallel) and ``"numpy"``
 (:mod:`dcoc.kernels.reference`, plain NumPy/SciPy from the definitions, the reference every kernel is tested
 against). A user backend is any object with these methods, passed as ``backend=`` in a solver's settings or
-registered under a name with :func:`register_backend`; a distributed or GPU backend plugs in here.
+registered under a name with :func:`register_backend`. The distributed backend ``"dask"``
+(:class:`dcoc.parallel.DaskBackend`) is registered, and made the default, inside :func:`dcoc.parallel.use_cluster`.
 """
 
 from __future__ import annotations
