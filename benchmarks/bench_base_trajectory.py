@@ -33,7 +33,8 @@ def rocket_i_th(X):
     return np.where(X[:, 4] >= 0.77, 8.0, np.inf)
 
 
-def compare(name, problem, grid, stage_axis, i_ths, max_steps, repeats, x0, initial="base-exit"):
+def compare(name, problem, grid, stage_axis, i_ths, max_steps, repeats, x0, initial="base-exit", sweep="jacobi",
+            sweep_axis=None):
     staged = base_trajectory_vi(problem, grid, stage_axis=stage_axis, max_steps=max_steps)
     t_staged = median_time(lambda: base_trajectory_vi(problem, grid, stage_axis=stage_axis, max_steps=max_steps),
                            repeats)
@@ -41,14 +42,16 @@ def compare(name, problem, grid, stage_axis, i_ths, max_steps, repeats, x0, init
           f"longest base trajectory {staged.info['longest_base_trajectory']} steps)")
     for i_th in i_ths:
         run = (lambda: base_trajectory_vi(problem, grid, i_th=i_th, eps=1e-3, max_iter=2000, max_steps=max_steps,
-                                          memory_limit=12e9, initial=initial))
+                                          memory_limit=12e9, initial=initial, sweep=sweep, sweep_axis=sweep_axis))
         stored = run()
         t_stored = median_time(run, repeats)
         K, M = stored.info["trajectory_states"], stored.info["switch_controls"]
         gap = float(np.max(np.abs(stored.values - staged.values)))
         at_x0 = (float(stored.value_function()(x0)), float(staged.value_function()(x0)))
         label = "8 for m >= 0.77 kg" if callable(i_th) else i_th
-        print(f"  Algorithm 2.3 stored, V_0 {initial}, i_th = {label}: {t_stored:.2f} s ({stored.iterations} sweeps, "
+        how = sweep if sweep_axis is None else f"{sweep} in increasing state {sweep_axis}"
+        print(f"  Algorithm 2.3 stored, {how}, V_0 {initial}, i_th = {label}: {t_stored:.2f} s ({stored.iterations} "
+              f"sweeps, "
               f"{stored.status}; build {stored.info['build_s']:.1f} s; {K} trajectory states x {M} controls = "
               f"{K * M * (4 + 4 * grid.ndim) / 2**30:.2f} GiB stored), {t_stored / t_staged:.1f}x the per-level "
               f"pass; max |V_stored - V_levels| = {gap:.3g} steps; at the study's x0 {at_x0[0]:.2f} against "
@@ -65,6 +68,9 @@ def main():
     # the dissertation's own computation of Section 2.6.4.4: V_0 = 1 on K0 and 2 elsewhere, i_th(x) per state
     compare("rocket-attitude", rocket, rocket_grid(5, 5, 160, 8), 4, (rocket_i_th,), steps, args.repeats,
             ROCKET_X0, initial="exit-sets")
+    # the same in place, in increasing propellant: every lower level is final when a level is reached
+    compare("rocket-attitude", rocket, rocket_grid(5, 5, 160, 8), 4, (rocket_i_th,), steps, args.repeats,
+            ROCKET_X0, initial="exit-sets", sweep="inplace", sweep_axis=4)
     model = GeoNSModel()
     geo = model.problem()
     grid = Grid([gd(-7400.0, 7400.0, 15), gd(-0.65, 0.65, 15), np.arange(11.0), gd(0.0, float(model.horizon), 60)])

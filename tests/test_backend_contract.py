@@ -172,6 +172,16 @@ def test_base_trajectory_sweep_matches_reference(backend):
         np.testing.assert_allclose(outs[0][0], outs[1][0], rtol=1e-12)
         np.testing.assert_array_equal(outs[0][1], outs[1][1])
         assert outs[0][2] == pytest.approx(outs[1][2], rel=1e-12)
+        order = rng.permutation(g.size)  # in place, in a given order: each state sees the values so far
+        outs = []
+        for b in (get_backend(backend), REF):
+            W = V.copy()
+            best = best0.copy()
+            e = b.base_trajectory_sweep(W, W, ptr, tsteps, base, frac, g_offsets(g), active, best, frozen, order)
+            outs.append((W, best, e))
+        np.testing.assert_allclose(outs[0][0], outs[1][0], rtol=1e-12)
+        np.testing.assert_array_equal(outs[0][1], outs[1][1])
+        assert outs[0][2] == pytest.approx(outs[1][2], rel=1e-12)
 
 
 def g_offsets(g):

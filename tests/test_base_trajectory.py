@@ -78,6 +78,23 @@ def test_per_state_freezing_and_exit_set_start():
         base_trajectory_vi(p, g, initial="zeros")
 
 
+def test_in_place_sweeps_in_resource_order():
+    """In place, in increasing budget b: every lower level is final when a level is reached, so the exact values
+    come in one sweep (and a second to see no change), even with every pair frozen after the first sweep; Jacobi
+    sweeps need one per level more."""
+    p, g = _budget_problem()
+    exact = base_trajectory_vi(p, g, eps=0.5)
+    ordered = base_trajectory_vi(p, g, eps=0.5, sweep="inplace", sweep_axis=1, i_th=1)
+    np.testing.assert_allclose(ordered.value, exact.value)
+    assert ordered.iterations == 2 < exact.iterations
+    grid_order = base_trajectory_vi(p, g, eps=0.5, sweep="inplace")
+    np.testing.assert_allclose(grid_order.value, exact.value)
+    with pytest.raises(ValueError, match="sweep_axis must be a state index"):
+        base_trajectory_vi(p, g, sweep="inplace", sweep_axis=2)
+    with pytest.raises(ValueError, match="sweep"):
+        base_trajectory_vi(p, g, sweep="gauss")
+
+
 def test_bad_inputs():
     p, g = _budget_problem()
     with pytest.raises(ValueError, match="no zero control"):

@@ -77,7 +77,8 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
         Assumption 2.3; a control vector; a callable pi_0(x)), eps (stop when max |V_n - V_{n-1}| < eps, Algorithm
         2.3, line 3), i_th (freeze the maximizing pair after i_th sweeps, Remark 2.8; per grid state through a
         callable i_th(X)), initial (V_0: 'base-exit', Algorithm 2.2, or 'exit-sets', 1 on K0 and 2 elsewhere as in
-        Section 2.6.4.4), stage_axis (a state component on exact resource levels, see the module docstring: one
+        Section 2.6.4.4), sweep ('jacobi' as printed, or 'inplace' in the order of sweep_axis), stage_axis (a
+        state component on exact resource levels, see the module docstring: one
         matrix-free pass per level, in chunks of ``chunk`` trajectories; ``nit`` is then the number of levels and
         i_th and initial have no effect), max_steps, memory_limit, beyond_grid, backend.
     """
@@ -128,6 +129,13 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
         k0[active] = np.all(base[first] < 0, axis=1) & (V0[active] == 1)
         V0 = np.where(active, np.where(k0, 1.0, 2.0), 0.0)
     it = {"V": V0.copy(), "other": V0.copy(), "n": 0}
+    order = None
+    if settings.sweep == "inplace":  # one array, visited in order
+        it["other"] = it["V"]
+        if settings.sweep_axis is not None:
+            if settings.sweep_axis >= grid.ndim:
+                raise ValueError(f"sweep_axis must be a state index in 0 .. {grid.ndim - 1}, got {settings.sweep_axis}")
+            order = np.argsort(points[:, settings.sweep_axis], kind="stable").astype(np.int64)
     best = np.zeros(grid.size, dtype=np.int64)
     thresholds = _thresholds(settings.i_th, points)
     t_build = time.perf_counter() - t_start
@@ -135,7 +143,7 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
     def step():
         frozen = it["n"] >= thresholds  # per state (Remark 2.8's i_th(x))
         e = backend.base_trajectory_sweep(it["V"], it["other"], ptr, tsteps, base, frac, offsets, active, best,
-                                          frozen)
+                                          frozen, order)
         it["V"], it["other"] = it["other"], it["V"]
         it["n"] += 1
         return e, e

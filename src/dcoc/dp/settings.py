@@ -173,6 +173,12 @@ class BaseTrajectorySettings(_Iterative):
     initial: str = "base-exit"
     """V_0: 'base-exit' (tau(x, pi_0), Algorithm 2.2, line 1 of Algorithm 2.3) or 'exit-sets' (1 on K0 of (2.27),
     2 elsewhere in G: the initialization of Section 2.6.4.4)."""
+    sweep: str = "jacobi"
+    """'jacobi' (V_n from F_{n-1}, as Algorithm 2.3 prints it) or 'inplace' (each state from the values so far, in
+    the order of ``sweep_axis``)."""
+    sweep_axis: int | None = None
+    """With sweep='inplace': visit the states in increasing order of this state component (a resource that the
+    switching controls lower, so lower levels are final first), grid order among equal ones; None: grid order."""
     max_steps: int = 1_000_000
     """The longest base trajectory allowed (Assumption 2.4 needs a finite exit time)."""
     stage_axis: int | None = None
@@ -188,6 +194,9 @@ class BaseTrajectorySettings(_Iterative):
             object.__setattr__(self, "i_th", check_int(self.i_th, "i_th (an int >= 1, a callable of X, or None)", 1))
         if self.initial not in ("base-exit", "exit-sets"):
             raise ValueError(f"initial must be 'base-exit' or 'exit-sets', got {self.initial!r}")
+        check_choice(self.sweep, "sweep", ("jacobi", "inplace"))
+        if self.sweep_axis is not None:
+            object.__setattr__(self, "sweep_axis", check_int(self.sweep_axis, "sweep_axis", 0))
         object.__setattr__(self, "max_steps", check_int(self.max_steps, "max_steps", 1))
         object.__setattr__(self, "chunk", check_int(self.chunk, "chunk", 1))
 

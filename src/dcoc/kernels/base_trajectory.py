@@ -18,36 +18,60 @@ from .cpu import _in_poly, _locate
 from .cpu import _stencil_value as _interp
 
 
+@njit(inline="always")
+def _state_value(V, s, ptr, tsteps, base, frac, offsets, best, frozen_s):
+    """(2.57) at grid state s from the values V: the stored maximizer's where ``frozen_s``, else the maximum over
+    the base trajectory's states and the switching controls (written to best[s])."""
+    M = base.shape[1]
+    if frozen_s:
+        kj = best[s]
+        k, j = kj // M, kj % M
+        b = base[k, j]
+        return tsteps[k] + 1.0 + (_interp(V, b, frac[k, j], offsets) if b >= 0 else 0.0)
+    v = -1.0
+    arg = -1
+    for k in range(ptr[s], ptr[s + 1]):
+        for j in range(M):
+            b = base[k, j]
+            q = tsteps[k] + 1.0 + (_interp(V, b, frac[k, j], offsets) if b >= 0 else 0.0)
+            if q > v:
+                v = q
+                arg = k * M + j
+    best[s] = arg
+    return v
+
+
 @njit(parallel=True, cache=True)
 def base_trajectory_sweep(V_read, V_write, ptr, tsteps, base, frac, offsets, active, best, frozen):
-    """One sweep; returns max |V_new - V_read| over active states. ``best`` (S,) holds the flat (k, j) maximizer
-    k * M + j of each state, written where not ``frozen`` (S,) and read where ``frozen``."""
+    """One Jacobi sweep (V_n from F_{n-1}, as Algorithm 2.3 prints it); returns max |V_new - V_read| over active
+    states. ``best`` (S,) holds the flat (k, j) maximizer k * M + j of each state, written where not ``frozen``
+    (S,) and read where ``frozen``."""
     S = ptr.shape[0] - 1
-    M = base.shape[1]
     err = np.zeros(S)
     for s in prange(S):
         if not active[s]:
             V_write[s] = V_read[s]
             continue
-        if frozen[s]:
-            kj = best[s]
-            k, j = kj // M, kj % M
-            b = base[k, j]
-            v = tsteps[k] + 1.0 + (_interp(V_read, b, frac[k, j], offsets) if b >= 0 else 0.0)
-        else:
-            v = -1.0
-            arg = -1
-            for k in range(ptr[s], ptr[s + 1]):
-                for j in range(M):
-                    b = base[k, j]
-                    q = tsteps[k] + 1.0 + (_interp(V_read, b, frac[k, j], offsets) if b >= 0 else 0.0)
-                    if q > v:
-                        v = q
-                        arg = k * M + j
-            best[s] = arg
+        v = _state_value(V_read, s, ptr, tsteps, base, frac, offsets, best, frozen[s])
         err[s] = abs(v - V_read[s])
         V_write[s] = v
     return err.max() if S > 0 else 0.0
+
+
+@njit(cache=True)
+def base_trajectory_sweep_inplace(V, ptr, tsteps, base, frac, offsets, active, best, frozen, order):
+    """One in-place (Gauss-Seidel) sweep over the states in ``order``: each state's new value is used by the
+    states after it; returns max |V_new - V_old|."""
+    err = 0.0
+    for s in order:
+        if not active[s]:
+            continue
+        v = _state_value(V, s, ptr, tsteps, base, frac, offsets, best, frozen[s])
+        e = abs(v - V[s])
+        if not e <= err:
+            err = e
+        V[s] = v
+    return err
 
 
 def polytope_membership(C, b):

@@ -53,7 +53,12 @@ class NumbaBackend:
     simulate_greedy = staticmethod(_cpu.simulate_greedy)
 
     @staticmethod
-    def base_trajectory_sweep(V_read, V_write, ptr, tsteps, base, frac, offsets, active, best, frozen):
+    def base_trajectory_sweep(V_read, V_write, ptr, tsteps, base, frac, offsets, active, best, frozen, order=None):
+        """A Jacobi sweep, or in place (V_write is V_read) over the states in ``order`` (default grid order)."""
+        if V_write is V_read:
+            order = np.arange(ptr.size - 1, dtype=np.int64) if order is None else order
+            return float(_bt.base_trajectory_sweep_inplace(V_read, ptr, tsteps, base, frac, offsets, active, best,
+                                                           frozen, np.asarray(order, dtype=np.int64)))
         return float(_bt.base_trajectory_sweep(V_read, V_write, ptr, tsteps, base, frac, offsets, active, best,
                                                frozen))
 

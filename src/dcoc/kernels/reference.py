@@ -280,9 +280,14 @@ class ReferenceBackend:
         return t, exited, np.array(X), np.array(T, dtype=np.int64), np.array(J, dtype=np.int64)
 
     # -- base-trajectory VI -----------------------------------------------------------------------------------
-    def base_trajectory_sweep(self, V_read, V_write, ptr, tsteps, base, frac, offsets, active, best, frozen):
+    def base_trajectory_sweep(self, V_read, V_write, ptr, tsteps, base, frac, offsets, active, best, frozen,
+                              order=None):
         """(2.57): V_new(s) = max over the states k of s's base trajectory and the switching controls j of
-        t_k + 1 + F(f(x_k, u_j)); where ``frozen[s]`` only the stored maximizer best[s] = k M + j."""
+        t_k + 1 + F(f(x_k, u_j)); where ``frozen[s]`` only the stored maximizer best[s] = k M + j. In place when
+        V_write is V_read, over the states in ``order`` (default grid order), each from the values so far."""
+        if V_write is V_read:
+            return self._base_trajectory_inplace(V_read, ptr, tsteps, base, frac, offsets, active, best, frozen,
+                                                 np.arange(ptr.size - 1) if order is None else order)
         K, M = base.shape
         w = corner_weights(frac, offsets.size)
         b = base.astype(np.int64)
@@ -303,6 +308,29 @@ class ReferenceBackend:
         idle = np.nonzero(~active[:S])[0]
         V_write[idle] = V_read[idle]
         return float(err.max()) if S else 0.0
+
+    @staticmethod
+    def _base_trajectory_inplace(V, ptr, tsteps, base, frac, offsets, active, best, frozen, order):
+        M = base.shape[1]
+        w = corner_weights(frac, offsets.size)
+        err = 0.0
+        for s in order:
+            if not active[s]:
+                continue
+            rows = np.arange(ptr[s], ptr[s + 1]) if not frozen[s] else np.array([best[s] // M])
+            b = base[rows].astype(np.int64)
+            F = np.where(b >= 0, np.einsum("kmc,kmc->km", w[rows], V[np.where(b >= 0, b, 0)[..., None] + offsets]),
+                         0.0)
+            q = tsteps[rows][:, None] + 1.0 + F
+            if frozen[s]:
+                v = q[0, best[s] % M]
+            else:
+                i = int(np.argmax(q.reshape(-1)))
+                best[s] = ptr[s] * M + i
+                v = q.reshape(-1)[i]
+            err = max(err, abs(v - V[s]))
+            V[s] = v
+        return float(err)
 
     def staged_level(self, problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps):
         """One level of the exact per-level base-trajectory pass (see :func:`lockstep_level`)."""
