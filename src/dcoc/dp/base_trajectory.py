@@ -9,6 +9,11 @@ of each grid state is frozen (Remark 2.8, (2.62)-(2.63)). Sweeps run over all co
 
 Reading of Algorithm 2.3, line 7: it adds t (starting at 0) where (2.45)-(2.49) add t_{x*}(x) = t + 1; the text's
 own definitions are followed here (with "+ t" the switch at x itself would not count the step it takes).
+Reading of Remark 2.8 with Section 2.6.4.4 (rocket-attitude: "i_th(x) = 8 for all x with m >= 0.77 kg", V_0 = 1
+on K0 and 2 elsewhere): with the Jacobi sweeps that Algorithm 2.3 prints (V_n from F_{n-1}) a level m needs about
+m sweeps, so pairs frozen at sweep 8 leave the upper levels up to 145 steps short (measured on a 5^4 x 160 x 8
+grid); swept in place in increasing m (``sweep="inplace", sweep_axis=4``) the same rule gives the exact per-level
+values in 2 sweeps. The dissertation's results fit the second reading; both are offered, Jacobi by default.
 Storage: the successors of every base-trajectory state for every switching control are kept in memory
 (sum over the grid of tau(x, pi_0) x (|U| - 1) stencils); ``memory_limit`` refuses grids where that is too much.
 
