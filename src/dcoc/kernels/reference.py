@@ -283,54 +283,40 @@ class ReferenceBackend:
     def base_trajectory_sweep(self, V_read, V_write, ptr, tsteps, base, frac, offsets, active, best, frozen,
                               order=None):
         """(2.57): V_new(s) = max over the states k of s's base trajectory and the switching controls j of
-        t_k + 1 + F(f(x_k, u_j)); where ``frozen[s]`` only the stored maximizer best[s] = k M + j. In place when
-        V_write is V_read, over the states in ``order`` (default grid order), each from the values so far."""
-        if V_write is V_read:
-            return self._base_trajectory_inplace(V_read, ptr, tsteps, base, frac, offsets, active, best, frozen,
-                                                 np.arange(ptr.size - 1) if order is None else order)
-        K, M = base.shape
-        w = corner_weights(frac, offsets.size)
-        b = base.astype(np.int64)
-        F = np.where(b >= 0, np.einsum("kmc,kmc->km", w, V_read[np.where(b >= 0, b, 0)[..., None] + offsets]), 0.0)
-        q = (tsteps[:, None] + 1.0 + F).reshape(-1)
+        t_k + 1 + F(f(x_k, u_j)); where ``frozen[s]`` only the stored maximizer best[s] = k M + j. Jacobi when
+        V_write is not V_read; in place when it is, over the states in ``order`` (default grid order), each from
+        the values so far. Returns max |V_new - V_old| over the active states."""
         S = ptr.size - 1
-        err = np.zeros(S)
-        for s in np.nonzero(active[:S])[0]:
-            if frozen[s]:
-                v = q[best[s]]
-            else:
-                seg = q[ptr[s] * M:ptr[s + 1] * M]
-                i = int(np.argmax(seg))
-                best[s] = ptr[s] * M + i
-                v = seg[i]
-            err[s] = abs(v - V_read[s])
-            V_write[s] = v
-        idle = np.nonzero(~active[:S])[0]
-        V_write[idle] = V_read[idle]
-        return float(err.max()) if S else 0.0
-
-    @staticmethod
-    def _base_trajectory_inplace(V, ptr, tsteps, base, frac, offsets, active, best, frozen, order):
-        M = base.shape[1]
         w = corner_weights(frac, offsets.size)
+        if V_write is not V_read:
+            idle = np.nonzero(~active[:S])[0]
+            V_write[idle] = V_read[idle]
+        states = np.arange(S) if order is None or V_write is not V_read else order
         err = 0.0
-        for s in order:
+        for s in states:
             if not active[s]:
                 continue
-            rows = np.arange(ptr[s], ptr[s + 1]) if not frozen[s] else np.array([best[s] // M])
-            b = base[rows].astype(np.int64)
-            F = np.where(b >= 0, np.einsum("kmc,kmc->km", w[rows], V[np.where(b >= 0, b, 0)[..., None] + offsets]),
-                         0.0)
-            q = tsteps[rows][:, None] + 1.0 + F
-            if frozen[s]:
-                v = q[0, best[s] % M]
-            else:
-                i = int(np.argmax(q.reshape(-1)))
-                best[s] = ptr[s] * M + i
-                v = q.reshape(-1)[i]
-            err = max(err, abs(v - V[s]))
-            V[s] = v
+            v = self._base_trajectory_value(V_read, s, ptr, tsteps, base, w, offsets, best, frozen[s])
+            e = abs(v - V_read[s])
+            if not e <= err:  # NaN propagates
+                err = e
+            V_write[s] = v
         return float(err)
+
+    @staticmethod
+    def _base_trajectory_value(V, s, ptr, tsteps, base, w, offsets, best, frozen_s):
+        """(2.57) at state s from V (``w`` the corner weights of every stored successor): the stored maximizer's
+        where ``frozen_s``, else the maximum over the base trajectory's states and switches (written to best[s])."""
+        M = base.shape[1]
+        rows = np.array([best[s] // M]) if frozen_s else np.arange(ptr[s], ptr[s + 1])
+        b = base[rows].astype(np.int64)
+        F = np.where(b >= 0, np.einsum("kmc,kmc->km", w[rows], V[np.where(b >= 0, b, 0)[..., None] + offsets]), 0.0)
+        q = (tsteps[rows][:, None] + 1.0 + F).reshape(-1)
+        if frozen_s:
+            return q[best[s] % M]
+        i = int(np.argmax(q))
+        best[s] = ptr[s] * M + i
+        return q[i]
 
     def staged_level(self, problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps):
         """One level of the exact per-level base-trajectory pass (see :func:`lockstep_level`)."""

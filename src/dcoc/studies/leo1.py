@@ -63,8 +63,7 @@ def run(ctx: StudyRun) -> None:
                         simulation_cap_days=max_days, operator=op_msg, beyond_grid=BEYOND_GRID)
 
     def solve(k, delta=0.0, sweep="jacobi"):
-        return value_iteration(problem, grid, gain=k, learning_rate=delta, initial="exit-sets", eps=1e-3,
-                               max_iter=max_iter, sweep=sweep, operator=op, progress=ctx.progress)
+        return _solve(k, operator=op, max_iter=max_iter, delta=delta, sweep=sweep, progress=ctx.progress)
 
     # the gains are independent solves: on the workers of a Dask cluster under `dcoc run --scheduler`
     solved = ctx.map(_solve, [float(k) for k in gains], operator=op, max_iter=max_iter)
@@ -135,10 +134,11 @@ def run(ctx: StudyRun) -> None:
     _figures(ctx, gains, results, k0s, deltas, adaptive, runs)
 
 
-def _solve(k, *, operator, max_iter, progress=False):
-    """Proportional-feedback VI with gain k on the prebuilt operator (Section 2.6.1's settings)."""
-    return value_iteration(operator.problem, operator.grid, gain=k, initial="exit-sets", eps=1e-3, max_iter=max_iter,
-                           sweep="jacobi", operator=operator, progress=progress)
+def _solve(k, *, operator, max_iter, delta=0.0, sweep="jacobi", progress=False):
+    """Proportional-feedback VI with gain k (adaptive with learning rate delta) on the prebuilt operator (Section
+    2.6.1's settings)."""
+    return value_iteration(operator.problem, operator.grid, gain=k, learning_rate=delta, initial="exit-sets",
+                           eps=1e-3, max_iter=max_iter, sweep=sweep, operator=operator, progress=progress)
 
 
 def _figures(ctx, gains, results, k0s, deltas, adaptive, runs):
