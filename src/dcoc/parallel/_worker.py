@@ -2,7 +2,7 @@
 themselves, each a call of the local (numba) kernels on the worker's part of the data.
 
 Entries are keyed by (worker address, token), so that workers sharing a process (``LocalCluster(processes=False)``)
-keep apart."""
+keep apart. :func:`release` is the one function called from the client: it has every worker drop its entries."""
 
 from __future__ import annotations
 
@@ -39,6 +39,16 @@ def drop(tokens, dask_worker=None) -> int:
     for k in held:
         del _STORE[k]
     return len(held)
+
+
+def release(client, tokens) -> None:
+    """Called here, not on a worker: ask every worker to drop the entries of ``tokens`` (nothing when there are
+    none or the cluster is already gone)."""
+    try:
+        if tokens and client.status == "running":
+            client.run(drop, list(tokens))
+    except Exception:  # pragma: no cover - the cluster is already gone
+        pass
 
 
 # ---- the replica of a value array (the base-trajectory level pass) ------------------------------------------------

@@ -122,8 +122,4 @@ class DaskBackend:
         tokens = [tok for tok, _ in self._replicas.values()]
         self._replicas.clear()
         self._sent.clear()
-        try:
-            if tokens and self.executor.client.status == "running":
-                self.executor.client.run(_worker.drop, tokens)
-        except Exception:  # pragma: no cover - the cluster is already gone
-            pass
+        _worker.release(self.executor.client, tokens)

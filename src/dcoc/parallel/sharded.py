@@ -63,7 +63,7 @@ class ShardedOperator(_Operator):
             self.in_G[a:b], self._k0[a:b] = in_g, k0
             self.halos.append((lo, hi))
             self.nbytes += nbytes
-        self._finalizer = weakref.finalize(self, _release, self.client, list(self.tokens))
+        self._finalizer = weakref.finalize(self, _worker.release, self.client, list(self.tokens))
 
     @property
     def exits_all(self) -> np.ndarray:
@@ -106,11 +106,3 @@ class ShardedOperator(_Operator):
     def close(self) -> None:
         """Free the shards on the workers (also done when the operator is garbage-collected)."""
         self._finalizer()
-
-
-def _release(client, tokens) -> None:
-    try:
-        if client.status == "running":
-            client.run(_worker.drop, tokens)
-    except Exception:  # pragma: no cover - the cluster is already gone
-        pass
