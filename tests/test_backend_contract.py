@@ -214,6 +214,44 @@ def test_staged_level_matches_reference(backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_staged_level_skips_only_exact_axes(backend, seed):
+    """Four axes, two of them (a non-uniform one and the level) hit exactly by some successors and not by others:
+    the compiled pass, which leaves out the corners of exact axes and reuses an axis's cell between controls, gives
+    the reference's full multilinear interpolation."""
+    from dcoc.kernels import jit
+
+    @jit
+    def step(x, u, t, out):
+        out[0] = x[0] + 0.13 + 0.29 * u[0] - 0.07 * u[1]
+        out[1] = x[1] if u[1] == 0 else x[1] - 0.35 * u[1]
+        out[2] = x[2] - abs(u[0]) - abs(u[1])
+        out[3] = x[3] + 0.05 * x[0] + 0.2 * u[0]
+
+    def f(x, u):
+        y = np.array(x, dtype=float, copy=True)
+        y[..., 0] = x[..., 0] + 0.13 + 0.29 * u[..., 0] - 0.07 * u[..., 1]
+        y[..., 1] = np.where(u[..., 1] == 0, x[..., 1], x[..., 1] - 0.35 * u[..., 1])
+        y[..., 2] = x[..., 2] - np.abs(u[..., 0]) - np.abs(u[..., 1])
+        y[..., 3] = x[..., 3] + 0.05 * x[..., 0] + 0.2 * u[..., 0]
+        return y
+
+    U = FiniteControls([[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [1.0, -1.0]])
+    p = Problem(f, Box([0.0, -1.0, 0.0, -1.0], [4.0, 1.0, 3.0, 1.0]), U, jit_dynamics=step)
+    g = Grid([np.linspace(0.0, 4.0, 9), np.array([-1.0, -0.3, 0.05, 0.4, 1.0]), np.arange(4.0),
+              np.linspace(-1.0, 1.0, 6)])
+    rng = np.random.default_rng(seed)
+    V = rng.random(g.size)
+    n = 40
+    pts = np.column_stack([rng.uniform(0.0, 1.5, n), rng.choice(g.axes[1], n), np.full(n, 3.0),
+                           rng.uniform(-0.5, 0.5, n)])
+    a = get_backend(backend).staged_level(p, pts, U.points[1:], np.zeros(2), V, g, "clamp", 1000)
+    b = REF.staged_level(p, pts, U.points[1:], np.zeros(2), V, g, "clamp", 1000)
+    np.testing.assert_allclose(a[0], b[0], rtol=1e-12)
+    assert a[1] == b[1]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_simulate_greedy_matches_reference(backend):
     from dcoc.kernels import jit
 

@@ -12,7 +12,7 @@ problem's compiled dynamics and interpolates the successors on the fly, storing 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, njit, prange
 
 from .cpu import _in_poly, _locate
 from .cpu import _stencil_value as _interp
@@ -87,37 +87,48 @@ def polytope_membership(C, b):
 
 
 @njit(inline="always")
-def _linear_at(V, y, axes, starts, lens, strides, uni, spacing, offsets, fr):
+def _linear_at(V, y, axes, starts, lens, strides, uni, spacing, wbuf, obuf, yprev, cell, frac):
     """Multilinear interpolation at y, skipping the corners of axes where y lies on a grid node (within 1e-12 of
-    the cell width, so that resource levels reached by rounding still count as exact)."""
+    the cell width, so that resource levels reached by rounding still count as exact).
+
+    The weights and flat offsets of the 2^k corners of the k axes that are not on a node are built as a tensor
+    product, one axis at a time (2^(k+1) - 2 multiplications instead of 2^d d), in the corner order of
+    ``corner_offsets`` and with each weight's factors multiplied in axis order, so the sum is the one of the
+    plain 2^d-corner loop. ``wbuf`` / ``obuf``: scratch of 2^d entries."""
     b = 0
-    zero = 0
+    n = 1
+    wbuf[0] = 1.0
+    obuf[0] = 0
     d = y.shape[0]
     for i in range(d):
-        c, f = _locate(y[i], axes, starts[i], lens[i], uni[i], spacing[i])
-        if f >= 1.0 - 1e-12 and c < lens[i] - 2:
-            c += 1
-            f = 0.0
+        if y[i] != yprev[i]:
+            c, f = _locate(y[i], axes, starts[i], lens[i], uni[i], spacing[i])
+            if f >= 1.0 - 1e-12 and c < lens[i] - 2:
+                c += 1
+                f = 0.0
+            yprev[i] = y[i]
+            cell[i] = c * strides[i]
+            frac[i] = f
+        b += cell[i]
+        f = frac[i]
         if f <= 1e-12:
-            f = 0.0
-            zero |= 1 << i
-        b += c * strides[i]
-        fr[i] = f
-    total = 0.0
-    for c in range(offsets.shape[0]):
-        if c & zero:
             continue
-        w = 1.0
-        for i in range(d):
-            if (c >> i) & 1:
-                w *= fr[i]
-            elif not (zero >> i) & 1:
-                w *= 1.0 - fr[i]
-        total += w * V[b + offsets[c]]
+        st = strides[i]
+        g = 1.0 - f
+        for j in range(n):
+            wbuf[n + j] = wbuf[j] * f
+            obuf[n + j] = obuf[j] + st
+            wbuf[j] = wbuf[j] * g
+        n *= 2
+    if n == 1:
+        return V[b]
+    total = 0.0
+    for j in range(n):
+        total += wbuf[j] * V[b + obuf[j]]
     return total
 
 
-@njit(parallel=True)
+@njit(parallel=True, error_model="numpy")
 def staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, strides, uni, spacing, offsets,
                 max_steps, best, length):
     """Matrix-free base-trajectory pass with compiled dynamics ``step(x, u, t, out)``: for every start X[s],
@@ -125,26 +136,45 @@ def staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, st
     (F = the linear interpolant of V where in_v(y), 0 elsewhere) and the base exit time; length[s] = that exit
     time (-1 when the trajectory is still in G, in_g, after max_steps)."""
     S, n = X.shape
-    M = U_switch.shape[0]
-    for s in prange(S):
-        x = X[s].copy()
+    M, nu = U_switch.shape
+    nchunks = min(S, 64 * get_num_threads())
+    size = (S + nchunks - 1) // max(nchunks, 1)
+    for ci in prange(nchunks):
+        # scratch once per chunk of starts (an allocation costs about as much as a successor), and the controls
+        # copied into a local vector instead of row views of U_switch (a view counts references on the shared
+        # array, which the threads would contend for)
+        x = np.empty(n)
         y = np.empty(n)
-        fr = np.empty(n)
-        v = 0.0
-        length[s] = -1
-        for k in range(max_steps):
-            for j in range(M):
-                step(x, U_switch[j], 0, y)
-                q = k + 1.0
-                if in_v(y):
-                    q += _linear_at(V, y, axes, starts, lens, strides, uni, spacing, offsets, fr)
-                if q > v:
-                    v = q
-            step(x, u_base, 0, y)
-            x[:] = y
-            if not in_g(x):
-                if k + 1.0 > v:
-                    v = k + 1.0
-                length[s] = k + 1
-                break
-        best[s] = v
+        uj = np.empty(nu)
+        wbuf = np.empty(offsets.shape[0])
+        obuf = np.empty(offsets.shape[0], dtype=np.int64)
+        yprev = np.full(n, np.nan)  # the per-axis cell cache of _linear_at: valid across starts
+        cell = np.zeros(n, dtype=np.int64)
+        frac = np.zeros(n)
+        for s in range(ci * size, min(S, (ci + 1) * size)):
+            for i in range(n):
+                x[i] = X[s, i]
+            v = 0.0
+            length[s] = -1
+            for k in range(max_steps):
+                for j in range(M):
+                    for i in range(nu):
+                        uj[i] = U_switch[j, i]
+                    step(x, uj, 0, y)
+                    q = k + 1.0
+                    if in_v(y):
+                        q += _linear_at(V, y, axes, starts, lens, strides, uni, spacing, wbuf, obuf, yprev, cell,
+                                        frac)
+                    if q > v:
+                        v = q
+                for i in range(nu):
+                    uj[i] = u_base[i]
+                step(x, uj, 0, y)
+                for i in range(n):
+                    x[i] = y[i]
+                if not in_g(x):
+                    if k + 1.0 > v:
+                        v = k + 1.0
+                    length[s] = k + 1
+                    break
+            best[s] = v

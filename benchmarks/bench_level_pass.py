@@ -1,0 +1,153 @@
+"""The base-trajectory level pass (``base_trajectory_vi(..., stage_axis=...)``) counted and timed on one resource
+level of the nominal grids of rocket-attitude (29 x 29 x 17 x 17 x 160 x 40) and geo-ns (75 x 75 x 11 x 500).
+
+The operation count is computed independently of the compiled pass, with the model's NumPy step on the level's
+start states: base-trajectory steps per start state, switching successors evaluated, those interpolated (inside
+V's domain), and the interpolation corners each needs (2^k for its k axes that are not exactly on a grid node: the
+resource level always is, other axes where the dynamics keep them on a node). The compiled pass runs the same
+start states; its rate (interpolations and corner gathers per second) is set against the machine's measured peak
+for the same gathers: a compiled loop that sums random entries of an array as large as the values the level reads
+(the two lower levels and one, the worst case), and of a 1 MiB one (cache resident, the best case). The NumPy
+lockstep pass (the reference backend) runs a subsample of the same starts in the same process.
+
+    python benchmarks/bench_level_pass.py [--model rocket|geo|both] [--repeats 3] [--level L]
+
+The whole solve is about the level's time times the number of levels (the lowest level has no switching).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numba
+import numpy as np
+from _timing import median_time
+
+from dcoc.grid import Grid
+from dcoc.kernels import get_backend
+from dcoc.models.geo_ns import STEPS, GeoNSModel, geo_ns_grid
+from dcoc.models.rocket_attitude import DT, T_BURN, RocketAttitudeModel, rocket_grid
+
+
+@numba.njit(parallel=True)
+def _gather_sum(V, idx, nthreads):
+    part = np.zeros(nthreads)
+    size = (idx.shape[0] + nthreads - 1) // nthreads
+    for t in numba.prange(nthreads):
+        s = 0.0
+        for i in range(t * size, min(idx.shape[0], (t + 1) * size)):
+            s += V[idx[i]]
+        part[t] = s
+    return part.sum()
+
+
+def gather_peak(footprint: int, n: int = 20_000_000, repeats: int = 3) -> float:
+    """Nanoseconds per random gather (all threads) from an array of ``footprint`` float64 values."""
+    V = np.random.default_rng(0).random(footprint)
+    idx = np.random.default_rng(1).integers(0, footprint, n)
+    return median_time(lambda: _gather_sum(V, idx, numba.get_num_threads()), repeats) / n * 1e9
+
+
+def level_points(problem, grid: Grid, axis: int, level: int) -> np.ndarray:
+    """The grid states of one level of ``axis`` that lie in G, in grid order."""
+    axes = [grid.axes[i] if i != axis else grid.axes[i][level:level + 1] for i in range(grid.ndim)]
+    pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, grid.ndim)
+    return np.ascontiguousarray(pts[problem.in_G(pts)])
+
+
+def _exact_axes(grid: Grid, Y: np.ndarray) -> np.ndarray:
+    """Per point and axis: whether the coordinate is on a grid node (the compiled pass's 1e-12-of-a-cell rule)."""
+    out = np.zeros(Y.shape, dtype=bool)
+    for i, ax in enumerate(grid.axes):
+        y = np.clip(Y[:, i], ax[0], ax[-1])
+        c = np.clip(np.searchsorted(ax, y, side="right") - 1, 0, max(len(ax) - 2, 0))
+        if len(ax) == 1:
+            out[:, i] = True
+            continue
+        f = (y - ax[c]) / (ax[c + 1] - ax[c])
+        out[:, i] = (f <= 1e-12) | (f >= 1 - 1e-12)
+    return out
+
+
+def count(problem, grid: Grid, pts: np.ndarray, U_switch: np.ndarray, max_steps: int) -> dict:
+    """Base-trajectory steps, switching successors, interpolations and corners for the start states ``pts``,
+    by the NumPy step (zero base control), independently of the compiled pass."""
+    x = pts.copy()
+    alive = np.ones(len(x), dtype=bool)
+    steps = np.zeros(len(x), dtype=np.int64)
+    n_switch = n_interp = n_corners = 0
+    lower, upper = np.asarray(grid.lower), np.asarray(grid.upper)
+    for _ in range(max_steps):
+        xa = x[alive]
+        if xa.size == 0:
+            break
+        for u in U_switch:
+            Y = problem.f(xa, np.broadcast_to(u, (len(xa), len(u))))
+            inside = problem.in_G(Y) & np.all((Y >= lower) & (Y <= upper), axis=1)
+            n_switch += len(xa)
+            n_interp += int(inside.sum())
+            n_corners += int(np.sum(2 ** np.sum(~_exact_axes(grid, Y[inside]), axis=1)))
+        x[alive] = problem.f(xa, np.zeros((len(xa), U_switch.shape[1])))
+        steps[alive] += 1
+        alive[alive] = problem.in_G(x[alive])
+    return {"starts": len(pts), "steps": steps, "switch": n_switch, "interp": n_interp, "corners": n_corners}
+
+
+def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_starts):
+    backend, reference = get_backend("numba"), get_backend("numpy")
+    U = problem.U.points
+    U_switch = np.ascontiguousarray(U[np.any(U != 0, axis=1)])
+    pts = level_points(problem, grid, axis, level)
+    V = np.random.default_rng(0).uniform(0.0, 100.0, grid.size)
+    stride = max(1, len(pts) // count_starts)
+    c = count(problem, grid, pts[::stride], U_switch, max_steps)  # per start state: a strided subsample suffices
+    run = lambda: backend.staged_level(problem, pts, U_switch, np.zeros(U.shape[1]), V, grid, "clamp", max_steps)
+    t = median_time(run, repeats)
+    sub = pts[:: max(1, len(pts) // 20000)]
+    t0 = time.perf_counter()
+    reference.staged_level(problem, sub, U_switch, np.zeros(U.shape[1]), V, grid, "clamp", max_steps)
+    t_ref = (time.perf_counter() - t0) * len(pts) / len(sub)
+    S, L = len(pts), c["steps"]
+    per = c["starts"]
+    threads = backend.threads()
+    footprint = int(3 * grid.size // grid.shape[axis])
+    print(f"{name} {grid.shape}, level {level} of state {axis} ({S} start states in G, "
+          f"{grid.size // grid.shape[axis]} in the slice):")
+    print(f"  count per start state: {L.mean():.2f} base-trajectory steps (max {L.max()}), "
+          f"{c['switch'] / per:.1f} switching successors ({len(U_switch)} controls a step), "
+          f"{c['interp'] / per:.1f} interpolated, {c['corners'] / max(c['interp'], 1):.1f} corners each: "
+          f"{c['corners'] / per:.0f} gathers (counted on {per} of the starts)")
+    print(f"  compiled pass ({threads} threads): {t:.3f} s = {t / S * 1e9:.0f} ns a start state, "
+          f"{t * threads / (c['switch'] * S / per) * 1e9:.1f} core-ns a switching successor (dynamics, membership, "
+          f"interpolation); NumPy lockstep reference {t_ref:.1f} s ({t_ref / t:.0f}x)")
+    if peaks:
+        worst, best = gather_peak(footprint), gather_peak(2**17)
+        rate = t / (c["corners"] * S / per) * 1e9
+        print(f"  gathers: {rate:.2f} ns each achieved, against a peak of {worst:.2f} ns (random in "
+              f"{footprint * 8 / 2**20:.0f} MiB, the levels read) and {best:.2f} ns (random in 1 MiB): "
+              f"{100 * worst / rate:.0f} % / {100 * best / rate:.0f} % of peak")
+    print(f"  whole pass: about {t * (grid.shape[axis] - 1):.0f} s ({grid.shape[axis] - 1} levels with switching)")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--model", choices=["rocket", "geo", "both"], default="both")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--level", type=int, default=None, help="the resource level (default: the middle one)")
+    ap.add_argument("--no-peaks", action="store_true")
+    args = ap.parse_args()
+    if args.model in ("rocket", "both"):
+        grid = rocket_grid()
+        report("rocket-attitude", RocketAttitudeModel().problem(), grid, 4,
+               args.level if args.level is not None else 80, int(np.ceil(T_BURN / DT - 1e-9)) + 5, args.repeats,
+               not args.no_peaks, 200_000)
+    if args.model in ("geo", "both"):
+        model = GeoNSModel()
+        grid = geo_ns_grid("nominal")
+        report("geo-ns", model.problem(), grid, 2, args.level if args.level is not None else 5,
+               2 * model.horizon // STEPS, args.repeats, not args.no_peaks, 5_000)
+
+
+if __name__ == "__main__":
+    main()
