@@ -90,6 +90,28 @@ def test_staged_pass_equals_iterated_base_trajectory_vi(model):
     assert staged.values.max() > 5
 
 
+def test_float32_values_differ_from_float64_by_rounding_only(model):
+    """values='float32': every stored value is rounded to 24 bits and interpolation weights sum to 1, so after L
+    levels the values differ by at most L * 2^-24 * max V (in steps) from the float64 pass; the greedy runs from
+    x0 are the same here. Refused without stage_axis."""
+    from dcoc.models.rocket_attitude import X0, rocket_grid
+    from dcoc.simulation import simulate
+
+    problem = model.problem()
+    grid = rocket_grid(5, 5, 160, 4)
+    a = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=700)
+    b = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=700, values="float32")
+    assert a.values.dtype == np.float64 and b.values.dtype == np.float32
+    gap = np.max(np.abs(a.values - b.values.astype(np.float64)))
+    assert 0 < gap <= 160 * 2.0**-24 * a.values.max()
+    ra, rb = (simulate(problem, r.policy(), X0, 700) for r in (a, b))
+    assert ra.exit_time == rb.exit_time and np.array_equal(ra.controls, rb.controls, equal_nan=True)
+    with pytest.raises(ValueError, match="values='float32' needs stage_axis"):
+        base_trajectory_vi(problem, grid, values="float32")
+    with pytest.raises(ValueError, match="values"):
+        base_trajectory_vi(problem, grid, stage_axis=4, values="float16")
+
+
 def test_the_A12_reading_is_the_general_equation_A12():
     """Solve (A.12) for the angular acceleration numerically (mdot_B = d m_B / dt, r = r_c/z = (0, 0, r3)) and
     compare with the rates of reading='A.12'; the printed reading differs exactly in the two noted terms."""

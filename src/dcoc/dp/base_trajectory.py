@@ -22,7 +22,11 @@ fuel of Section 2.6.3.2) that the base policy leaves unchanged and every switchi
 V_n at level m depends only on lower levels, so the iteration is exact after one pass per level ("base-trajectory
 VI converges in 11 iterations due to the exact discretization of the variable fuel"). That path is matrix-free:
 the base trajectories are simulated level by level (one compiled loop per trajectory, or NumPy lockstep when the
-problem has no compiled dynamics) and nothing but the values is stored.
+problem has no compiled dynamics) and nothing but the values is stored. Its cost per start state is the base
+trajectory's length times the switching controls times one interpolation of 2^k corners, k the axes a successor
+does not hit exactly (the resource axis always is): ``benchmarks/bench_level_pass.py`` counts it. ``values=
+'float32'`` stores the values in single precision (a grid whose float64 values do not fit; rounding only, see
+:class:`dcoc.dp.BaseTrajectorySettings`).
 """
 
 from __future__ import annotations
@@ -85,7 +89,8 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
         Section 2.6.4.4), sweep ('jacobi' as printed, or 'inplace' in the order of sweep_axis), stage_axis (a
         state component on exact resource levels, see the module docstring: one
         matrix-free pass per level, in chunks of ``chunk`` trajectories; ``nit`` is then the number of levels and
-        i_th and initial have no effect), max_steps, memory_limit, beyond_grid, backend.
+        i_th and initial have no effect; ``values='float32'`` halves the value array), max_steps, memory_limit,
+        beyond_grid, backend.
     """
     from .value_iteration import check_problem_grid
 
@@ -204,7 +209,7 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
         raise ValueError("stage_axis needs a constant base control (the base trajectory must keep the level)")
     U_switch = np.ascontiguousarray(problem.U.points[switch], dtype=np.float64)
     levels = grid.axes[axis]
-    V = np.zeros(grid.size)
+    V = np.zeros(grid.size, dtype=settings.values)
     others = [i for i in range(grid.ndim) if i != axis]
     slice_shape = tuple(grid.shape[i] for i in others)
     slice_size = int(np.prod(slice_shape))

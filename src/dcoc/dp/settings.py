@@ -187,9 +187,16 @@ class BaseTrajectorySettings(_Iterative):
     """Bytes the stored successors of the base trajectories may take (without ``stage_axis``)."""
     chunk: int = 400_000
     """Trajectories per chunk of the per-level pass."""
+    values: str = "float64"
+    """The value array of the per-level pass (``stage_axis``): 'float64', or 'float32' for half the memory (a grid
+    whose float64 values do not fit); each value is then rounded to 24 bits, at most 3.1e-5 steps at 500 steps,
+    the interpolation itself summing in float64."""
 
     def __post_init__(self):
         super().__post_init__()
+        check_choice(self.values, "values", ("float64", "float32"))
+        if self.values != "float64" and self.stage_axis is None:
+            raise ValueError("values='float32' needs stage_axis (the per-level pass); the stored sweeps keep float64")
         if self.i_th is not None and not callable(self.i_th):
             object.__setattr__(self, "i_th", check_int(self.i_th, "i_th (an int >= 1, a callable of X, or None)", 1))
         if self.initial not in ("base-exit", "exit-sets"):

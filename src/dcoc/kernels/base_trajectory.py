@@ -137,12 +137,13 @@ def staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, st
     time (-1 when the trajectory is still in G, in_g, after max_steps)."""
     S, n = X.shape
     M, nu = U_switch.shape
-    nchunks = min(S, 64 * get_num_threads())
-    size = (S + nchunks - 1) // max(nchunks, 1)
-    for ci in prange(nchunks):
-        # scratch once per chunk of starts (an allocation costs about as much as a successor), and the controls
-        # copied into a local vector instead of row views of U_switch (a view counts references on the shared
-        # array, which the threads would contend for)
+    threads = get_num_threads()
+    size = 256
+    for th in prange(threads):
+        # chunks of starts dealt round-robin to the threads (neighbouring starts have similar trajectories, so
+        # contiguous halves would not balance); scratch once per thread (an allocation costs about as much as a
+        # successor); the controls copied into a local vector instead of row views of U_switch (a view counts
+        # references on the shared array, which the threads would contend for)
         x = np.empty(n)
         y = np.empty(n)
         uj = np.empty(nu)
@@ -151,30 +152,31 @@ def staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, st
         yprev = np.full(n, np.nan)  # the per-axis cell cache of _linear_at: valid across starts
         cell = np.zeros(n, dtype=np.int64)
         frac = np.zeros(n)
-        for s in range(ci * size, min(S, (ci + 1) * size)):
-            for i in range(n):
-                x[i] = X[s, i]
-            v = 0.0
-            length[s] = -1
-            for k in range(max_steps):
-                for j in range(M):
-                    for i in range(nu):
-                        uj[i] = U_switch[j, i]
-                    step(x, uj, 0, y)
-                    q = k + 1.0
-                    if in_v(y):
-                        q += _linear_at(V, y, axes, starts, lens, strides, uni, spacing, wbuf, obuf, yprev, cell,
-                                        frac)
-                    if q > v:
-                        v = q
-                for i in range(nu):
-                    uj[i] = u_base[i]
-                step(x, uj, 0, y)
+        for s0 in range(th * size, S, threads * size):
+            for s in range(s0, min(S, s0 + size)):
                 for i in range(n):
-                    x[i] = y[i]
-                if not in_g(x):
-                    if k + 1.0 > v:
-                        v = k + 1.0
-                    length[s] = k + 1
-                    break
-            best[s] = v
+                    x[i] = X[s, i]
+                v = 0.0
+                length[s] = -1
+                for k in range(max_steps):
+                    for j in range(M):
+                        for i in range(nu):
+                            uj[i] = U_switch[j, i]
+                        step(x, uj, 0, y)
+                        q = k + 1.0
+                        if in_v(y):
+                            q += _linear_at(V, y, axes, starts, lens, strides, uni, spacing, wbuf, obuf, yprev, cell,
+                                            frac)
+                        if q > v:
+                            v = q
+                    for i in range(nu):
+                        uj[i] = u_base[i]
+                    step(x, uj, 0, y)
+                    for i in range(n):
+                        x[i] = y[i]
+                    if not in_g(x):
+                        if k + 1.0 > v:
+                            v = k + 1.0
+                        length[s] = k + 1
+                        break
+                best[s] = v

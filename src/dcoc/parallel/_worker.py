@@ -54,11 +54,11 @@ def release(client, tokens) -> None:
 # ---- the replica of a value array (the base-trajectory level pass) ------------------------------------------------
 
 def replica_set(token, values, dask_worker=None) -> None:
-    _STORE[(_address(dask_worker), token)] = np.array(values, dtype=float)
+    _STORE[(_address(dask_worker), token)] = np.array(values)
 
 
-def replica_zeros(token, size, dask_worker=None) -> None:
-    _STORE[(_address(dask_worker), token)] = np.zeros(int(size))
+def replica_zeros(token, size, dtype="float64", dask_worker=None) -> None:
+    _STORE[(_address(dask_worker), token)] = np.zeros(int(size), dtype=dtype)
 
 
 def replica_update(token, idx, vals, dask_worker=None) -> None:

@@ -86,7 +86,7 @@ class DaskBackend:
                 client.run(_worker.replica_set, token, V)
                 self.values_sent += V.size * workers
             else:  # a pass starts from zeros: the workers make them
-                client.run(_worker.replica_zeros, token, V.size)
+                client.run(_worker.replica_zeros, token, V.size, V.dtype.str)
             self._replicas[id(V)] = (token, V.copy())
             return token
         token, sent = entry

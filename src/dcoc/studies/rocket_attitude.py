@@ -37,9 +37,12 @@ def _outcome(ctx, suffix, problem_plant, policy, value_fn, *, dv_key="delta_v_cr
     ctx.metric(f"{dv_key}{suffix}", round(float(value_fn(X0)) / tr.exit_time, 4))
     return tr
 
+# float32: the grids whose values are stored in single precision (the dense one: 2.95e9 states, 22 GiB in float64,
+# 11 GiB in float32); every run also solves CHECK_GRID both ways and reports the difference
 MODES = {"full": {"grids": {name: list(GRIDS[name]) for name in ("sparse", "dense", "nominal")},
-                  "readings_grid": [11, 9, 16]},
-         "quick": {"grids": {"nominal": [7, 5, 8]}, "readings_grid": None}}  # quick: no readings comparison
+                  "readings_grid": [11, 9, 16], "float32": ["dense"]},
+         "quick": {"grids": {"nominal": [7, 5, 8]}, "readings_grid": None, "float32": []}}  # quick: no readings
+CHECK_GRID = (7, 5, 8)
 
 
 def run(ctx: StudyRun) -> None:
@@ -55,16 +58,20 @@ def run(ctx: StudyRun) -> None:
     for name in names:
         n_w, n_th, n_t = cfg["grids"][name]
         grid = rocket_grid(n_w, n_th, 160, n_t)
-        need = grid.size * 8 * 1.15
+        dtype = "float32" if name in cfg["float32"] else "float64"
+        need = grid.size * np.dtype(dtype).itemsize * 1.15
         key = "" if name == "nominal" else f"_{name}"
+        ctx.metric(f"values_dtype_{name}", dtype)
         if need > 0.9 * available_memory():
-            ctx.note(f"{name} grid {list(grid.shape)} not run: its values alone need {grid.size * 8 / 2**30:.1f} GiB "
-                     f"of the {available_memory() / 2**30:.1f} GiB free")
+            ctx.note(f"{name} grid {list(grid.shape)} not run: its {dtype} values alone need "
+                     f"{grid.size * np.dtype(dtype).itemsize / 2**30:.1f} GiB of the "
+                     f"{available_memory() / 2**30:.1f} GiB free")
             for k in ("survival_s", "propellant_left_kg", "delta_v_criterion"):
                 ctx.metric(f"{k}{key}", None)
             ctx.metric(f"tcomp_s_{name}", None)
             continue
-        res = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=BURN_STEPS + 5, progress=ctx.progress)
+        res = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=BURN_STEPS + 5, values=dtype,
+                                 progress=ctx.progress)
         ctx.metric(f"grid_{name}", list(grid.shape))
         ctx.metric(f"tcomp_s_{name}", round(res.wall_time, 1))
         ctx.metric(f"longest_base_trajectory_steps_{name}", res.info["longest_base_trajectory"])
@@ -80,13 +87,28 @@ def run(ctx: StudyRun) -> None:
         _outcome(ctx, f"_{label}", plant, policy, vf, dv_key="delta_v")
     if cfg["readings_grid"] is not None:
         _readings(ctx, cfg["readings_grid"])
+    _single_precision(ctx, problem)
     if ctx.quick:
-        for k in ("survival_s", "propellant_left_kg", "delta_v_criterion", "tcomp_s"):
+        for k in ("survival_s", "propellant_left_kg", "delta_v_criterion", "tcomp_s", "values_dtype"):
             for name in ("sparse", "dense"):
                 ctx.metric(f"{k}_{name}", None)
         ctx.note("quick mode: a 7 x 7 x 5 x 5 x 160 x 8 grid replaces the nominal one, the sparse and dense grids "
                  "and the readings comparison are not run (keys filled, numbers not comparable)")
     _figure(ctx, tr, vf)
+
+
+def _single_precision(ctx, problem):
+    """What float32 values change: CHECK_GRID solved with float64 and with float32 values, the largest difference
+    of the values and whether the run from x0 is the same (every step's control)."""
+    grid = rocket_grid(CHECK_GRID[0], CHECK_GRID[1], 160, CHECK_GRID[2])
+    runs = [base_trajectory_vi(problem, grid, stage_axis=4, max_steps=BURN_STEPS + 5, values=v)
+            for v in ("float64", "float32")]
+    trs = [simulate(problem, r.policy(), X0, BURN_STEPS + 5) for r in runs]
+    ctx.metric("float32_check_grid", list(grid.shape))
+    ctx.metric("float32_max_value_difference_steps",
+               float(np.max(np.abs(runs[0].values - runs[1].values.astype(np.float64)))))
+    ctx.metric("float32_same_run_from_x0", bool(trs[0].exit_time == trs[1].exit_time
+                                                 and np.array_equal(trs[0].controls, trs[1].controls, equal_nan=True)))
 
 
 def _readings(ctx, shape):
