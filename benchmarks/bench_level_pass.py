@@ -72,29 +72,29 @@ def _exact_axes(grid: Grid, Y: np.ndarray) -> np.ndarray:
 
 def count(problem, grid: Grid, pts: np.ndarray, U_switch: np.ndarray, max_steps: int) -> dict:
     """Base-trajectory steps, switching successors, interpolations and corners for the start states ``pts``,
-    by the NumPy step (zero base control), independently of the compiled pass."""
+    by the NumPy step (zero base control), independently of the compiled pass. With beyond_grid='clamp' (the
+    default, as run here) every successor in G is interpolated, one beyond the grid at its clamped point."""
     x = pts.copy()
     alive = np.ones(len(x), dtype=bool)
     steps = np.zeros(len(x), dtype=np.int64)
     n_switch = n_interp = n_corners = 0
-    lower, upper = np.asarray(grid.lower), np.asarray(grid.upper)
     for _ in range(max_steps):
         xa = x[alive]
         if xa.size == 0:
             break
         for u in U_switch:
-            Y = problem.f(xa, np.broadcast_to(u, (len(xa), len(u))))
-            inside = problem.in_G(Y) & np.all((Y >= lower) & (Y <= upper), axis=1)
+            Y = problem.step(xa, np.broadcast_to(u, (len(xa), len(u))))
+            inside = problem.in_G(Y)
             n_switch += len(xa)
             n_interp += int(inside.sum())
             n_corners += int(np.sum(2 ** np.sum(~_exact_axes(grid, Y[inside]), axis=1)))
-        x[alive] = problem.f(xa, np.zeros((len(xa), U_switch.shape[1])))
+        x[alive] = problem.step(xa, np.zeros((len(xa), U_switch.shape[1])))
         steps[alive] += 1
         alive[alive] = problem.in_G(x[alive])
     return {"starts": len(pts), "steps": steps, "switch": n_switch, "interp": n_interp, "corners": n_corners}
 
 
-def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_starts):
+def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_starts, reference_starts):
     backend, reference = get_backend("numba"), get_backend("numpy")
     U = problem.U.points
     U_switch = np.ascontiguousarray(U[np.any(U != 0, axis=1)])
@@ -104,7 +104,7 @@ def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_st
     c = count(problem, grid, pts[::stride], U_switch, max_steps)  # per start state: a strided subsample suffices
     run = lambda: backend.staged_level(problem, pts, U_switch, np.zeros(U.shape[1]), V, grid, "clamp", max_steps)
     t = median_time(run, repeats)
-    sub = pts[:: max(1, len(pts) // 20000)]
+    sub = pts[:: max(1, len(pts) // reference_starts)]
     t0 = time.perf_counter()
     reference.staged_level(problem, sub, U_switch, np.zeros(U.shape[1]), V, grid, "clamp", max_steps)
     t_ref = (time.perf_counter() - t0) * len(pts) / len(sub)
@@ -124,9 +124,9 @@ def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_st
     if peaks:
         worst, best = gather_peak(footprint), gather_peak(2**17)
         rate = t / (c["corners"] * S / per) * 1e9
-        print(f"  gathers: {rate:.2f} ns each achieved, against a peak of {worst:.2f} ns (random in "
-              f"{footprint * 8 / 2**20:.0f} MiB, the levels read) and {best:.2f} ns (random in 1 MiB): "
-              f"{100 * worst / rate:.0f} % / {100 * best / rate:.0f} % of peak")
+        print(f"  gathers: {rate:.2f} ns each (wall, all threads); random gathers take {worst:.2f} ns in "
+              f"{footprint * 8 / 2**20:.0f} MiB (the levels read; the pass does better by locality) and {best:.2f} ns "
+              f"in 1 MiB (cache resident, the upper bound): the pass reaches {100 * best / rate:.0f} % of that rate")
     print(f"  whole pass: about {t * (grid.shape[axis] - 1):.0f} s ({grid.shape[axis] - 1} levels with switching)")
 
 
@@ -141,12 +141,12 @@ def main():
         grid = rocket_grid()
         report("rocket-attitude", RocketAttitudeModel().problem(), grid, 4,
                args.level if args.level is not None else 80, int(np.ceil(T_BURN / DT - 1e-9)) + 5, args.repeats,
-               not args.no_peaks, 200_000)
+               not args.no_peaks, 200_000, 20_000)
     if args.model in ("geo", "both"):
-        model = GeoNSModel()
+        model = GeoNSModel(coast_steps=60_000)  # as the study builds it
         grid = geo_ns_grid("nominal")
         report("geo-ns", model.problem(), grid, 2, args.level if args.level is not None else 5,
-               2 * model.horizon // STEPS, args.repeats, not args.no_peaks, 5_000)
+               2 * model.horizon // STEPS, args.repeats, not args.no_peaks, 5_000, 2_000)
 
 
 if __name__ == "__main__":
