@@ -25,6 +25,7 @@ import numpy as np
 from _timing import median_time
 
 from dcoc.grid import Grid
+from dcoc.interpolation import locate
 from dcoc.kernels import get_backend
 from dcoc.models.geo_ns import STEPS, GeoNSModel, geo_ns_grid
 from dcoc.models.rocket_attitude import DT, T_BURN, RocketAttitudeModel, rocket_grid
@@ -57,17 +58,10 @@ def level_points(problem, grid: Grid, axis: int, level: int) -> np.ndarray:
 
 
 def _exact_axes(grid: Grid, Y: np.ndarray) -> np.ndarray:
-    """Per point and axis: whether the coordinate is on a grid node (the compiled pass's 1e-12-of-a-cell rule)."""
-    out = np.zeros(Y.shape, dtype=bool)
-    for i, ax in enumerate(grid.axes):
-        y = np.clip(Y[:, i], ax[0], ax[-1])
-        c = np.clip(np.searchsorted(ax, y, side="right") - 1, 0, max(len(ax) - 2, 0))
-        if len(ax) == 1:
-            out[:, i] = True
-            continue
-        f = (y - ax[c]) / (ax[c + 1] - ax[c])
-        out[:, i] = (f <= 1e-12) | (f >= 1 - 1e-12)
-    return out
+    """Per point and axis: whether the coordinate is on a grid node (the compiled pass's 1e-12-of-a-cell rule,
+    after clamping onto the grid as the pass's beyond_grid='clamp' does)."""
+    _, f = locate(grid, Y)
+    return (f <= 1e-12) | (f >= 1 - 1e-12)
 
 
 def count(problem, grid: Grid, pts: np.ndarray, U_switch: np.ndarray, max_steps: int) -> dict:

@@ -189,8 +189,9 @@ class BaseTrajectorySettings(_Iterative):
     """Trajectories per chunk of the per-level pass."""
     values: str = "float64"
     """The value array of the per-level pass (``stage_axis``): 'float64', or 'float32' for half the memory (a grid
-    whose float64 values do not fit); each value is then rounded to 24 bits, at most 3.1e-5 steps at 500 steps,
-    the interpolation itself summing in float64."""
+    whose float64 values do not fit). Each stored value is then rounded to 24 bits (at most 1.5e-5 steps at 500
+    steps); the interpolation sums in float64 with weights summing to 1, so after L levels the values differ from
+    the float64 pass by at most L such roundings."""
 
     def __post_init__(self):
         super().__post_init__()

@@ -59,13 +59,12 @@ def run(ctx: StudyRun) -> None:
         n_w, n_th, n_t = cfg["grids"][name]
         grid = rocket_grid(n_w, n_th, 160, n_t)
         dtype = "float32" if name in cfg["float32"] else "float64"
-        need = grid.size * np.dtype(dtype).itemsize * 1.15
+        values_bytes = grid.size * np.dtype(dtype).itemsize
         key = "" if name == "nominal" else f"_{name}"
         ctx.metric(f"values_dtype_{name}", dtype)
-        if need > 0.9 * available_memory():
+        if values_bytes * 1.15 > 0.9 * available_memory():
             ctx.note(f"{name} grid {list(grid.shape)} not run: its {dtype} values alone need "
-                     f"{grid.size * np.dtype(dtype).itemsize / 2**30:.1f} GiB of the "
-                     f"{available_memory() / 2**30:.1f} GiB free")
+                     f"{values_bytes / 2**30:.1f} GiB of the {available_memory() / 2**30:.1f} GiB free")
             for k in ("survival_s", "propellant_left_kg", "delta_v_criterion"):
                 ctx.metric(f"{k}{key}", None)
             ctx.metric(f"tcomp_s_{name}", None)
@@ -87,7 +86,7 @@ def run(ctx: StudyRun) -> None:
         _outcome(ctx, f"_{label}", plant, policy, vf, dv_key="delta_v")
     if cfg["readings_grid"] is not None:
         _readings(ctx, cfg["readings_grid"])
-    _single_precision(ctx, problem)
+    _single_precision(ctx, problem, nominal)
     if ctx.quick:
         for k in ("survival_s", "propellant_left_kg", "delta_v_criterion", "tcomp_s", "values_dtype"):
             for name in ("sparse", "dense"):
@@ -97,18 +96,23 @@ def run(ctx: StudyRun) -> None:
     _figure(ctx, tr, vf)
 
 
-def _single_precision(ctx, problem):
+def _single_precision(ctx, problem, nominal):
     """What float32 values change: CHECK_GRID solved with float64 and with float32 values, the largest difference
-    of the values and whether the run from x0 is the same (every step's control)."""
+    of the values and whether the run from x0 is the same (every step's control). ``nominal`` (result, run) is
+    the float64 solve already made where the nominal grid is CHECK_GRID (quick mode)."""
     grid = rocket_grid(CHECK_GRID[0], CHECK_GRID[1], 160, CHECK_GRID[2])
-    runs = [base_trajectory_vi(problem, grid, stage_axis=4, max_steps=BURN_STEPS + 5, values=v)
-            for v in ("float64", "float32")]
-    trs = [simulate(problem, r.policy(), X0, BURN_STEPS + 5) for r in runs]
+
+    def solve(values):
+        res = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=BURN_STEPS + 5, values=values)
+        return res, simulate(problem, res.policy(), X0, BURN_STEPS + 5)
+
+    reuse = nominal[0].grid.shape == grid.shape and nominal[0].values.dtype == np.float64
+    (r64, tr64), (r32, tr32) = (nominal if reuse else solve("float64")), solve("float32")
     ctx.metric("float32_check_grid", list(grid.shape))
     ctx.metric("float32_max_value_difference_steps",
-               float(np.max(np.abs(runs[0].values - runs[1].values.astype(np.float64)))))
-    ctx.metric("float32_same_run_from_x0", bool(trs[0].exit_time == trs[1].exit_time
-                                                 and np.array_equal(trs[0].controls, trs[1].controls, equal_nan=True)))
+               float(np.max(np.abs(r64.values - r32.values.astype(np.float64)))))
+    ctx.metric("float32_same_run_from_x0", bool(tr64.exit_time == tr32.exit_time
+                                                 and np.array_equal(tr64.controls, tr32.controls, equal_nan=True)))
 
 
 def _readings(ctx, shape):
