@@ -1,6 +1,7 @@
 """One value-iteration sweep on the LEO 1 grid (90 x 30 x 20 x 10 = 540,000 states, 2 controls).
 
-Times, in the same process, the compiled stencil sweep (Jacobi on all cores, and in place), a SciPy CSR sweep
+Times, in the same process, the compiled stencil sweep (Jacobi on all cores, and in place; with the corners of exact
+axes left out, as the sweeps run, and with all 2^d corners, as before that), a SciPy CSR sweep
 (one sparse matrix-vector product per control, float64) and the straightforward reference: SciPy's
 RegularGridInterpolator evaluated at every successor in every sweep. Prints medians, ratios, peak memory
 (tracemalloc, NumPy allocations) and the memory bandwidth the compiled sweep reaches against a plain copy.
@@ -22,7 +23,7 @@ from scipy.interpolate import RegularGridInterpolator
 from dcoc import value_iteration
 from dcoc.kernels import GainState, get_backend
 from dcoc.models.leo import leo_grid, leo_problem
-from dcoc.operator import build_operator
+from dcoc.operator import StencilBlock, build_operator
 
 
 def main():
@@ -46,6 +47,12 @@ def main():
 
     def jacobi():
         fast.sweep(V, V2, 0, blk, active, gain, 4 * fast.threads())
+
+    full = StencilBlock(blk.base, blk.frac, blk.gy, blk.gconst, blk.offsets, exact=((),) * len(problem.U))
+    V3 = V.copy()
+
+    def jacobi_all_corners():
+        fast.sweep(V, V3, 0, full, active, gain, 4 * fast.threads())
 
     Vi = V.copy()
 
@@ -71,10 +78,13 @@ def main():
 
     # the three agree
     jacobi()
+    jacobi_all_corners()
+    np.testing.assert_allclose(V2[active], V3[active], rtol=1e-12)
     np.testing.assert_allclose(V2[active], reference()[active], rtol=1e-6)
     np.testing.assert_allclose(V2[active], csr()[active], rtol=1e-6)
 
     t_j = median_time(jacobi, args.repeats)
+    t_a = median_time(jacobi_all_corners, args.repeats)
     t_i = median_time(inplace, args.repeats)
     t_c = median_time(csr, max(3, args.repeats // 3))
     t_r = median_time(reference, 3)
@@ -89,14 +99,17 @@ def main():
 
     print(f"LEO 1 grid {grid.shape}: {S} states x {len(problem.U)} controls; operator built in {t_build:.2f} s "
           f"({op.nbytes / 2**20:.1f} MiB; CSR would be {csr_mb:.0f} MiB)")
+    print(f"exact axes per control (left out of its stencil): {blk.exact}")
     print("peak MiB: NumPy allocations in one sweep")
     print(f"{'method':<38}{'median ms/sweep':>16}{'speed-up':>10}{'peak MiB':>10}")
     for name, tm, mem in [("reference RegularGridInterpolator", t_r, m_r), ("SciPy CSR SpMV per control", t_c, m_c),
-                          ("dcoc stencil, Jacobi (all cores)", t_j, m_j), ("dcoc stencil, in place (1 core)", t_i,
-                                                                            peak_mb(inplace))]:
+                          ("dcoc stencil, Jacobi, all 2^d corners", t_a, peak_mb(jacobi_all_corners)),
+                          ("dcoc stencil, Jacobi (all cores)", t_j, m_j),
+                          ("dcoc stencil, in place (1 core)", t_i, peak_mb(inplace))]:
         print(f"{name:<38}{tm * 1e3:>16.2f}{t_r / tm:>9.1f}x{mem:>10.1f}")
-    print(f"compiled Jacobi sweep moves ~{bytes_sweep / 2**20:.0f} MiB: {bytes_sweep / t_j / 1e9:.1f} GB/s; "
-          f"a plain NumPy copy reaches {bw_copy:.1f} GB/s (read + write)")
+    print(f"compiled Jacobi sweep moves ~{bytes_sweep / 2**20:.0f} MiB: {bytes_sweep / t_j / 1e9:.1f} GB/s "
+          f"({bytes_sweep / t_a / 1e9:.1f} GB/s with all corners); a plain NumPy copy reaches {bw_copy:.1f} GB/s "
+          f"(read + write): {100 * bytes_sweep / t_j / 1e9 / bw_copy:.0f} % of it")
     print(f"estimated conventional-VI solve (20,000 sweeps): {20_000 * t_j / 60:.1f} min Jacobi, "
           f"{20_000 * t_i / 60:.1f} min in place")
     if args.full:

@@ -82,14 +82,65 @@ def test_deterministic_sweep_matches_reference(backend, seed, yield_kind, rule, 
 def test_backup_matches_reference(backend, seed):
     rng = np.random.default_rng(seed)
     p, g = _problem(rng, "state"), _grid()
-    op = StencilOperator(p, g)
-    Vn = rng.random(g.size)
+    _compare_backups(StencilOperator(p, g), backend, rng.random(g.size))
+
+
+def _compare_backups(op, backend, Vn):
+    """One backup of ``op`` from Vn on ``backend`` and on the reference: the same values."""
     outs = []
     for b in (get_backend(backend), REF):
-        out = np.full(g.size, np.nan)
+        out = np.full(Vn.size, np.nan)
         b.backup(Vn, out, 0, op.block, op.in_G)
         outs.append(out)
     np.testing.assert_allclose(outs[0], outs[1], rtol=1e-12, atol=1e-12)
+
+
+def _coasting(rng, yield_kind):
+    """x = [position, speed, fuel, stage]: the coast (u = 0) keeps the fuel on its node and moves the stage up one
+    node (at the top node: fraction 1 on the last cell), a burn spends a non-node amount of fuel; the speed axis has
+    one point (always exact)."""
+    a = 0.2 + 0.1 * rng.random()
+
+    def f(x, u):
+        y = np.array(x, dtype=float, copy=True)
+        y[..., 0] = x[..., 0] + a * (1.0 - x[..., 2]) - 0.3 * u[..., 0]
+        y[..., 2] = x[..., 2] - 0.37 * np.abs(u[..., 0])
+        y[..., 3] = np.minimum(x[..., 3] + 1.0, 3.0)
+        return y
+
+    g = None if yield_kind == "time" else (lambda x, u: 1.0 + 0.3 * np.abs(u[..., 0]) + 0.1 * x[..., 0] ** 2)
+    p = Problem(f, Box([0.0, 0.0, 0.0, 0.0], [2.0, 0.0, 2.0, 3.0]), FiniteControls([[0.0], [1.0], [-1.0]]), g)
+    return p, Grid([np.linspace(0.0, 2.0, 9), np.zeros(1), np.linspace(0.0, 2.0, 6), np.arange(4.0)])
+
+
+def test_exact_axes_found_per_control():
+    """The coast's successors lie on the fuel and stage nodes (and on the single speed node); a burn's only on the
+    stage and speed nodes."""
+    from dcoc.kernels.cpu import exact_axes
+
+    op = StencilOperator(*_coasting(np.random.default_rng(0), "time"))
+    assert exact_axes(op.block.base, op.block.frac) == ((1, 2, 3), (1, 3), (1, 3))
+    assert exact_axes(op.block.base, op.block.frac, chunk=7) == ((1, 2, 3), (1, 3), (1, 3))
+    frac = op.block.frac.copy()
+    frac[5, 0, 2] = 0.25  # one successor off a node: that axis is no longer exact for that control
+    assert exact_axes(op.block.base, frac) == ((1, 3), (1, 3), (1, 3))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("seed", range(2))
+@pytest.mark.parametrize("yield_kind", ["time", "state"])
+@pytest.mark.parametrize("sweep", ["jacobi", "inplace"])
+def test_sweep_without_exact_axes_matches_reference(backend, seed, yield_kind, sweep):
+    """The stencils that leave out the corners of exact axes (per control) give the reference's full multilinear
+    interpolation, in sweeps and in the backup."""
+    rng = np.random.default_rng(seed)
+    p, g = _coasting(rng, yield_kind)
+    op = StencilOperator(p, g)
+    V0 = np.where(op.in_G, rng.random(g.size) * 5, 0.0)
+    active = op.in_G & (rng.random(g.size) < 0.9)
+    gain = _state(rng, RULES[2], g.size)
+    _compare(*(_one_sweep(op, b, V0, sweep, active, gain) for b in (get_backend(backend), REF)))
+    _compare_backups(op, backend, V0)
 
 
 def _stochastic(rng, modes):

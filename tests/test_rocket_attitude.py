@@ -7,6 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dcoc.dp.base_trajectory import base_trajectory_vi
+from dcoc.interpolation import ValueFunction
+from dcoc.policy import GreedyPolicy
 from dcoc.grid import Grid, gd
 from dcoc.models.rocket_attitude import (DT, M_PROP0, THETA_LIMIT, RocketAttitudeModel, RocketParameters,
                                          mass_properties)
@@ -106,6 +108,15 @@ def test_float32_values_differ_from_float64_by_rounding_only(model):
     assert 0 < gap <= 160 * 2.0**-24 * a.values.max()
     ra, rb = (simulate(problem, r.policy(), X0, 700) for r in (a, b))
     assert ra.exit_time == rb.exit_time and np.array_equal(ra.controls, rb.controls, equal_nan=True)
+    # the value function and the policy read the float32 array itself (a float64 copy of the dense grid's values
+    # would need 22 GiB) and interpolate as the float64 copy would
+    vf = b.value_function()
+    assert vf.values.dtype == np.float32 and np.shares_memory(vf.values, b.values)
+    assert np.shares_memory(b.policy().value_function.values, b.values)
+    copy = ValueFunction(grid, b.values.astype(np.float64), problem.G)
+    np.testing.assert_array_equal(vf(ra.states[:-1]), copy(ra.states[:-1]))
+    rc = simulate(problem, GreedyPolicy(problem, copy), X0, 700)
+    assert rc.exit_time == rb.exit_time and np.array_equal(rc.controls, rb.controls, equal_nan=True)
     with pytest.raises(ValueError, match="values='float32' needs stage_axis"):
         base_trajectory_vi(problem, grid, values="float32")
     with pytest.raises(ValueError, match="values"):

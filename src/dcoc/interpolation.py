@@ -64,11 +64,17 @@ def locate(grid: Grid, points: np.ndarray):
 
 
 class ValueFunction:
-    """Grid values with their interpolant, F(x) = Interpolant[V](x) in G and 0 outside, (2.56) and (2.59)."""
+    """Grid values with their interpolant, F(x) = Interpolant[V](x) in G and 0 outside, (2.56) and (2.59).
+
+    float32 values (``base_trajectory_vi(..., values='float32')``, a grid whose float64 values would not fit) are
+    kept as they are, not copied: the interpolation runs in float64 on them, so it gives what the float64 copy
+    would."""
 
     def __init__(self, grid: Grid, values, G: ConstraintSet, method: str = "linear", beyond_grid: str = "clamp",
                  backend=None):
-        values = np.asarray(values, dtype=np.float64)
+        values = np.asarray(values)
+        if values.dtype != np.float32:
+            values = values.astype(np.float64, copy=False)
         if values.shape not in (grid.shape, (grid.size,)):
             raise ValueError(f"values must have the grid's shape {grid.shape} or ({grid.size},), "
                              f"got {values.shape}")

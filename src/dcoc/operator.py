@@ -11,7 +11,7 @@ operator as one SciPy CSR matrix per control. When even the compact form would n
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -33,6 +33,8 @@ class StencilBlock:
     gy: np.ndarray | None  # (S, M) yields, None when constant
     gconst: float
     offsets: np.ndarray  # (2^d,) corner offsets
+    exact: tuple | None = field(default=None, repr=False, compare=False)  # per control, the axes whose successors
+    # all lie on a node (dcoc.kernels.cpu.exact_axes), found on the first sweep
 
     def __len__(self) -> int:
         return self.base.shape[0]

@@ -5,6 +5,10 @@ The successor operator is stored compactly (see :mod:`dcoc.operator`): for each 
 flat index ``base[s, j]`` of the lower corner of the grid cell holding f(x_s, u_j) (or -1 when f(x_s, u_j) is
 outside G, where F = 0 by (2.56)) and the d cell fractions ``frac[s, j, :]``. The 2^d multilinear weights are
 formed on the fly, so a sweep reads 4 (1 + d) bytes per (state, control) instead of 12 * 2^d for a CSR matrix.
+Where all of a control's successors lie on the nodes of an axis (:func:`exact_axes`), that control's stencil
+leaves out the axis's corners: 2^(d-1) loads instead of 2^d (the LEO coast keeps the mass on its node). The value
+is the full stencil's up to rounding: fractions within EXACT_TOL = 1e-12 of 0 or 1 are taken as 0 or 1, far below
+the 6e-8 relative rounding of the stored float32 fractions.
 """
 
 from __future__ import annotations
@@ -61,45 +65,103 @@ def gain_update(V_read, V_write, sv, best, K, e_prev, mode, delta, zeta, kmin, k
     return e, dv
 
 
-def _stencil_source(d: int) -> str:
-    """Source of an unrolled multilinear evaluation for d axes: 2^d loads and 2^d - 1 lerps."""
-    lines = ["def stencil_value(V, b, fr, off):"]
-    lines += [f"    f{i} = fr[{i}]" for i in range(d)]
-    lines += [f"    a{c} = V[b + off[{c}]]" for c in range(2 ** d)]
-    level = [f"a{c}" for c in range(2 ** d)]
-    for i in range(d):
+def _stencil_source(d: int, exact=(), name: str = "stencil_value") -> str:
+    """Source of an unrolled multilinear evaluation for d axes: 2^k loads and 2^k - 1 lerps over the k axes not in
+    ``exact``. An exact axis's fraction is 0 or 1 (within EXACT_TOL): its node is taken, f(1) moving the lower
+    corner up one stride (``off[1 << i]``), and its corners are left out."""
+    free = [i for i in range(d) if i not in exact]
+    lines = [f"def {name}(V, b, fr, off):"]
+    lines += [f"    b = b + int(fr[{i}] + 0.5) * off[{1 << i}]" for i in exact]
+    lines += [f"    f{i} = fr[{i}]" for i in free]
+    corners = [sum(((c >> m) & 1) << a for m, a in enumerate(free)) for c in range(2 ** len(free))]
+    # np.float64: with float32 values the lerps still run in float64 (numba's float() keeps float32)
+    lines += [f"    a{c} = np.float64(V[b + off[{full}]])" for c, full in enumerate(corners)]
+    level = [f"a{c}" for c in range(len(corners))]
+    for i in free:
         nxt = []
         for k in range(0, len(level), 2):
-            name = f"l{i}_{k // 2}"
-            lines.append(f"    {name} = {level[k]} + f{i} * ({level[k + 1]} - {level[k]})")
-            nxt.append(name)
+            name_ = f"l{i}_{k // 2}"
+            lines.append(f"    {name_} = {level[k]} + f{i} * ({level[k + 1]} - {level[k]})")
+            nxt.append(name_)
         level = nxt
     lines.append(f"    return {level[0]}")
     return "\n".join(lines)
 
 
-@functools.lru_cache(maxsize=None)
-def _sweep_kernels(d: int, MODE: int = 0):
-    """Sweep, in-place sweep and backup kernels specialized (unrolled) for d grid axes and compiled for one gain
-    rule ``MODE`` (a compile-time constant: the branches of the other rules are not in the loop)."""
-    if d <= 6:
-        ns: dict = {}
-        exec(_stencil_source(d), ns)
-        stencil_value = njit(inline="always")(ns["stencil_value"])
-    else:
-        stencil_value = _stencil_value
+# an axis on which every successor of a control lies on a grid node (fraction within EXACT_TOL of 0 or 1: the
+# fuel of a coasting spacecraft, a time axis the step is aligned with) is left out of that control's stencil,
+# specialized per control for at most MAX_SPECIALIZED_CONTROLS controls
+EXACT_TOL = 1e-12
+MAX_SPECIALIZED_CONTROLS = 8
 
-    @njit(inline="always")
-    def best_q(V, s, base, frac, gy, use_gy, gconst, offsets):
-        best = -np.inf
-        for j in range(base.shape[1]):
-            q = gy[s, j] if use_gy else gconst
-            b = base[s, j]
-            if b >= 0:
-                q += stencil_value(V, b, frac[s, j], offsets)
-            if q > best:
-                best = q
-        return best
+
+def exact_axes(base: np.ndarray, frac: np.ndarray, chunk: int = 1 << 20) -> tuple:
+    """Per control j, the axes i with every successor in G (base >= 0) on a node: frac[s, j, i] within EXACT_TOL
+    of 0 or 1 (the stored float32 fraction is then exactly 0, 1 or below 1e-12). Scanned ``chunk`` states at a
+    time; () for every control where none is (or there are more than MAX_SPECIALIZED_CONTROLS controls)."""
+    S, M, d = frac.shape
+    if M > MAX_SPECIALIZED_CONTROLS or S == 0:
+        return ((),) * M
+    exact = np.ones((M, d), dtype=bool)
+    for lo in range(0, S, chunk):
+        fr = frac[lo:lo + chunk]
+        on_node = (fr <= EXACT_TOL) | (fr >= 1.0 - EXACT_TOL)
+        on_node |= (base[lo:lo + chunk] < 0)[:, :, None]
+        exact &= on_node.all(axis=0)
+        if not exact.any():
+            break
+    return tuple(tuple(int(i) for i in np.nonzero(row)[0]) for row in exact)
+
+
+def block_pattern(block) -> tuple:
+    """``exact_axes`` of a StencilBlock, computed once and kept on the block."""
+    if block.exact is None:
+        block.exact = exact_axes(block.base, block.frac)
+    return block.exact
+
+
+def _best_q_source(d: int, pattern: tuple) -> str:
+    """Source of the maximum over controls, unrolled with one specialized stencil per control (``st{j}``)."""
+    lines = ["def best_q(V, s, base, frac, gy, use_gy, gconst, off):", "    best = -np.inf"]
+    for j in range(len(pattern)):
+        lines += [f"    q = gy[s, {j}] if use_gy else gconst", f"    b = base[s, {j}]", "    if b >= 0:",
+                  f"        q += st{j}(V, b, frac[s, {j}], off)", "    if q > best:", "        best = q"]
+    lines.append("    return best")
+    return "\n".join(lines)
+
+
+@functools.lru_cache(maxsize=None)
+def _sweep_kernels(d: int, MODE: int = 0, pattern: tuple = ()):
+    """Sweep, in-place sweep and backup kernels specialized (unrolled) for d grid axes and compiled for one gain
+    rule ``MODE`` (a compile-time constant: the branches of the other rules are not in the loop). ``pattern``
+    (:func:`exact_axes`, when some control has an exact axis): the maximum over controls unrolled, each control's
+    stencil without its exact axes' corners."""
+    if pattern:
+        ns = {"np": np}
+        for j, exact in enumerate(pattern):
+            exec(_stencil_source(d, exact, f"st{j}"), ns)
+            ns[f"st{j}"] = njit(inline="always")(ns[f"st{j}"])
+        exec(_best_q_source(d, pattern), ns)
+        best_q = njit(inline="always")(ns["best_q"])
+    else:
+        if d <= 6:
+            ns = {"np": np}
+            exec(_stencil_source(d), ns)
+            stencil_value = njit(inline="always")(ns["stencil_value"])
+        else:
+            stencil_value = _stencil_value
+
+        @njit(inline="always")
+        def best_q(V, s, base, frac, gy, use_gy, gconst, offsets):
+            best = -np.inf
+            for j in range(base.shape[1]):
+                q = gy[s, j] if use_gy else gconst
+                b = base[s, j]
+                if b >= 0:
+                    q += stencil_value(V, b, frac[s, j], offsets)
+                if q > best:
+                    best = q
+            return best
 
     @njit(inline="always")
     def sweep_range(V_read, V_write, lo, hi, s0, base, frac, gy, use_gy, gconst, offsets, active, K, e_prev,
@@ -157,6 +219,12 @@ _EMPTY_G = np.zeros((1, 1))
 PARALLEL_MIN_PAIRS = 200_000
 
 
+def _pattern(block) -> tuple:
+    """The block's exact axes per control, or () where no control has one (the generic kernel)."""
+    pattern = block_pattern(block)
+    return pattern if any(pattern) and block.frac.shape[2] <= 6 else ()
+
+
 def _yield_args(gy, gconst):
     if gy is None:
         return _EMPTY_G, False, float(gconst)
@@ -170,7 +238,7 @@ def sweep(V_read, V_write, s0, block, active, gain: GainState, nchunks: int = 8)
     ``V_write is not V_read``, in place (Gauss-Seidel, lexicographic order) when it is. Returns
     (max |e_n| over active states, the signed Delta V of (2.68))."""
     gy, use_gy, gconst = _yield_args(block.gy, block.gconst)
-    parallel, serial, _ = _sweep_kernels(block.frac.shape[2], gain.mode)
+    parallel, serial, _ = _sweep_kernels(block.frac.shape[2], gain.mode, _pattern(block))
     g = (gain.K, gain.e_prev, gain.delta, gain.zeta, gain.kmin, gain.kmax)  # the rule itself is compiled in
     if V_write is V_read or block.base.size < PARALLEL_MIN_PAIRS:
         emax, dvs = serial(V_read, V_write, s0, block.base, block.frac, gy, use_gy, gconst, block.offsets, active,
@@ -189,8 +257,8 @@ def sweep(V_read, V_write, s0, block, active, gain: GainState, nchunks: int = 8)
 def backup(V_next, V_out, s0, block, active):
     """V_out = max_u g + F_next(f(x, u)) on the block's states (one backward step of a time-indexed DP)."""
     gy, use_gy, gconst = _yield_args(block.gy, block.gconst)
-    _sweep_kernels(block.frac.shape[2])[2](V_next, V_out, s0, block.base, block.frac, gy, use_gy, gconst,
-                                           block.offsets, active)
+    kernel = _sweep_kernels(block.frac.shape[2], 0, _pattern(block))[2]
+    kernel(V_next, V_out, s0, block.base, block.frac, gy, use_gy, gconst, block.offsets, active)
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -306,7 +374,7 @@ def _cubic_sum_source(d: int) -> str:
 
 
 def _generated(source: str, name: str):
-    ns: dict = {}
+    ns: dict = {"np": np}
     exec(source, ns)
     return njit(inline="always")(ns[name])
 
