@@ -4,14 +4,18 @@ in the same process. Dissertation (C, 12 cores), nominal grid 75 x 75 x 11 x 500
 conventional 959 s.
 
     python benchmarks/bench_geo_ns.py [--grid reduced|nominal] [--repeats 3]
+    python benchmarks/bench_geo_ns.py --levels [--grid reduced|nominal]
 
-The nominal grid takes about 10 minutes per base-trajectory solve on 2 cores and about 2 GB for the layer pass's
-operator; its global sweeps (about 2000 of 31 M states) are not run, only the reduced grid's.
+The nominal grid takes about half an hour per base-trajectory solve on 2 cores and about 2 GB for the layer pass's
+operator; its global sweeps (about 2000 of 31 M states) are not run, only the reduced grid's. ``--levels`` runs
+only the base-trajectory solve as ``dcoc run geo-ns`` calls it (the coast past the horizon, i_th = 30, max_steps),
+once, and prints the wall time of every fuel level (level 0 has no switching and includes the compilation).
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 
 import numpy as np
 from _timing import median_time, once_time, peak_mb
@@ -20,14 +24,17 @@ from dcoc import Problem, value_iteration
 from dcoc.dp.base_trajectory import base_trajectory_vi
 from dcoc.dp.layered import layered_value_iteration
 from dcoc.grid import Grid, gd
-from dcoc.models.geo_ns import GeoNSModel, geo_ns_grid
+from dcoc.models.geo_ns import STEPS, X0, GeoNSModel, geo_ns_grid
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--grid", choices=["reduced", "nominal"], default="reduced")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--levels", action="store_true", help="one solve as the study runs it, timed per fuel level")
     args = ap.parse_args()
+    if args.levels:
+        return time_levels(args.grid)
     model = GeoNSModel()
     problem = model.problem()
     reduced = Grid([gd(-7400.0, 7400.0, 15), gd(-0.65, 0.65, 15), np.arange(11.0), gd(0.0, 120000.0, 60)])
@@ -50,6 +57,23 @@ def main():
     lay_r = median_time(lambda: layered_value_iteration(problem, reduced, 3, eps=1e-3), args.repeats)
     print(f"conventional VI {reduced.shape}: layer pass {lay_r:.2f} s, global in-place sweeps {glob:.2f} s, "
           f"ratio {glob / lay_r:.1f}x")
+
+
+def time_levels(which: str) -> None:
+    """One base-trajectory solve with the study's settings, the wall time of each fuel level from the callback."""
+    model = GeoNSModel(coast_steps=60_000)
+    grid = geo_ns_grid("nominal") if which == "nominal" else Grid([gd(-7400.0, 7400.0, 15), gd(-0.65, 0.65, 15),
+                                                                   np.arange(11.0), gd(0.0, 120000.0, 60)])
+    marks = [time.perf_counter()]
+
+    def level_done(n, _):
+        marks.append(time.perf_counter())
+        print(f"  level {n - 1}: {marks[-1] - marks[-2]:.1f} s", flush=True)
+
+    res = base_trajectory_vi(model.problem(), grid, stage_axis=2, i_th=30, max_steps=2 * model.horizon // STEPS,
+                             callback=level_done)
+    print(f"{which} grid {grid.shape}: {res.status} in {res.wall_time:.1f} s, V(x0) = "
+          f"{float(res.value_function()(X0)):.3f} steps; dissertation nominal 1871 s")
 
 
 if __name__ == "__main__":
