@@ -27,6 +27,10 @@ from dcoc.grid import Grid, gd
 from dcoc.models.geo_ns import STEPS, X0, GeoNSModel, geo_ns_grid
 
 
+def _reduced_grid() -> Grid:
+    return Grid([gd(-7400.0, 7400.0, 15), gd(-0.65, 0.65, 15), np.arange(11.0), gd(0.0, 120000.0, 60)])
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--grid", choices=["reduced", "nominal"], default="reduced")
@@ -37,7 +41,7 @@ def main():
         return time_levels(args.grid)
     model = GeoNSModel()
     problem = model.problem()
-    reduced = Grid([gd(-7400.0, 7400.0, 15), gd(-0.65, 0.65, 15), np.arange(11.0), gd(0.0, 120000.0, 60)])
+    reduced = _reduced_grid()
     reps = args.repeats if args.grid == "reduced" else 1
     grid = reduced if args.grid == "reduced" else geo_ns_grid("nominal")
     bt = median_time(lambda: base_trajectory_vi(problem, grid, stage_axis=2), reps)
@@ -62,8 +66,7 @@ def main():
 def time_levels(which: str) -> None:
     """One base-trajectory solve with the study's settings, the wall time of each fuel level from the callback."""
     model = GeoNSModel(coast_steps=60_000)
-    grid = geo_ns_grid("nominal") if which == "nominal" else Grid([gd(-7400.0, 7400.0, 15), gd(-0.65, 0.65, 15),
-                                                                   np.arange(11.0), gd(0.0, 120000.0, 60)])
+    grid = geo_ns_grid("nominal") if which == "nominal" else _reduced_grid()
     marks = [time.perf_counter()]
 
     def level_done(n, _):

@@ -88,9 +88,11 @@ def _stencil_source(d: int, exact=(), name: str = "stencil_value") -> str:
     return "\n".join(lines)
 
 
-# an axis on which every successor of a control lies on a grid node (fraction within EXACT_TOL of 0 or 1: the
-# fuel of a coasting spacecraft, a time axis the step is aligned with) is left out of that control's stencil,
-# specialized per control for at most MAX_SPECIALIZED_CONTROLS controls
+# stencils are unrolled for up to MAX_UNROLLED_AXES axes (the generic loop beyond). An axis on which every successor
+# of a control lies on a grid node (fraction within EXACT_TOL of 0 or 1: the fuel of a coasting spacecraft, a time
+# axis the step is aligned with) is left out of that control's stencil, specialized per control for at most
+# MAX_SPECIALIZED_CONTROLS controls
+MAX_UNROLLED_AXES = 6
 EXACT_TOL = 1e-12
 MAX_SPECIALIZED_CONTROLS = 8
 
@@ -98,9 +100,9 @@ MAX_SPECIALIZED_CONTROLS = 8
 def exact_axes(base: np.ndarray, frac: np.ndarray, chunk: int = 1 << 20) -> tuple:
     """Per control j, the axes i with every successor in G (base >= 0) on a node: frac[s, j, i] within EXACT_TOL
     of 0 or 1 (the stored float32 fraction is then exactly 0, 1 or below 1e-12). Scanned ``chunk`` states at a
-    time; () for every control where none is (or there are more than MAX_SPECIALIZED_CONTROLS controls)."""
+    time; () for a control where none is."""
     S, M, d = frac.shape
-    if M > MAX_SPECIALIZED_CONTROLS or S == 0:
+    if S == 0:
         return ((),) * M
     exact = np.ones((M, d), dtype=bool)
     for lo in range(0, S, chunk):
@@ -111,13 +113,6 @@ def exact_axes(base: np.ndarray, frac: np.ndarray, chunk: int = 1 << 20) -> tupl
         if not exact.any():
             break
     return tuple(tuple(int(i) for i in np.nonzero(row)[0]) for row in exact)
-
-
-def block_pattern(block) -> tuple:
-    """``exact_axes`` of a StencilBlock, computed once and kept on the block."""
-    if block.exact is None:
-        block.exact = exact_axes(block.base, block.frac)
-    return block.exact
 
 
 def _best_q_source(d: int, pattern: tuple) -> str:
@@ -144,7 +139,7 @@ def _sweep_kernels(d: int, MODE: int = 0, pattern: tuple = ()):
         exec(_best_q_source(d, pattern), ns)
         best_q = njit(inline="always")(ns["best_q"])
     else:
-        if d <= 6:
+        if d <= MAX_UNROLLED_AXES:
             ns = {"np": np}
             exec(_stencil_source(d), ns)
             stencil_value = njit(inline="always")(ns["stencil_value"])
@@ -220,9 +215,15 @@ PARALLEL_MIN_PAIRS = 200_000
 
 
 def _pattern(block) -> tuple:
-    """The block's exact axes per control, or () where no control has one (the generic kernel)."""
-    pattern = block_pattern(block)
-    return pattern if any(pattern) and block.frac.shape[2] <= 6 else ()
+    """The sweep kernels' ``pattern`` for a StencilBlock: its exact axes per control (found on the first call and
+    kept on the block), or () for the generic kernel: where no control has one, or the block has more axes or
+    controls than are unrolled."""
+    _, M, d = block.frac.shape
+    if d > MAX_UNROLLED_AXES or M > MAX_SPECIALIZED_CONTROLS:
+        return ()
+    if block.exact is None:
+        block.exact = exact_axes(block.base, block.frac)
+    return block.exact if any(block.exact) else ()
 
 
 def _yield_args(gy, gconst):
@@ -382,7 +383,7 @@ def _generated(source: str, name: str):
 @functools.lru_cache(maxsize=None)
 def _point_kernels(d: int):
     """Point evaluation, batch interpolation and the closed-loop step loop, specialized for d grid axes."""
-    stencil_value = _generated(_stencil_source(d), "stencil_value") if d <= 6 else _stencil_value
+    stencil_value = _generated(_stencil_source(d), "stencil_value") if d <= MAX_UNROLLED_AXES else _stencil_value
     cubic_sum = _generated(_cubic_sum_source(d), "cubic_sum")
 
     @njit(inline="always")
