@@ -34,6 +34,13 @@ MODES = {"full": {"mpc_max_steps": 2000, "nlp_max_programs": 20, "minlp_time_lim
 ODE = {"method": "DOP853", "rtol": 1e-9, "atol": 1e-12}
 
 
+def continuous_plant(sc, model):
+    """MPC-Continuous-Time's plant: (3.41) with a zero-order hold over each dt (:data:`ODE`), exits found by
+    events on the boundary of G."""
+    return sampled_plant(lambda s, y, u: sc.rhs(y, u), sc.dt, sc.n, sc.p, G=model.membership_rows(),
+                         in_G=model.in_G, **ODE)
+
+
 def _mpc(sc, model, linear, weight, plant, max_steps):
     return lp_mpc(linear, sc.x0(), MPC["alpha_lp"], G_tight=sc.G(tightened=True), N_recover=MPC["N_recover"],
                   N_ub=MPC["N_ub"], tau_lb0=MPC["tau_lb0"], weight=weight, plant=plant.step,
@@ -51,8 +58,7 @@ def _case(ctx: StudyRun, p: int, weights) -> dict:
     ctx.metric(f"nlp_status_p{p}", str(nlp.status))
     ctx.metric(f"nlp_programs_p{p}", [(h["N"], h["tau_lb"]) for h in nlp.history if h["program"] == "nlp"])
     out = {"sc": sc, "nlp": nlp, "nlp_states": model.trajectory(x0, nlp.controls[:nlp.exit_time])}
-    continuous = sampled_plant(lambda s, y, u: sc.rhs(y, u), sc.dt, sc.n, sc.p, G=model.membership_rows(),
-                               in_G=model.in_G, **ODE)
+    continuous = continuous_plant(sc, model)
     for w in weights:
         sfx = f"_p{p}" if w == weights[0] else f"_p{p}_w{w}"
         dt_run = _mpc(sc, model, linear, w, model, cfg["mpc_max_steps"])

@@ -42,7 +42,9 @@ MODES = {"full": {"short_max_steps": 3000, "long_max_days": 450.0, "one_year_fue
                    "quadratic_fuel_ms": 500.0}}
 
 
-def _plant(station, model, hold, horizon_s):
+def station_plant(station, model, hold, horizon_s):
+    """The continuous-time plant (3.23) over ``horizon_s`` seconds with ``hold`` "zero" (MPC-Continuous-Time) or
+    "pulse" (on/off thrusters, (3.39)-(3.40)); exits found by events on the boundary of G."""
     theta = station.parameter_function(horizon_s)
     return sampled_plant(lambda t, y, u: station.rhs(y, u, theta(t)), station.dt, 7, 3, G=model.membership_rows(),
                          in_G=model.in_G, hold=hold, pulse_level=station.thrust if hold == "pulse" else None, **ODE)
@@ -58,7 +60,7 @@ def _closed_loop(ctx, station, x0, hold, max_steps):
     """(MPC result, exit time in days, plant) of one MPC run on the continuous-time plant."""
     horizon = max_steps + MPC["N_ub"] + MPC["alpha_lp"] + 2
     model, linear = geo_station_models(station, horizon)
-    plant = _plant(station, model, hold, horizon * station.dt)
+    plant = station_plant(station, model, hold, horizon * station.dt)
     run = _mpc(station, linear, x0, plant, max_steps, progress=ctx.progress and max_steps > 1000)
     return run, plant.exit_time(run.states[-1], run.exit_time) / DAY, plant
 
@@ -70,7 +72,7 @@ def _quadratic_year(ctx, station, steps):
 
     horizon = steps + QUADRATIC["horizon"] + 2
     model, _ = geo_station_models(station, horizon)
-    plant = _plant(station, model, "pulse", horizon * station.dt)
+    plant = station_plant(station, model, "pulse", horizon * station.dt)
     Q = np.diag([1.0 / station.r_max ** 2] * 3 + [0.0] * 4)
     R = np.eye(3) / station.thrust ** 2
     ctl = QuadraticMPCController(model, Q, R, QUADRATIC["horizon"], soft_penalty=QUADRATIC["soft_penalty"],

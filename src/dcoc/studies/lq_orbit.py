@@ -120,7 +120,7 @@ def _linear_results(ctx, case, model, problem, x0, T, cfg) -> dict:
                 timings=dict(dt=dts, **timings))
 
 
-def _plant(orbit, model, dt, cfg, method="DOP853", rtol=None, atol=None):
+def sampled_orbit_plant(orbit, model, dt, cfg, method="DOP853", rtol=None, atol=None):
     """(6.41) integrated in ECI over each sampling interval, seen by the controller in Hill's frame."""
     return sampled_plant(model.rhs, dt, 6, 3, hold="linear",
                          encode=lambda t, x: np.concatenate(orbit.from_hill(t, x)),
@@ -143,7 +143,7 @@ def _mpc_results(ctx, case, orbit, model, problem, x0, T, cfg) -> dict:
     dt = mats["linear"].dt
     ctx.metric(f"dt_mpc_s{sfx}", dt)
     D = model.disturbance(mats["linear"].t)
-    plant = _plant(orbit, model, dt, cfg)
+    plant = sampled_orbit_plant(orbit, model, dt, cfg)
     out = {}
     for name, approx, with_d in CONTROLLERS:
         tr, J = _mpc_run(problem, plant, x0, T, D if with_d else None, mats[approx])
@@ -170,7 +170,7 @@ def _sensitivity(ctx, orbit, problem, x0, T, mats, cfg) -> None:
     for tag, (weather, epoch, integ) in variants.items():
         model = OrbitModel(orbit, Atmosphere(epoch, weather))
         D = model.disturbance(mats["linear"].t)
-        plant = _plant(orbit, model, mats["linear"].dt, cfg, *(integ or ("DOP853",)))
+        plant = sampled_orbit_plant(orbit, model, mats["linear"].dt, cfg, *(integ or ("DOP853",)))
         for name, approx, with_d in CONTROLLERS:
             _, J = _mpc_run(problem, plant, x0, T, D if with_d else None, mats[approx])
             ctx.metric(f"J_{name}_case1_{tag}", J)
