@@ -8,7 +8,9 @@ import pytest
 
 from dcoc.cli import main
 from dcoc.studies import REGISTRY, run_study
-from dcoc.studies._base import Study, register
+from dcoc.studies._base import Study, _resolve_draw, register
+from dcoc.studies._plot import plt
+from figure_lint import figure_problems
 
 SHARED = pathlib.Path(__file__).resolve().parents[2] / "shared" / "studies.md"
 
@@ -47,6 +49,32 @@ def test_quick_run_writes_every_key(study, tmp_path):
         assert key in on_disk["reference"], key
     for fig in on_disk["figures"]:
         assert (tmp_path / fig).stat().st_size > 1000
+    for name, rec in on_disk["figure_data"].items():  # what a reader needs (issue 17, item 5)
+        fig = _resolve_draw(rec["draw"])(rec["data"])
+        assert figure_problems(fig) == [], name
+        plt.close(fig)
+
+
+def test_the_figure_check_finds_what_a_reader_misses():
+    fig, (a, b) = plt.subplots(1, 2, figsize=(3, 2))
+    a.plot([0, 1], [0, 1])
+    a.plot([0, 1], [1, 0])
+    b.plot([0, 1], [0, 1], label="x")
+    b.set_xlabel("t [s]")
+    b.set_ylabel("x [m]")
+    b.set_xticks([0.0, 0.001, 0.002], ["0.000000", "0.001000", "0.002000"])
+    found = figure_problems(fig)
+    assert "no title" in found
+    assert any("axes 0" in p and "no x label" in p for p in found)
+    assert any("axes 0" in p and "2 of its 2 lines in no legend" in p for p in found)
+    assert any("axes 1" in p and "tick labels" in p for p in found)
+    a.set_title("a")
+    a.set_xlabel("t [s]")
+    a.set_ylabel("y [m]")
+    a.legend(["one", "two"])
+    b.set_xticks([0.0, 1.0], ["0", "1"])
+    assert figure_problems(fig) == []
+    plt.close(fig)
 
 
 def test_intro_reaches_the_optimum(tmp_path):

@@ -14,17 +14,17 @@ def acc_sample_figure(ctx, tr, title: str, name: str) -> None:
 
 
 def draw_acc_sample(d):
-    from ._plot import plt
+    from ._plot import mark_bounds, plt
 
     states = np.asarray(d["states"], dtype=float)
     t = np.arange(states.shape[0]) * acc.DT
-    fig, ax = plt.subplots(2, 2, figsize=(9, 6))
-    ax[0, 0].plot(t, states[:, 0] / states[:, 1], lw=0.6)
-    for v in (0.5, 2.5):
-        ax[0, 0].axhline(v, color="r", ls=":")
+    fig, ax = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
+    ax[0, 0].plot(t, states[:, 0] / states[:, 1], lw=0.6, label="follower")
+    mark_bounds(ax[0, 0], (0.5, 2.5), label="bounds of G")
     ax[0, 0].set_ylabel("T_g [s]")
+    ax[0, 0].legend(fontsize=8, loc="best")
     ax[0, 1].plot(t, states[:, 1], lw=0.6)
-    ax[0, 1].axhline(30, color="r", ls=":")
+    mark_bounds(ax[0, 1], (30,), label="_nolegend_")
     ax[0, 1].set_ylabel("v_f [m/s]")
     ax[1, 0].step(t[:-1], d["controls"], where="post", lw=0.5)
     ax[1, 0].set_ylabel("a [m/s^2]")
@@ -33,4 +33,5 @@ def draw_acc_sample(d):
     for a in ax[1]:
         a.set_xlabel("t [s]")
     fig.suptitle(f"{d['title']}: exit at {d['exit_time'] * acc.DT:.0f} s")
+    fig.tight_layout()
     return fig

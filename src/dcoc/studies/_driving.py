@@ -107,23 +107,24 @@ def sample_figure(ctx, tr, title: str, name: str) -> None:
 
 
 def draw_driving_sample(d):
-    from ._plot import plt
+    from ._plot import mark_bounds, plt
 
     x = np.asarray(d["states"], dtype=float)
     u = np.asarray(d["controls"], dtype=float).reshape(-1, 2)
     t = np.arange(x.shape[0]) * driving.DT
-    fig, ax = plt.subplots(2, 2, figsize=(9, 6))
-    ax[0, 0].plot(t, x[:, 0] / x[:, 2], lw=0.6)
-    ax[0, 0].axhline(0.5, color="r", ls=":")
+    fig, ax = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
+    ax[0, 0].plot(t, x[:, 0] / x[:, 2], lw=0.6, label="ego car")
+    mark_bounds(ax[0, 0], [0.5], label="bound of G (0.5 s)")
     ax[0, 0].set_ylabel("T_g,c [s]")
     ax[0, 1].plot(t, x[:, 1] / x[:, 2], lw=0.6)
     ax[0, 1].set_ylabel("T_g,o [s]")
-    ax[1, 0].plot(t, x[:, 2], lw=0.6)
-    for v in (driving.V_MIN, driving.V_MAX):
-        ax[1, 0].axhline(v, color="r", ls=":")
+    ax[1, 0].plot(t, x[:, 2], lw=0.6, label="ego car")
+    mark_bounds(ax[1, 0], (driving.V_MIN, driving.V_MAX), label="bounds of G")
     ax[1, 0].set_ylabel("v_m [m/s]")
     ax[1, 1].step(t[:-1], u[:, 1], where="post", lw=0.6)
-    ax[1, 1].set_ylabel("l_m")
+    ax[1, 1].set_ylabel("l_m (1: change lane)")
+    for a in (ax[0, 0], ax[1, 0]):
+        a.legend(fontsize=8, loc="best")
     for a in ax[1]:
         a.set_xlabel("t [s]")
     fig.suptitle(f"{d['title']}: exit at {d['exit_time'] * driving.DT:.0f} s")

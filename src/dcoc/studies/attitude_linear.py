@@ -62,15 +62,14 @@ def _figure(ctx, res):
 
 
 def draw_figure_3_3(d):
-    from ._plot import plt
+    from ._plot import mark_bounds, plt
 
     traj, mpc = np.asarray(d["milp_states"], dtype=float), np.asarray(d["mpc_states"], dtype=float)
     mu, pu = np.asarray(d["milp_controls"], dtype=float), np.asarray(d["mpc_controls"], dtype=float)
     fig, ax = plt.subplots(3, 1, figsize=(6, 7.5), sharex=True)
     ax[0].plot(np.arange(len(traj)), traj[:, 1] / DEG, "b", label=f"MILP-iter (tau = {d['milp_exit']})")
     ax[0].plot(np.arange(len(mpc)), mpc[:, 1] / DEG, "r--", label=f"MPC (tau = {d['mpc_exit']})")
-    for v in (44.995, 45.005):
-        ax[0].axhline(v, color="k", ls="--")
+    mark_bounds(ax[0], (44.995, 45.005), label="bounds of G", color="k", ls=":")
     ax[0].set_ylabel("theta [deg]")
     ax[0].legend(fontsize=8)
     for i, a in enumerate(ax[1:]):

@@ -106,7 +106,7 @@ def _figure(ctx, name, p, case, w):
 
 
 def draw_attitude_figure(d):
-    from ._plot import plt
+    from ._plot import mark_bounds, plt
 
     p, dt = int(d["p"]), float(d["dt"])
     runs = [("NLP-Discrete-Time", d["nlp_states"], d["nlp_controls"], "b", f"tau = {d['nlp_exit']}"),
@@ -131,11 +131,10 @@ def draw_attitude_figure(d):
     for i, a in enumerate(ax):
         a.set_ylabel(labels[i], fontsize=8)
     for i in range(3):
-        for s in (-1, 1):
-            ax[i].axhline(s * d["angle_limits"][i], color="0.6", ls="--")
+        mark_bounds(ax[i], (-d["angle_limits"][i], d["angle_limits"][i]), label="bounds of G" if i == 0 else
+                    "_nolegend_", color="0.6", ls="--")
     for i in range(p):
-        for v in d["wheel_limits"]:
-            ax[3 + i].axhline(v, color="0.6", ls="--")
+        mark_bounds(ax[3 + i], d["wheel_limits"], label="_nolegend_", color="0.6", ls="--")
     ax[0].legend(fontsize=7)
     ax[-1].set_xlabel("time [min]")
     ax[0].set_title(f"attitude control, {p} wheel(s), w = {d['weight']}")

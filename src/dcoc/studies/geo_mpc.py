@@ -136,7 +136,7 @@ def run(ctx: StudyRun) -> None:
 
 
 def draw_figure_3_4(d):
-    from ._plot import plt
+    from ._plot import mark_bounds, plt
 
     dt = float(d["dt"])
     fig, ax = plt.subplots(7, 1, figsize=(6.5, 13), sharex=True)
@@ -157,10 +157,10 @@ def draw_figure_3_4(d):
     for i in range(3):
         ax[i].set_ylabel(f"r{i + 1} [km]")
         ax[3 + i].set_ylabel(f"F{i + 1} [N]")
-        for s in (-1, 1):
-            ax[i].axhline(s * d["r_max"] / 1e3, color="0.6", ls="--")
+        mark_bounds(ax[i], (-d["r_max"] / 1e3, d["r_max"] / 1e3), label="bounds of G" if i == 0 else "_nolegend_",
+                    color="0.6", ls="--")
     ax[6].set_ylabel("dv_acc [m/s]")
-    ax[6].axhline(1.0, color="0.6", ls="--")
+    mark_bounds(ax[6], (1.0,), label="_nolegend_", color="0.6", ls="--")
     ax[0].legend(fontsize=7)
     ax[-1].set_xlabel("time [days]")
     ax[0].set_title("Figure 3.4 (GEO, continuous thrust)")

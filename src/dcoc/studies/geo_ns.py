@@ -140,18 +140,17 @@ def _figures(ctx, model, runs):
 
 
 def draw_figure_2_12(d):
-    from ._plot import plt
+    from ._plot import mark_bounds, plt
 
     fig, axs = plt.subplots(3, 1, figsize=(6, 8), sharex=True)
     for label, run in d["runs"].items():
         states = np.asarray(run["states"], dtype=float)
         for ax, col, scale in zip(axs, range(3), (1e-3, 1.0, 1.0)):
             ax.plot(run["days"], states[:, col] * scale, lw=0.8, label=label)
-    for ax, lab, lim in zip(axs, ("r [km]", "v [m/s]", "fuel"), (7.4, 0.65, None)):
+    for ax, lab, lims in zip(axs, ("r [km]", "v [m/s]", "fuel [1000-s thrust arcs left]"),
+                             ((-7.4, 7.4), (-0.65, 0.65), (0.0,))):
         ax.set_ylabel(lab)
-        if lim:
-            ax.axhline(lim, color="k", ls="--", lw=0.6)
-            ax.axhline(-lim, color="k", ls="--", lw=0.6)
+        mark_bounds(ax, lims, label="bounds of G" if ax is axs[0] else "_nolegend_", color="k", ls="--", lw=0.6)
     axs[0].legend(fontsize=7)
     axs[-1].set_xlabel("time [days]")
     axs[0].set_title("Figure 2.12 (N-S GEO station keeping, x0 = [0, 0, 10, 0])")

@@ -86,18 +86,18 @@ def _figure_4_8(ctx, trajs, dt):
 
 
 def draw_figure_4_8(d):
-    from ._plot import plt
+    from ._plot import mark_bounds, plt
 
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 6))
-    for states in d["runs"]:
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
+    for k, states in enumerate(d["runs"]):
         states = np.asarray(states, dtype=float)
         t = np.arange(states.shape[0]) * d["dt"] / 60.0
-        a1.plot(t, states[:, 0], lw=0.8)
+        a1.plot(t, states[:, 0], lw=0.8, label=f"run {k + 1}")
         a2.plot(t, states[:, 1], lw=0.8)
     for a, lo, hi, name in ((a1, 1000, 3000, "h [ft]"), (a2, 0, 5, "s [miles]")):
-        a.axhline(lo, color="r", ls=":")
-        a.axhline(hi, color="r", ls=":")
+        mark_bounds(a, (lo, hi), label="bounds of G")
         a.set_ylabel(name)
+    a1.legend(fontsize=7, loc="best")
     a2.set_xlabel("t [min]")
     a1.set_title("Figure 4.8 middle and bottom (glider sample trajectories)")
     return fig

@@ -197,13 +197,13 @@ def draw_figure_2_3(d):
 def draw_lifetime(d):
     """Figures 2.4-2.5: altitude and thrust of a closed-loop run (the thrust is bang-bang: 0 or F_t, stored as the
     recorded steps where it is on)."""
-    from ._plot import plt
+    from ._plot import mark_bounds, plt
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 5), sharex=True)
-    a1.plot(d["days"], d["altitude_km"], lw=0.6)
-    a1.axhline(ALT_MIN / 1e3, color="b")
-    a1.axhline(ALT_MAX / 1e3, color="b")
+    a1.plot(d["days"], d["altitude_km"], lw=0.6, label="closed loop")
+    mark_bounds(a1, (ALT_MIN / 1e3, ALT_MAX / 1e3), label="bounds of G", color="b", ls="-")
     a1.set_ylabel("altitude (km)")
+    a1.legend(fontsize=8, loc="lower left")
     a1.set_title(f"initial circular orbit at {d['alt_km']} km")
     u = np.zeros(d["steps"])
     u[np.asarray(d["thrust_on"], dtype=np.int64)] = 1.0

@@ -186,7 +186,8 @@ def draw_figure_6_1(d):
         dt, e = np.asarray(c["dt"]), np.asarray(c["eavrg"])
         ax[1].loglog(dt, e, "o", label=f"case {case}: e_avrg")
         ax[1].loglog(dt, c["quadratic_coeff"] * dt**2, "--", label=f"case {case}: c dt^2")
-    ax[0].axhline(1e-3, color="k", lw=0.5)
+    ax[0].axhline(1e-3, color="k", lw=0.5, label="1e-3")
+    ax[0].set_title("Figure 6.1 (closed form against the numerical TPBVP)")
     ax[0].set_xlabel("t (min)")
     ax[0].set_ylabel("u_rel (dt = 100 s)")
     ax[1].set_xlabel("dt (s)")
@@ -210,6 +211,7 @@ def draw_figure_6_2(d):
         a.set_ylabel(k)
         a.legend(fontsize=7)
     ax[-1].set_xlabel("dt (s)")
+    ax[0].set_title("Figure 6.2 (computation times against dt)")
     fig.tight_layout()
     return fig
 

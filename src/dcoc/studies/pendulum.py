@@ -67,23 +67,26 @@ def _figure_4_7(ctx, tr, dt):
 
 
 def draw_figure_4_7(d):
-    from ._plot import plt
+    from ._plot import mark_bounds, plt
 
     dt = d["dt"]
     states, controls = np.asarray(d["states"], dtype=float), np.asarray(d["controls"], dtype=float)
     t = np.arange(states.shape[0]) * dt
-    fig, ax = plt.subplots(3, 1, figsize=(6, 7))
+    fig, ax = plt.subplots(3, 1, figsize=(6, 7.5))
     for a, i, name, lim in ((ax[0], 0, "phi [rad]", 0.4), (ax[1], 1, "omega [rad/s]", 1.2)):
-        a.plot(t, states[:, i], lw=0.5)
-        a.axhline(lim, color="r", ls="--")
-        a.axhline(-lim, color="r", ls="--")
+        a.plot(t, states[:, i], lw=0.5, label="sample run")
+        mark_bounds(a, (lim, -lim), label="bounds of G", ls="--")
         a.set_ylabel(name)
     k = min(len(controls), int(round(25 / dt)))
-    ax[2].step(t[:k], controls[:k], where="post", lw=0.8)
-    ax[2].axhline(1, color="r", ls="--")
-    ax[2].axhline(-1, color="r", ls="--")
+    ax[2].step(t[:k], controls[:k], where="post", lw=0.8, label="control (first 25 s)")
+    mark_bounds(ax[2], (1, -1), label="bounds of U", ls="--")
     ax[2].set_ylabel("M_u [N m]")
-    ax[2].set_xlabel("t [s]")
+    ax[0].legend(fontsize=8, loc="lower right")
+    ax[2].set_ylim(-1.2, 1.7)  # room for the legend above the bounds
+    ax[2].legend(fontsize=8, loc="upper right", ncol=2)
+    for a in ax:
+        a.set_xlabel("t [s]")
+    fig.tight_layout()
     state = "censored" if d["censored"] else "exit"
     ax[0].set_title(f"Figure 4.7 (pendulum sample, {state} at {d['exit_time'] * dt:.1f} s)")
     return fig

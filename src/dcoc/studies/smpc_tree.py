@@ -117,20 +117,23 @@ def draw_figure_5_4(d):
 
 
 def draw_figure_5_2(d):
-    from ._plot import plt
+    from ._plot import mark_bounds, plt
 
     states = np.asarray(d["states"], dtype=float)
-    fig, ax = plt.subplots(2, 2, figsize=(9, 5.5))
+    fig, ax = plt.subplots(2, 2, figsize=(9, 5.5), sharex=True)
     t = np.arange(states.shape[0])
     for a, i, name in ((ax[0, 0], 0, "r1"), (ax[0, 1], 1, "r2")):
-        a.plot(t, states[:, i], "k.-")
-        a.axhline(2, color="r", ls="--")
-        a.axhline(-2, color="r", ls="--")
+        a.plot(t, states[:, i], "k.-", label="sample run")
+        mark_bounds(a, (2, -2), label="bounds of G", ls="--")
         a.set_ylabel(name)
+    ax[0, 0].legend(fontsize=8)
     ax[1, 0].step(t[:-1], d["controls"], where="post")
     ax[1, 0].set_ylabel("u")
     ax[1, 1].step(t, d["w"], where="post")
     ax[1, 1].set_ylabel("w")
+    for a in ax[1]:
+        a.set_xlabel("t [steps]")
+    fig.tight_layout()
     fig.suptitle(f"Figure 5.2 (SMPC, N = 100, exit at {d['exit_time']})")
     return fig
 

@@ -124,6 +124,7 @@ def draw_trajectories(d):
     finish_phase_plane(a1, (1, 1), (2, 2), "k--", fontsize=7)
     a2.set_xlabel("t [steps]")
     a2.set_ylabel("F_dis along the trajectory")
+    a2.legend(fontsize=7)
     a1.set_title(d["title"])
     return fig
 

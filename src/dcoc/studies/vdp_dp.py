@@ -114,8 +114,9 @@ def draw_figure_2_7(d):
         a1.plot(states[:, 0], states[:, 1], ".-", label=f"mu = {mu}, tau = {tr['exit_time']}")
         a2.step(tr["t"][:-1], tr["controls"], where="post", label=f"mu = {mu}")
     finish_phase_plane(a1, (1, 1), (3, 3), "r--")
-    a2.set_xlabel("t")
+    a2.set_xlabel("t [steps]")
     a2.set_ylabel("u")
+    a2.legend(fontsize=8)
     a1.set_title(d.get("title", "Figure 2.7 (DP, q0 = 25)"))
     return fig
 

@@ -40,7 +40,7 @@ def _figure(ctx, model, best, mpc):
 
 
 def draw_figure_3_2(d):
-    from ._plot import finish_phase_plane, plt
+    from ._plot import finish_phase_plane, mark_bounds, plt
 
     traj, mpc = np.asarray(d["milp_states"], dtype=float), np.asarray(d["mpc_states"], dtype=float)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(5.5, 6.5))
@@ -49,9 +49,8 @@ def draw_figure_3_2(d):
     finish_phase_plane(a1, (1, 1), (2, 3), "k--")
     a2.step(np.arange(len(d["milp_controls"])), d["milp_controls"], "b", where="post", label="MILP-iter")
     a2.step(np.arange(len(d["mpc_controls"])), d["mpc_controls"], "r--", where="post", label="MPC")
-    for v in (-12, 12):
-        a2.axhline(v, color="k", ls="--")
-    a2.set_xlabel("t")
+    mark_bounds(a2, (-12, 12), label="bounds of U", color="k", ls=":")
+    a2.set_xlabel("t [steps]")
     a2.set_ylabel("u")
     a2.legend(fontsize=8)
     a1.set_title("Figure 3.2 (VDP, linear model)")
