@@ -27,6 +27,7 @@ from _timing import median_time
 from dcoc.grid import Grid
 from dcoc.interpolation import locate
 from dcoc.kernels import get_backend
+from dcoc.kernels.cpu import EXACT_TOL
 from dcoc.models.geo_ns import STEPS, GeoNSModel, geo_ns_grid
 from dcoc.models.rocket_attitude import DT, T_BURN, RocketAttitudeModel, rocket_grid
 
@@ -58,10 +59,10 @@ def level_points(problem, grid: Grid, axis: int, level: int) -> np.ndarray:
 
 
 def _exact_axes(grid: Grid, Y: np.ndarray) -> np.ndarray:
-    """Per point and axis: whether the coordinate is on a grid node (the compiled pass's 1e-12-of-a-cell rule,
-    after clamping onto the grid as the pass's beyond_grid='clamp' does)."""
+    """Per point and axis: whether the coordinate is on a grid node (the compiled pass's rule, within EXACT_TOL of
+    a cell, after clamping onto the grid as the pass's beyond_grid='clamp' does)."""
     _, f = locate(grid, Y)
-    return (f <= 1e-12) | (f >= 1 - 1e-12)
+    return (f <= EXACT_TOL) | (f >= 1 - EXACT_TOL)
 
 
 def count(problem, grid: Grid, pts: np.ndarray, U_switch: np.ndarray, max_steps: int) -> dict:

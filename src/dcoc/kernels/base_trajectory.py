@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import get_num_threads, njit, prange
 
-from .cpu import _in_poly, _locate
+from .cpu import EXACT_TOL, _in_poly, _locate
 from .cpu import _stencil_value as _interp
 
 
@@ -88,8 +88,8 @@ def polytope_membership(C, b):
 
 @njit(inline="always")
 def _linear_at(V, y, axes, starts, lens, strides, uni, spacing, wbuf, obuf, yprev, cell, frac):
-    """Multilinear interpolation at y, skipping the corners of axes where y lies on a grid node (within 1e-12 of
-    the cell width, so that resource levels reached by rounding still count as exact).
+    """Multilinear interpolation at y, skipping the corners of axes where y lies on a grid node (within EXACT_TOL of
+    the cell width, the sweeps' rule, so that resource levels reached by rounding still count as exact).
 
     The weights and flat offsets of the 2^k corners of the k axes that are not on a node are built as a tensor
     product, one axis at a time (2^(k+1) - 2 multiplications instead of 2^d d), in the corner order of
@@ -103,7 +103,7 @@ def _linear_at(V, y, axes, starts, lens, strides, uni, spacing, wbuf, obuf, ypre
     for i in range(d):
         if y[i] != yprev[i]:
             c, f = _locate(y[i], axes, starts[i], lens[i], uni[i], spacing[i])
-            if f >= 1.0 - 1e-12 and c < lens[i] - 2:
+            if f >= 1.0 - EXACT_TOL and c < lens[i] - 2:
                 c += 1
                 f = 0.0
             yprev[i] = y[i]
@@ -111,7 +111,7 @@ def _linear_at(V, y, axes, starts, lens, strides, uni, spacing, wbuf, obuf, ypre
             frac[i] = f
         b += cell[i]
         f = frac[i]
-        if f <= 1e-12:
+        if f <= EXACT_TOL:
             continue
         st = strides[i]
         g = 1.0 - f
