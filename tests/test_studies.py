@@ -166,6 +166,21 @@ def test_set_overrides_settings_checked_recorded_and_kept_apart(tmp_path, capsys
         REGISTRY.pop("_echo")
 
 
+def test_a_study_whose_extra_is_missing_is_refused_by_name(tmp_path, capsys):
+    register(Study("_needs", "0", "test", {"x": None}, lambda ctx: ctx.metric("x", 1), requires=(
+        "nowhere", "dcoc_no_such_module")))
+    try:
+        why = REGISTRY["_needs"].missing()
+        assert why == "study _needs needs dcoc_no_such_module: pip install 'dcoc[nowhere]'"
+        with pytest.raises(ModuleNotFoundError, match="pip install 'dcoc\\[nowhere\\]'"):
+            run_study("_needs", out=tmp_path / "o", progress=False, log=lambda s: None)
+        assert not (tmp_path / "o").exists()
+        assert main(["run", "_needs"]) == 2 and "dcoc[nowhere]" in capsys.readouterr().err
+        assert REGISTRY["rl-baseline"].missing() is None  # the test extra installs what it needs
+    finally:
+        REGISTRY.pop("_needs")
+
+
 def test_table_marks_matches_reasons_and_quick_mode():
     from dcoc.studies._base import format_table
 

@@ -147,7 +147,10 @@ def _run_command(args, REGISTRY, run_study) -> int:
 
         root = Path(args.out or ("results/all-quick" if args.quick else "results/all"))
         try:
-            for sid in REGISTRY:
+            for sid, study in REGISTRY.items():
+                if study.missing():
+                    print(f"dcoc: skipped {sid}: {study.missing()}", file=sys.stderr)
+                    continue
                 run_study(sid, quick=args.quick, out=root / sid, progress=not args.no_progress,
                           figure_format=args.format)
         except KeyboardInterrupt:
@@ -157,6 +160,9 @@ def _run_command(args, REGISTRY, run_study) -> int:
         return 0
     if args.study not in REGISTRY:
         print(f"dcoc: unknown study {args.study!r}; known: {', '.join(REGISTRY)}", file=sys.stderr)
+        return 2
+    if REGISTRY[args.study].missing():
+        print(f"dcoc: {REGISTRY[args.study].missing()}", file=sys.stderr)
         return 2
     try:
         overrides = _overrides(args.set)

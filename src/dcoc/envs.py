@@ -133,10 +133,10 @@ class DCOCEnv(gym.Env):
 
 class LQEnv(DCOCEnv):
     """The LQ problem (6.1)-(6.2) over the horizon [0, T] on a sampled plant with a first-order hold: the action is
-    [u(t_k), u(t_k+1)] (2m; |u_i| <= ``u_max``, unbounded by default as in (6.1)), the reward is minus J's part on the interval, (dt/6)(a'Ra + a'Rb + b'Rb)
-    for the control exactly and (dt/4)(x_k'Q x_k + x_k+1'Q x_k+1) for the state (trapezoid), and the episode
-    terminates at t_nu = T with minus the terminal cost x'Sx / 2; so the return is -J of
-    :func:`dcoc.mpc.lq_preview.first_order_hold_cost`. No G: the state is free."""
+    [u(t_k), u(t_k+1)] (2m; |u_i| <= ``u_max``, unbounded by default as in (6.1)), the reward is minus J's part on
+    the interval, (dt/6)(a'Ra + a'Rb + b'Rb) for the control exactly and (dt/4)(x_k'Q x_k + x_k+1'Q x_k+1) for the
+    state (trapezoid), and the episode terminates at t_nu = T with minus the terminal cost x'Sx / 2; so the return
+    is -J of :func:`dcoc.mpc.lq_preview.first_order_hold_cost`. No G: the state is free."""
 
     def __init__(self, problem, plant: FunctionPlant, x0, steps: int, dt: float, u_max: float = np.inf):
         m = problem.m
@@ -204,10 +204,10 @@ def _intro(max_steps):
     return dict(problem=intro_problem(), x0=X0)
 
 
-def _vdp(max_steps):
+def _vdp(max_steps, mu: float = 1.0):
     from .models.vdp import X0, vdp_problem
 
-    return dict(problem=vdp_problem(1.0), x0=X0)
+    return dict(problem=vdp_problem(mu), x0=X0)
 
 
 def _pendulum(max_steps):
@@ -319,7 +319,8 @@ def _lq_orbit(max_steps, case: int = 1, u_max: float = 1e-3):
 
 
 # id -> (builder, default max_steps); a builder(max_steps, **options) returns the keyword arguments of DCOCEnv.
-# Discrete actions: the plants of the studies intro, vdp-dp / vdp-adp, vdp2, leo1, leo2, pendulum, glider, acc-dp
+# Discrete actions: the plants of the studies intro, vdp-dp / vdp-adp (option mu, 1 by default: the reading that fits
+# Table 2.1; 2 is the printed model), vdp2, leo1, leo2, pendulum, glider, acc-dp
 # (and acc-smpc), smpc-tree, rocket-attitude, geo-ns (its decision steps) and driving-dp (and driving-adp,
 # driving-smpc, driving-hybrid-smpc: the hybrid driving model with the lane-change limit, the shipped SUMO
 # calibration). Box actions: the programming models of vdp-linear, attitude-linear (option matrices="physical" or
@@ -329,7 +330,8 @@ def _lq_orbit(max_steps, case: int = 1, u_max: float = 1e-3):
 # :class:`LQEnv` whose episode is the horizon, one orbital period): lq-orbit's nonlinear plant (6.41) with the
 # first-order hold (case=1 or 2, dt = T / round(T / 100 s)). Its actions are bounded by u_max = 1e-3 km/s^2, which
 # Chapter 6 does not have (the LQ problem is unconstrained): 4x the largest control of the preview MPC in either
-# case (2.4e-4 km/s^2, case 2), so that the samples of an untrained agent stay physical. All from the studies' initial states.
+# case (2.4e-4 km/s^2, case 2), so that the samples of an untrained agent stay physical. All from the studies'
+# initial states.
 ENVIRONMENTS = {"dcoc/Intro-v0": (_intro, 1_000), "dcoc/VDP-v0": (_vdp, 2_000), "dcoc/VDP2-v0": (_vdp2, 5_000),
                 "dcoc/LEO-v0": (_leo, 400 * 86400), "dcoc/LEO2-v0": (_leo2, 45 * 43200),
                 "dcoc/Pendulum-v0": (_pendulum, 20_000), "dcoc/Glider-v0": (_glider, 100_000),

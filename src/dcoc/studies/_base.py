@@ -76,6 +76,17 @@ class Study:
     reference: dict
     run: Callable[[StudyRun], None]
     modes: dict = field(default_factory=lambda: {"full": {}, "quick": {}})
+    requires: tuple = ()  # (extra, module, ...): modules beyond dcoc[studies], and the extra that installs them
+
+    def missing(self) -> str | None:
+        """Why this study cannot run here (a module of ``requires`` is not installed), or None."""
+        import importlib.util
+
+        if not self.requires:
+            return None
+        extra, *modules = self.requires
+        absent = [m for m in modules if importlib.util.find_spec(m) is None]
+        return (f"study {self.id} needs {', '.join(absent)}: pip install 'dcoc[{extra}]'" if absent else None)
 
     def __post_init__(self):
         if set(self.modes) != {"full", "quick"}:
@@ -261,6 +272,8 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
     if study_id not in REGISTRY:
         raise KeyError(f"unknown study {study_id!r}; known: {', '.join(sorted(REGISTRY))}")
     study = REGISTRY[study_id]
+    if study.missing():
+        raise ModuleNotFoundError(study.missing())
     config = study.config(quick, overrides)  # checked before anything is written
     check_figure_format(figure_format)
     if out is None:
