@@ -66,7 +66,7 @@ def run(ctx: StudyRun) -> None:
         if abs(v - 23.0) < 1e-9:
             sample_figure(ctx, max(m.trajectories, key=lambda t: t.exit_time),
                           "Figure 5.9 (hybrid SMPC, v_cruise = 23 m/s, the longest run)", "figure_5_9")
-    ctx.figure("figure_5_8", draw_cruise_curve, speeds=speeds, taus=taus)
+    ctx.figure("figure_5_8", draw_cruise_curve, speeds=speeds, taus=taus, published_v_min=REFERENCE["mean_exit_s"])
     ctx.settings.update(sweep_runs=cfg["sweep_runs"], sweep_seed=2)
     policy_table(ctx, cfg, problem, x0, w0, hybrid=(mc, ep, ctl))
 
@@ -108,7 +108,10 @@ def draw_cruise_curve(d):
     from ._plot import plt
 
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(d["speeds"], d["taus"], "o-")
+    ax.plot(d["speeds"], d["taus"], "o-", label="ours")
+    if d.get("published_v_min") is not None:  # the dissertation's figure at v_cruise = v_min (Section 5.5.3.3)
+        ax.plot([d["speeds"][0]], [d["published_v_min"]], "rs", label="dissertation, v_cruise = v_min")
+    ax.legend(fontsize=8)
     ax.set_xlabel("v_cruise [m/s]")
     ax.set_ylabel("mean first exit time [s]")
     ax.set_title("Figure 5.8 (hybrid SMPC)")

@@ -76,7 +76,8 @@ def run(ctx: StudyRun) -> None:
 
 
 def _figures(ctx, Ns, means, lo, hi, tmean, tworst, dp_mean, sample):
-    ctx.figure("figure_5_3", draw_figure_5_3, N=Ns, means=means, lo=lo, hi=hi, dp_mean=dp_mean)
+    ctx.figure("figure_5_3", draw_figure_5_3, N=Ns, means=means, lo=lo, hi=hi, dp_mean=dp_mean,
+               published_dp_mean=REFERENCE["dp_reference_mean_exit"])
     ctx.figure("figure_5_4", draw_figure_5_4, N=Ns, mean_ms=tmean, worst_ms=tworst)
     if sample is not None:
         ctx.figure("figure_5_2", draw_figure_5_2, states=sample.states, controls=sample.controls[:-1, 0],
@@ -94,6 +95,8 @@ def draw_figure_5_3(d):
     ax.errorbar(d["N"], means, yerr=[means - lo, hi - means], fmt="ko",
                 capsize=3, label="SMPC (95 % interval)")
     ax.axhline(d["dp_mean"], color="b", ls="--", label=f"DP reference {d['dp_mean']:.2f}")
+    if d.get("published_dp_mean") is not None:
+        ax.axhline(d["published_dp_mean"], color="r", ls=":", label=f"dissertation's DP {d['published_dp_mean']:.2f}")
     ax.set_xlabel("N")
     ax.set_ylabel("mean first exit time [steps]")
     ax.legend(fontsize=8)
