@@ -166,6 +166,31 @@ def test_set_overrides_settings_checked_recorded_and_kept_apart(tmp_path, capsys
         REGISTRY.pop("_echo")
 
 
+def test_a_key_not_computed_is_written_as_null_and_nothing_is_lost(tmp_path):
+    """rocket-attitude's dense run with the sparse grid left out of ``grids`` computed for 100 minutes and wrote
+    nothing, because the sparse keys were missing at the end: now such keys are null and named, and only a run of
+    the study's own settings is an error (after results.json is written)."""
+    def partial(ctx):
+        for name in ctx.config["grids"]:
+            ctx.metric(f"value_{name}", len(name))
+
+    modes = {"full": {"grids": ["a", "bb"]}, "quick": {"grids": ["a", "bb"]}}
+    register(Study("_partial", "0", "test", {"value_a": None, "value_bb": None}, partial, modes))
+    try:
+        res = run_study("_partial", out=tmp_path / "o", progress=False, log=lambda s: None,
+                        overrides={"grids": ["bb"]})
+        on_disk = json.loads((tmp_path / "o" / "results.json").read_text())
+        assert on_disk == json.loads(json.dumps(res))
+        assert on_disk["metrics"] == {"value_bb": 2, "value_a": None} and on_disk["missing_keys"] == ["value_a"]
+        assert any("value_a" in n and "overridden" in n for n in on_disk["notes"])
+        REGISTRY["_partial"].modes["full"]["grids"] = ["bb"]  # now the study's own settings leave a key out
+        with pytest.raises(RuntimeError, match="did not compute \\['value_a'\\]"):
+            run_study("_partial", out=tmp_path / "own", progress=False, log=lambda s: None)
+        assert json.loads((tmp_path / "own" / "results.json").read_text())["metrics"]["value_bb"] == 2
+    finally:
+        REGISTRY.pop("_partial")
+
+
 def test_a_study_whose_extra_is_missing_is_refused_by_name(tmp_path, capsys):
     register(Study("_needs", "0", "test", {"x": None}, lambda ctx: ctx.metric("x", 1), requires=(
         "nowhere", "dcoc_no_such_module")))

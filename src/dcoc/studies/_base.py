@@ -294,9 +294,15 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
     t0 = time.perf_counter()
     study.run(run)
     wall = time.perf_counter() - t0
+    # a key the run did not compute is written as null and named, never a reason to lose what it did compute: a run
+    # with overrides may leave out what the keys need (a grid left out of rocket-attitude's ``grids``); in a run of
+    # the study's own settings it is the study's error, raised once results.json is on disk
     missing = [k for k in study.reference if k not in run.metrics]
+    for k in missing:
+        run.metrics[k] = None
     if missing:
-        raise RuntimeError(f"study {study_id} did not compute {missing}")
+        run.notes.append(f"not computed (null): {', '.join(missing)}" + (" (left out by the overridden settings)"
+                                                                         if overrides else ""))
     results = {
         "study": study.id,
         "mode": "quick" if quick else "full",
@@ -305,6 +311,7 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
         "reference": _plain(study.reference),
         "settings": _plain(run.settings),
         "notes": run.notes,
+        "missing_keys": missing,
         "figures": run.figures,
         "figure_data": run.figure_data,
         "wall_time_s": round(wall, 3),
@@ -316,4 +323,6 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
     for n in run.notes:
         log(f"  note: {n}")
     log(f"  wrote {out / 'results.json'} and {len(run.figures)} figure(s) in {wall:.1f} s")
+    if missing and not overrides:
+        raise RuntimeError(f"study {study_id} did not compute {missing} (written as null in {out / 'results.json'})")
     return results
