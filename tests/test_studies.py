@@ -8,7 +8,7 @@ import pytest
 
 from dcoc.cli import main
 from dcoc.studies import REGISTRY, run_study
-from dcoc.studies._base import Study, _resolve_draw, register
+from dcoc.studies._base import TIMING_KEYS, Study, _resolve_draw, register
 from dcoc.studies._plot import plt
 from figure_lint import figure_problems
 
@@ -134,6 +134,18 @@ def test_compare_finds_changed_metrics(tmp_path, capsys):
     (b / "results.json").write_text(json.dumps(res))
     assert main(["compare", str(a), str(b)]) == 1
     assert "exit_time_optimal: 17 -> 16" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("key, timing", [
+    ("tcomp_s_q25", True), ("nlp_solve_s_p1", True), ("mpc_step_worst_s", True), ("smpc_mean_step_ms_N100", True),
+    ("acc_ppo_train_s", True), ("sweep_seconds_k1", True), ("smpc_lp_fallbacks_N100", True),
+    ("mean_exit_time_s", False), ("mpc_ct_exit_s_p1", False), ("lane_change_period_s", False),
+    ("survival_s_dense", False), ("one_year_dv_ms", False), ("vx_T_m_per_s_pwlin_case1", False),
+    ("dt_mpc_s_case1", False), ("dp_value_at_x0_s", False), ("exit_time_q25", False)])
+def test_timing_keys_are_told_from_results_in_seconds(key, timing):
+    """dcoc compare counts wall times apart; an exit time, a period or a Delta v in (milli)seconds or m/s is a
+    result and is compared (an earlier pattern took every key ending in _s for a timing)."""
+    assert bool(re.search(TIMING_KEYS, key)) is timing
 
 
 def test_set_overrides_settings_checked_recorded_and_kept_apart(tmp_path, capsys, monkeypatch):

@@ -177,7 +177,11 @@ def redraw(out: str | os.PathLike, log: Callable[[str], None] = print, fmt: str 
     return drawn
 
 
-TIMING_KEYS = r"(tcomp|_s$|_s_|solve_s|_ms|wall|build_s|fallbacks|_seconds)"
+# keys that measure computing time (and LP fallbacks under a solver time limit): what differs from run to run and
+# machine to machine. Seconds and milliseconds that are results are not: exit times, periods, values, survival
+# times, a Delta v in m/s, a velocity, a sampling period
+TIMING_KEYS = (r"^(?!.*(exit|period|value|survival|dv_ms|_m_per_s|dt_mpc))"
+               r".*(tcomp|_s$|_s_|solve_s|_ms|wall|build_s|fallbacks|_seconds)")
 
 
 def compare_runs(a: str | os.PathLike, b: str | os.PathLike, ignore: str = TIMING_KEYS) -> dict:
