@@ -105,6 +105,10 @@ def run(ctx: StudyRun) -> None:
             controllers[agent] = trained
         figure[case] = _evaluate(ctx, case, problem, controllers, cfg)
     ctx.figure("figure_rl_baseline", draw_rl_baseline, cases=figure)
+    ctx.note("vdp_dcoc_exit_steps: the DCOC policy of vdp-dp's reading mu = 1 (exit_time_q25_mu1 there); Table 2.1's "
+             "59 steps is printed for mu = 2, whose optimum is about 33 steps (see dcoc.models.vdp)")
+    ctx.note("acc_dcoc_mean_exit_s: acc-dp's DP on this package's reconstruction of the lead-speed chain (not "
+             "printed in the dissertation), so its 2591 s is not expected")
     if ctx.quick:
         ctx.note(f"quick mode: {cfg['train_steps']} training steps and {cfg['mc_runs']} runs capped at "
                  f"{cfg['acc_cap_steps']} steps; the exit times compare nothing")
