@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from matplotlib.axes import Axes
 from matplotlib.colors import to_hex
+from matplotlib.transforms import Bbox
 
 
 def _data_artists(ax: Axes) -> list:
@@ -32,10 +33,9 @@ def _overlaps(labels) -> list[tuple[str, str]]:
                    key=lambda bt: (bt[0].x0, bt[0].y0))
     out = []
     for (a, ta), (b, tb) in zip(boxes, boxes[1:]):
-        if a.overlaps(b) and a.intersection(a, b) is not None:
-            inter = a.intersection(a, b)
-            if inter.width > 0.5 and inter.height > 0.5:  # pixels: touching corners are not a collision
-                out.append((ta, tb))
+        inter = Bbox.intersection(a, b)
+        if inter is not None and inter.width > 0.5 and inter.height > 0.5:  # pixels: touching is no collision
+            out.append((ta, tb))
     return out
 
 

@@ -148,8 +148,9 @@ def _run_command(args, REGISTRY, run_study) -> int:
         root = Path(args.out or ("results/all-quick" if args.quick else "results/all"))
         try:
             for sid, study in REGISTRY.items():
-                if study.missing():
-                    print(f"dcoc: skipped {sid}: {study.missing()}", file=sys.stderr)
+                why = study.missing()
+                if why:
+                    print(f"dcoc: skipped {sid}: {why}", file=sys.stderr)
                     continue
                 run_study(sid, quick=args.quick, out=root / sid, progress=not args.no_progress,
                           figure_format=args.format)
@@ -161,8 +162,9 @@ def _run_command(args, REGISTRY, run_study) -> int:
     if args.study not in REGISTRY:
         print(f"dcoc: unknown study {args.study!r}; known: {', '.join(REGISTRY)}", file=sys.stderr)
         return 2
-    if REGISTRY[args.study].missing():
-        print(f"dcoc: {REGISTRY[args.study].missing()}", file=sys.stderr)
+    why = REGISTRY[args.study].missing()
+    if why:
+        print(f"dcoc: {why}", file=sys.stderr)
         return 2
     try:
         overrides = _overrides(args.set)

@@ -86,7 +86,7 @@ class DCOCEnv(gym.Env):
                           else np.zeros((1, 0)))
         dim = problem.n + self._w_values.shape[1]
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float64)
-        self.x, self.w, self.t = None, self.w0, 0
+        self.x, self.w, self.t, self.u = None, self.w0, 0, None
 
     def _obs(self) -> np.ndarray:
         return np.concatenate([self.x, self._w_values[self.w]]).astype(np.float64)
@@ -115,7 +115,8 @@ class DCOCEnv(gym.Env):
     def step(self, action):
         if self.x is None:
             raise RuntimeError("call reset() before step()")
-        u = self.control(action)[None]
+        self.u = self.control(action)  # the control this step applied
+        u = self.u[None]
         X, T, W = self.x[None], np.array([self.t]), np.array([self.w])
         a = self._adapter
         reward = float(a.constant_yield if a.constant_yield is not None
@@ -146,11 +147,10 @@ class LQEnv(DCOCEnv):
         self.dt = check_number(dt, "dt", low=0.0, low_inclusive=False)
 
     def step(self, action):
-        x = None if self.x is None else self.x.copy()
+        x = self.x  # DCOCEnv.step replaces self.x, never writes into it
         obs, _, _, _, info = super().step(action)
         P, m, dt = self.problem, self.problem.m, self.dt
-        u = self.control(action)
-        a, b, y = u[:m], u[m:], self.x
+        a, b, y = self.u[:m], self.u[m:], self.x
         cost = dt / 6.0 * (a @ P.R @ a + a @ P.R @ b + b @ P.R @ b) + dt / 4.0 * (x @ P.Q @ x + y @ P.Q @ y)
         terminated = self.t >= self.max_steps
         if terminated:

@@ -53,13 +53,15 @@ class TrainedAgent:
 
     vectorized = True
 
+    def __post_init__(self):
+        chain = getattr(self.problem, "disturbance", None)  # the w values the observations carry
+        self._w_values = None if chain is None else np.asarray(chain.values, dtype=float).reshape(len(chain), -1)
+
     def __call__(self, x, t, w=None) -> np.ndarray:
         X = np.atleast_2d(np.asarray(x, dtype=float))
         obs = X
         if w is not None:
-            values = np.asarray(self.problem.disturbance.values, dtype=float).reshape(len(self.problem.disturbance),
-                                                                                      -1)
-            obs = np.hstack([X, values[np.asarray(w, dtype=np.int64).reshape(-1)]])
+            obs = np.hstack([X, self._w_values[np.asarray(w, dtype=np.int64).reshape(-1)]])
         actions, _ = self.model.predict(self.normalizer.normalize_obs(obs), deterministic=True)
         return self.problem.U.points[np.asarray(actions, dtype=np.int64).reshape(-1)]
 
@@ -123,10 +125,10 @@ def train_agent(env_id: str, algorithm: str = "PPO", *, steps: int, seed: int = 
     cap = check_int(train_max_steps, "train_max_steps", low=1)
     threads = check_int(threads, "threads", low=1)
     options = dict(env_options or {})
-    probe = make_env(env_id, max_steps=cap, **options)
-    if not isinstance(probe.action_space, gym.spaces.Discrete):
-        raise ValueError(f"{env_id} has a Box action space; train_agent takes the Discrete ones (finite U)")
     venv = DummyVecEnv([lambda: make_env(env_id, max_steps=cap, **options)])
+    env = venv.envs[0]
+    if not isinstance(env.action_space, gym.spaces.Discrete):
+        raise ValueError(f"{env_id} has a Box action space; train_agent takes the Discrete ones (finite U)")
     venv.seed(seed)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=False)
     before = torch.get_num_threads()
@@ -140,5 +142,5 @@ def train_agent(env_id: str, algorithm: str = "PPO", *, steps: int, seed: int = 
     finally:
         torch.set_num_threads(before)
     venv.training = False
-    return TrainedAgent(model=model, normalizer=venv, problem=probe.problem, algorithm=algorithm, env_id=env_id,
+    return TrainedAgent(model=model, normalizer=venv, problem=env.problem, algorithm=algorithm, env_id=env_id,
                         env_options=options, env_steps=int(model.num_timesteps), train_time_s=elapsed, seed=seed)

@@ -276,8 +276,9 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
     if study_id not in REGISTRY:
         raise KeyError(f"unknown study {study_id!r}; known: {', '.join(sorted(REGISTRY))}")
     study = REGISTRY[study_id]
-    if study.missing():
-        raise ModuleNotFoundError(study.missing())
+    why = study.missing()
+    if why:
+        raise ModuleNotFoundError(why)
     config = study.config(quick, overrides)  # checked before anything is written
     check_figure_format(figure_format)
     if out is None:

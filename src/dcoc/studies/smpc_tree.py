@@ -136,8 +136,8 @@ def draw_figure_5_2(d):
     ax[1, 1].set_ylabel("w")
     for a in ax[1]:
         a.set_xlabel("t [steps]")
-    fig.tight_layout()
     fig.suptitle(f"Figure 5.2 (SMPC, N = 100, exit at {d['exit_time']})")
+    fig.tight_layout()
     return fig
 
 
