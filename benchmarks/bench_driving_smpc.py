@@ -1,14 +1,15 @@
 """The driving SMPC of Section 5.5.3 per control step, on states of closed loops of the calibrated model (seeded):
 
-- the lane-change MILP (5.51), N = 50: as the controller solves it (the zero-control point as MIP start, and no
-  solve where that point costs 0, i.e. no node leaves G) against a plain HiGHS solve of the same program;
+- the lane-change MILP (5.51), N = 50, on the states where zero controls leave G: the lane-state form without
+  presolve, as the controller solves it (the zero-control point as MIP start), against the printed form with z as
+  the controller solved it before (MIP start, HiGHS's defaults) and a plain HiGHS solve of the printed form;
 - the one-lane ACC-MILP (5.55), N = 35: HiGHS without presolve (what the hybrid SMPC uses) against HiGHS's defaults;
 - the whole step of Algorithm 5.3 and of Algorithm 5.4.
 
 Medians and worst cases over the states, the same optimal objective checked for every pair (to 1e-7).
 Dissertation (MATLAB): Algorithm 5.3 mean 81 ms, worst 1.03 s; Algorithm 5.4 mean 17 ms, worst 145 ms.
 
-    python benchmarks/bench_driving_smpc.py [--states 40]
+    python benchmarks/bench_driving_smpc.py [--states 120]
 """
 
 from __future__ import annotations
@@ -21,18 +22,18 @@ import numpy as np
 
 from dcoc.mathprog.solver import HighsSolver
 from dcoc.models import driving
-from dcoc.models.driving_smpc import gap_bound, lane_change_model
+from dcoc.models.driving_smpc import gap_bound
 from dcoc.montecarlo import monte_carlo
 from dcoc.smpc import build_tree_program
-from dcoc.smpc.driving import HybridLaneSMPC, LaneChangeSMPC, solve_from_zero
+from dcoc.smpc.driving import LANE_CHANGE_FORMS, HybridLaneSMPC, LaneChangeSMPC, solve_from_zero
 
 
 def closed_loop_states(count: int):
-    """(x, w) pairs visited by the hybrid SMPC on the calibrated model (seed 0), every few steps."""
+    """(x, w) pairs visited by the hybrid SMPC on the calibrated model (seed 0)."""
     pr = driving.driving_problem(lane_limit=False)
     mc = monte_carlo(pr, HybridLaneSMPC(N=35), driving.driving_x0(lane_limit=False), driving.driving_w0(), runs=8,
                      seed=0, max_steps=200, record=8)
-    pairs = [(x, int(w)) for tr in mc.trajectories for x, w in zip(tr.states[:-1:3], tr.disturbances[:-1:3])]
+    pairs = [(x, int(w)) for tr in mc.trajectories for x, w in zip(tr.states[:-1], tr.disturbances[:-1])]
     return pairs[:count]
 
 
@@ -42,14 +43,17 @@ def timed(fn):
     return time.perf_counter() - t, out
 
 
-def pair(prog, fast, plain, fast_times, plain_times):
-    """Time both solves of ``prog``, check they reach the same objective, and return the fast one's outcome."""
-    ta, a = timed(fast)
-    tb, b = timed(plain)
-    assert abs(a.objective - b.objective) < 1e-7, (a.objective, b.objective)
-    fast_times.append(ta)
-    plain_times.append(tb)
-    return a
+def compare(solves, times):
+    """Time each of ``solves`` (callables returning a SolveOutcome), check they reach the same objective (to 1e-7),
+    append the times to ``times`` (one list per solve) and return the outcomes."""
+    outs = []
+    for fn, ts in zip(solves, times):
+        t, out = timed(fn)
+        ts.append(t)
+        outs.append(out)
+    for out in outs[1:]:
+        assert abs(out.objective - outs[0].objective) < 1e-7, [o.objective for o in outs]
+    return outs
 
 
 def summary(name, ts):
@@ -60,24 +64,33 @@ def summary(name, ts):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--states", type=int, default=40)
+    ap.add_argument("--states", type=int, default=120)
     args = ap.parse_args()
     pairs = closed_loop_states(args.states)
     print(f"{len(pairs)} closed-loop states of the hybrid SMPC on the calibrated model")
     lc = LaneChangeSMPC(N=50)
-    fast, plain, skipped = [], [], 0
+    names = ("lane-state form, no presolve (the controller)", "printed form, MIP start (before)",
+             "printed form, plain HiGHS solve")
+    times, skipped = [[], [], []], 0
     for x, w in pairs:
         sc, so, vm = x[:3]
         tree = lc.trees(w)
-        m = lane_change_model(big=gap_bound((sc, so), vm, int(tree.depth.max())))
-        prog = build_tree_program(m.model, tree, [sc, so, sc, vm], lc.chain.values, kind="milp", E=m.E,
-                                  beta=m.weights(0.01), links=m.links)
-        a = pair(prog, lambda: solve_from_zero(prog, HighsSolver()), lambda: HighsSolver().solve(prog), fast, plain)
-        skipped += a.wall_time == 0.0
-    print("MILP (5.51), N = 50, no time limit:")
-    f = summary("MIP start, no solve where it costs 0", fast)
-    p = summary("plain HiGHS solve", plain)
-    print(f"  ratio of means {p[1] / f[1]:5.2f}x; {skipped} of {len(pairs)} states needed no solve")
+        big = gap_bound((sc, so), vm, int(tree.depth.max()))
+        progs = []
+        for form in ("lane-state", "printed"):
+            factory, root, _ = LANE_CHANGE_FORMS[form]
+            m = factory(big=big)
+            progs.append(build_tree_program(m.model, tree, root(sc, so, vm), lc.chain.values, kind="milp", E=m.E,
+                                            beta=m.weights(0.01), links=m.links))
+        if progs[0].c @ progs[0].point(np.zeros((progs[0].n_inner, progs[0].p))) == 0.0:
+            skipped += 1  # zero controls cost 0: no solve in either form
+            continue
+        compare([lambda: solve_from_zero(progs[0], HighsSolver(options={"presolve": "off"})),
+                 lambda: solve_from_zero(progs[1], HighsSolver()), lambda: HighsSolver().solve(progs[1])], times)
+    print(f"MILP (5.51), N = 50, no time limit, on the {len(pairs) - skipped} of {len(pairs)} states where zero "
+          "controls leave G:")
+    means = [summary(nm, ts)[1] for nm, ts in zip(names, times)]
+    print(f"  ratio of means, before / lane-state form: {means[1] / means[0]:5.2f}x")
     hy = HybridLaneSMPC(N=35)
     off, default = [], []
     for x, w in pairs:
@@ -86,8 +99,8 @@ def main():
         m = hy.follow[0]
         prog = build_tree_program(m.model, tree, [sc, vm], hy.chain.values, kind="milp", E=m.E,
                                   beta=m.weights(0.01))
-        pair(prog, lambda: HighsSolver(options={"presolve": "off"}).solve(prog), lambda: HighsSolver().solve(prog),
-             off, default)
+        compare([lambda: HighsSolver(options={"presolve": "off"}).solve(prog), lambda: HighsSolver().solve(prog)],
+                [off, default])
     print("ACC-MILP (5.55), N = 35, lane 1:")
     f = summary("HiGHS without presolve", off)
     p = summary("HiGHS defaults", default)

@@ -17,7 +17,8 @@ from dcoc.models.driving_smpc import (gap_bound, lane_change_model, lane_choice_
 from dcoc.result import Status
 from dcoc.sets import Box
 from dcoc.smpc import build_tree, build_tree_program
-from dcoc.smpc.driving import HybridLaneSMPC, LaneChangeSMPC, cruise_acceleration, cruise_tree_accelerations
+from dcoc.smpc.driving import (LANE_CHANGE_FORMS, HybridLaneSMPC, LaneChangeSMPC, cruise_acceleration,
+                               cruise_tree_accelerations)
 
 V_MIN, V_MAX = driving.V_MIN, driving.V_MAX
 
@@ -49,8 +50,22 @@ def _brute_exit(tree, chain, x0, node_a, node_l, beta):
     return total + beta * sum(abs(a) for a in node_a.values())
 
 
+def _lane_change_program(form, tree, chain, sc, so, vm, fixed_lane=None, **model_kw):
+    """MILP (5.51) in ``form`` ("printed" or "lane-state") from the root (s_c, s_o, v_m), beta_a = 0.01; with
+    ``fixed_lane`` the l of every inner node fixed to it."""
+    factory, root, _ = LANE_CHANGE_FORMS[form]
+    m = factory(big=gap_bound((sc, so), vm, int(tree.depth.max())), **model_kw)
+    fixed = None
+    if fixed_lane is not None:
+        fixed = np.full((int((~tree.is_leaf).sum()), m.model.p), np.nan)
+        fixed[:, 1] = fixed_lane
+    return build_tree_program(m.model, tree, root(sc, so, vm), chain.values, kind="milp", E=m.E,
+                              beta=m.weights(0.01), links=m.links, fixed_controls=fixed)
+
+
+@pytest.mark.parametrize("form", sorted(LANE_CHANGE_FORMS))
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
-def test_lane_change_milp_equals_brute_force(seed):
+def test_lane_change_milp_equals_brute_force(seed, form):
     rng = np.random.default_rng(seed)
     chain = _chain(seed)
     tree = build_tree(chain, int(rng.integers(3)), 4)
@@ -58,41 +73,54 @@ def test_lane_change_milp_equals_brute_force(seed):
     vm = rng.uniform(V_MIN + 1, V_MAX - 1)
     x0 = np.array([rng.uniform(0.55, 1.5) * vm, rng.uniform(-6, 60), 0.0, vm])
     x0[2] = x0[0]
-    big = gap_bound(x0[:2], vm, int(tree.depth.max()))
-    m = lane_change_model(big=big, margin=0.0, finite_accelerations=True)
-    beta = 0.01
-    prog = build_tree_program(m.model, tree, x0, chain.values, kind="milp", E=m.E, beta=m.weights(beta),
-                              links=m.links)
+    prog = _lane_change_program(form, tree, chain, x0[0], x0[1], vm, margin=0.0, finite_accelerations=True)
     out = HighsSolver().solve(prog)
+    beta = 0.01
     best = min(_brute_exit(tree, chain, x0, dict(zip(inner, 2.5 * np.array(a))), dict(zip(inner, l)), 0.0)
                + beta * np.abs(a).sum()
                for a in itertools.product((-1, 0, 1), repeat=inner.size)
                for l in itertools.product((0, 1), repeat=inner.size))
     assert out.objective == pytest.approx(best, abs=1e-7)
-    # the solution's own controls give that value by simulation, and z = l s at the children
+    # the solution's own controls give that value by simulation
     U = prog.node_controls(out.x)
     val = _brute_exit(tree, chain, x0, dict(zip(inner, 2.5 * U[:, 0])), dict(zip(inner, np.round(U[:, 1]))), 0.0)
     assert val + beta * np.abs(U[:, 0]).sum() == pytest.approx(best, abs=1e-6)
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_lane_change_milp_forms_have_the_same_optimum(seed):
+    """(5.51) as printed (z_1, z_2, s_m) and with the lane as a state, on the calibrated chain (5.44), N = 30, from
+    roots where some node leaves G under zero controls (so that the program is not trivial)."""
+    rng = np.random.default_rng(seed)
+    chain = smpc_chain()
+    while True:
+        w = int(rng.integers(len(chain)))
+        tree = build_tree(chain, w, 30)
+        vm = rng.uniform(V_MIN + 0.5, V_MAX - 0.5)
+        sc, so = rng.uniform(0.52, 0.9) * vm, rng.uniform(-10, 80)
+        progs = [_lane_change_program(f, tree, chain, sc, so, vm) for f in ("printed", "lane-state")]
+        if all(p.c @ p.point(np.zeros((p.n_inner, p.p))) > 0 for p in progs):
+            break
+    a, b = (HighsSolver().solve(p) for p in progs)
+    assert a.status == b.status == "optimal"
+    assert a.objective == pytest.approx(b.objective, abs=1e-7)
+
+
+@pytest.mark.parametrize("form", sorted(LANE_CHANGE_FORMS))
 @pytest.mark.parametrize("seed", [4, 5, 6])
-def test_lane_change_milp_with_l_fixed_to_0_is_the_one_lane_milp(seed):
+def test_lane_change_milp_with_l_fixed_to_0_is_the_one_lane_milp(seed, form):
     rng = np.random.default_rng(seed)
     chain = _chain(seed)
     tree = build_tree(chain, 0, 12)
     vm = rng.uniform(V_MIN, V_MAX)
     sc, so = rng.uniform(0.6, 1.2) * vm, rng.uniform(0, 50)
-    m = lane_change_model(big=gap_bound((sc, so), vm, int(tree.depth.max())))
-    ni = int((~tree.is_leaf).sum())
-    fixed = np.full((ni, 4), np.nan)
-    fixed[:, 1] = 0.0
-    prog = build_tree_program(m.model, tree, [sc, so, sc, vm], chain.values, kind="milp", E=m.E,
-                              beta=m.weights(0.01), links=m.links, fixed_controls=fixed)
+    prog = _lane_change_program(form, tree, chain, sc, so, vm, fixed_lane=0.0)
     one = lane_following_model(1)
     ref = build_tree_program(one.model, tree, [sc, vm], chain.values, kind="milp", E=one.E, beta=one.weights(0.01))
     a, b = HighsSolver().solve(prog), HighsSolver().solve(ref)
     assert a.objective == pytest.approx(b.objective, abs=1e-7)
-    np.testing.assert_allclose(prog.node_controls(a.x)[:, 2:], 0.0, atol=1e-7)  # z = 0 without a lane change
+    if form == "printed":
+        np.testing.assert_allclose(prog.node_controls(a.x)[:, 2:], 0.0, atol=1e-7)  # z = 0 without a lane change
 
 
 @pytest.mark.parametrize("seed", [7, 8, 9])
@@ -136,21 +164,22 @@ def test_lane_choice_milp_equals_brute_force(seed):
     assert sum(best_l) >= 2  # the ego stays in the other lane after changing: |l - l_pre| differs from |l| there
 
 
-def test_mip_start_is_feasible_and_costs_what_it_says():
+@pytest.mark.parametrize("form", sorted(LANE_CHANGE_FORMS))
+def test_mip_start_is_feasible_and_costs_what_it_says(form):
     chain = smpc_chain()
     tree = build_tree(chain, driving.driving_w0(), 20)
-    m = lane_change_model(big=500.0)
-    prog = build_tree_program(m.model, tree, [15.0, 40.0, 15.0, 24.0], chain.values, kind="milp", E=m.E,
-                              beta=m.weights(0.01), links=m.links)
+    prog = _lane_change_program(form, tree, chain, 15.0, 40.0, 24.0)
+    ni, p = prog.n_inner, prog.p
     rng = np.random.default_rng(0)
-    for U in (np.zeros((prog.n_inner, 4)), np.column_stack([rng.uniform(-2.5, 2.5, prog.n_inner),
-                                                            np.zeros(prog.n_inner), np.zeros((prog.n_inner, 2))])):
+    braking = np.zeros((ni, p))
+    braking[:, 0] = rng.uniform(-2.5, 2.5, ni)
+    for U in (np.zeros((ni, p)), braking):
         v = prog.point(U)
         Ax = prog.A @ v
         assert np.all(Ax <= prog.row_upper + 1e-9) and np.all(Ax >= prog.row_lower - 1e-9)
         assert np.all(v <= prog.col_upper + 1e-12) and np.all(v >= prog.col_lower - 1e-12)
-    out = HighsSolver().solve(prog, start=prog.point(np.zeros((prog.n_inner, 4))))
-    assert out.objective <= prog.c @ prog.point(np.zeros((prog.n_inner, 4))) + 1e-12
+    out = HighsSolver().solve(prog, start=prog.point(np.zeros((ni, p))))
+    assert out.objective <= prog.c @ prog.point(np.zeros((ni, p))) + 1e-12
 
 
 def test_cruise_controller_saturates_and_propagates():
@@ -225,6 +254,8 @@ def test_bad_arguments():
         lane_following_model(3)
     with pytest.raises(ValueError, match="t_max"):
         LaneChangeSMPC(t_max=0)
+    with pytest.raises(ValueError, match="form must be one of"):
+        LaneChangeSMPC(form="z")
     with pytest.raises(ValueError, match="beta_l"):
         HybridLaneSMPC(beta_l=-1)
     with pytest.raises(TypeError, match="disturbance index"):

@@ -29,8 +29,8 @@ from ..sets import Polytope
 from ..validation import check_number
 from .driving import ACCELERATIONS, DT, S_MAX, SPEEDS, V_MAX, V_MIN, DrivingCalibration, load_calibration
 
-__all__ = ["SMPCDrivingModel", "smpc_chain", "lane_change_model", "lane_following_model", "lane_choice_model",
-           "gap_bound", "A_MIN", "A_MAX"]
+__all__ = ["SMPCDrivingModel", "smpc_chain", "lane_change_model", "lane_state_model", "lane_following_model",
+           "lane_choice_model", "gap_bound", "A_MIN", "A_MAX"]
 
 A_MIN, A_MAX = float(ACCELERATIONS.min()), float(ACCELERATIONS.max())
 _S_SCALE = (0.0, S_MAX)
@@ -153,6 +153,37 @@ def lane_change_model(v_min: float = V_MIN, v_max: float = V_MAX, *, big: float 
                        name="driving SMPC, lane change (5.51)")
     E = DT * np.array([[1.0, 0], [0, 1.0], [1.0, 0], [0, 0]])
     return SMPCDrivingModel(model, E, _z_links(4, 4, (0, 1), 1, (2, 3), big))
+
+
+def lane_state_model(v_min: float = V_MIN, v_max: float = V_MAX, *, big: float = 2000.0, margin: float = 1e-6,
+                     finite_accelerations: bool = False) -> SMPCDrivingModel:
+    """An exact reformulation of the model of MILP (5.51) with the ego's lane as a state in place of z_1, z_2 and
+    s_m: x = [s_1, s_2, v_m, lambda], u = [a_m, l], lambda' = l (lambda_eta = l_pre(eta), 0: car 1's lane, 1: car
+    2's; lambda_0 = 0), s_i' = s_i + dt (v_i - v_m) (5.46), v_m' = v_m + dt a_m (5.47), and the gap of (5.53) on
+    the lane the ego is in by two big-M rows,
+
+        s_1 - 0.5 v_m >= -M lambda,   s_2 - 0.5 v_m >= -M (1 - lambda),   M = big + 0.5 v_max,
+
+    with the speed rows (5.54). ``big`` bounds |s_i| at every node (:func:`gap_bound`), so a row is slack in the
+    other lane. For lambda in {0, 1}, as l is binary in the MILP, this is the G of s_m = s_1 - z_1 + z_2 with z_i
+    = l_pre s_i of (5.45), (5.51f)-(5.51i), and the optimum is (5.51)'s (tested against it and by enumeration). It
+    has no z (2 variables fewer per inner node) and one row of G per node in place of the rows (5.51f)-(5.51i) (4 per inner node, 4 per node);
+    HiGHS solves it faster, most of all without presolve (``benchmarks/bench_driving_smpc.py``). ``finite_accelerations`` as in :func:`lane_change_model`."""
+    v_min, v_max, big, margin = _check(v_min, v_max, big, margin)
+    ka = A_MAX if finite_accelerations else 1.0
+    M = big + 0.5 * v_max + margin
+    A = np.array([[1.0, 0, -DT, 0], [0, 1.0, -DT, 0], [0, 0, 1.0, 0], [0, 0, 0, 0]])
+    B = np.array([[0.0, 0], [0, 0], [DT * ka, 0], [0, 1.0]])
+    rows, b = _speed_rows(v_min, v_max, margin, 4, 2)
+    gap1, gap2 = _gap_row(4, 0, 2, 0.5), _gap_row(4, 1, 2, 0.5)
+    gap1[3], gap2[3] = -M, M
+    G = Polytope([gap1, gap2] + rows, [-margin, M - margin] + b)
+    U = Polytope([[1.0, 0], [-1.0, 0], [0, 1.0], [0, -1.0]], [A_MAX / ka, -A_MIN / ka, 1.0, 0.0])
+    model = LinearDCOC(A, B, G, U, scale=([0.0, 0.0, v_min, 0.0], [S_MAX, S_MAX, v_max, 1.0]),
+                       integer_controls=np.array([finite_accelerations, True]),
+                       name="driving SMPC, lane change (5.51), lane as a state")
+    E = DT * np.array([[1.0, 0], [0, 1.0], [0, 0], [0, 0]])
+    return SMPCDrivingModel(model, E)
 
 
 def lane_following_model(lane: int = 1, v_min: float = V_MIN, v_max: float = V_MAX, *, max_gap: float | None = None,

@@ -19,7 +19,7 @@ import numpy as np
 from ..mathprog.solver import HighsSolver, SolveOutcome
 from ..models.driving import V_MAX, V_MIN, DrivingCalibration
 from ..models.driving_smpc import (A_MAX, A_MIN, gap_bound, lane_change_model, lane_choice_model,
-                                   lane_following_model, smpc_chain)
+                                   lane_following_model, lane_state_model, smpc_chain)
 from ..result import Status
 from ..validation import check_int, check_number
 from .controller import StepRecord, TreeControllerLoop
@@ -64,7 +64,7 @@ class _DrivingSMPCBase(TreeControllerLoop):
     v_max: float | None = None
     records: list = field(default_factory=list)
 
-    def _setup(self):
+    def _setup(self, milp_options=None):
         self.N = check_int(self.N, "N", 1)
         self.t_max = check_number(self.t_max, "t_max (seconds)", 0.0, low_inclusive=False)
         self.beta_a = check_number(self.beta_a, "beta_a", 0.0)
@@ -72,7 +72,7 @@ class _DrivingSMPCBase(TreeControllerLoop):
         self.v_max = V_MAX if self.v_max is None else self.v_max
         self.chain = smpc_chain(self.calibration)
         self.trees = TreeCache(self.chain, self.N)
-        self.milp = HighsSolver(time_limit=self.t_max)
+        self.milp = HighsSolver(time_limit=self.t_max, options=milp_options)  # under t_max
         self.exact = HighsSolver()
         # the one-lane MILPs (2 states): HiGHS's presolve and restarts cost up to 1.4 s on them, 20-40 ms without
         self.small = HighsSolver(options={"presolve": "off"})
@@ -102,23 +102,43 @@ def solve_from_zero(prog, solver):
     return solver.solve(prog, start=start if prog.kind == "milp" else None)
 
 
+def _lane_state_root(sc, so, vm):
+    return [sc, so, vm, 0.0]  # lambda_0 = 0: the ego in car 1's lane
+
+
+def _printed_root(sc, so, vm):
+    return [sc, so, sc, vm]  # s_m,0 = s_1,0
+
+
+#: the two forms of MILP (5.51): the model, its root state from (s_c, s_o, v_m), HiGHS's options
+LANE_CHANGE_FORMS = {"lane-state": (lane_state_model, _lane_state_root, {"presolve": "off"}),
+                     "printed": (lane_change_model, _printed_root, {})}
+
+
 @dataclass
 class LaneChangeSMPC(_DrivingSMPCBase):
     """Algorithm 5.3: MILP (5.51) on T_N(w) under the time limit ``t_max``; when it is hit (or no solution), LP
-    (5.52) for the current lane and no lane change. N = 50, t_max = 1 s, beta_a = 0.01 in Section 5.5.3.2."""
+    (5.52) for the current lane and no lane change. N = 50, t_max = 1 s, beta_a = 0.01 in Section 5.5.3.2.
+
+    form : ``"lane-state"`` (default): (5.51) with the lane as a state (:func:`lane_state_model`, the same optimum,
+        solved without presolve); ``"printed"``: with z_1, z_2 and s_m as printed (:func:`lane_change_model`)."""
 
     N: int = 50
+    form: str = "lane-state"
 
     def __post_init__(self):
-        self._setup()
+        if self.form not in LANE_CHANGE_FORMS:
+            raise ValueError(f"form must be one of {sorted(LANE_CHANGE_FORMS)}, got {self.form!r}")
+        self._factory, self._root_state, options = LANE_CHANGE_FORMS[self.form]
+        self._setup(milp_options=options)
         self.current_lane = lane_following_model(1, self.v_min, self.v_max)
 
     def plant_control(self, x, w: int, t: int = 0) -> np.ndarray:
         t_start = time.perf_counter()
         sc, so, vm = _root(x)
         tree = self.trees(int(w))
-        model = self._with_big(lane_change_model, tree, (sc, so), vm)
-        prog, out = self._solve(model, tree, [sc, so, sc, vm], "milp", self.milp)
+        model = self._with_big(self._factory, tree, (sc, so), vm)
+        prog, out = self._solve(model, tree, self._root_state(sc, so, vm), "milp", self.milp)
         if out.status == "time_limit" or not out.has_solution:  # Steps 7-8 and 14-15
             prog, lp = self._solve(self.current_lane, tree, [sc, vm], "lp", self.exact)
             if not lp.has_solution:

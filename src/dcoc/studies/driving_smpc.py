@@ -1,5 +1,6 @@
 """Study ``driving-smpc``: the driving problem of Section 4.5 by tree-based SMPC, Algorithm 5.3 (Section 5.5.3.2):
-MILP (5.51) on the N = 50 most likely nodes of the chain (5.44) under t_max = 1 s, LP (5.52) when the limit is hit,
+MILP (5.51) (with the lane as a state, an exact reformulation; ``--set form=printed`` for the z form) on the
+N = 50 most likely nodes of the chain (5.44) under t_max = 1 s, LP (5.52) when the limit is hit,
 beta_a = 0.01, no lane-change limit (G of (5.53)); the mean first exit time over Monte-Carlo runs of the
 SUMO-calibrated hybrid model, the controller's step times and lane-change period, Figure 5.6, the same controller
 in SUMO, and beside it the conventional DP policy without the lane-change limit on the same runs.
@@ -18,9 +19,9 @@ REFERENCE = {"mean_exit_s": 912, "step_mean_ms": 81, "step_worst_ms": 1030, "lan
              "sumo_mean_exit_s": None, "dp_mean_exit_s_no_lane_limit": 1703.8,
              "dp_lane_change_period_s_no_lane_limit": 2.9}
 MODES = {
-    "full": {"N": 50, "runs": 1000, "max_steps": 20_000, "sumo_episodes": 100, "sumo_max_steps": 3000,
+    "full": {"N": 50, "form": "lane-state", "runs": 1000, "max_steps": 20_000, "sumo_episodes": 100, "sumo_max_steps": 3000,
              "dp_grid": 8, "dp_max_iter": 200_000, "dp_runs": 1000},
-    "quick": {"N": 50, "runs": 2, "max_steps": 8, "sumo_episodes": 1, "sumo_max_steps": 8,
+    "quick": {"N": 50, "form": "lane-state", "runs": 2, "max_steps": 8, "sumo_episodes": 1, "sumo_max_steps": 8,
               "dp_grid": 3, "dp_max_iter": 10, "dp_runs": 10},
 }
 
@@ -29,12 +30,13 @@ def run(ctx: StudyRun) -> None:
     cfg = ctx.config
     problem = driving.driving_problem(lane_limit=False)
     x0, w0 = driving.driving_x0(lane_limit=False), driving.driving_w0()
-    ctl = LaneChangeSMPC(N=cfg["N"], t_max=1.0, beta_a=0.01)
+    ctl = LaneChangeSMPC(N=cfg["N"], t_max=1.0, beta_a=0.01, form=cfg["form"])
     ctx.settings.update(N=cfg["N"], t_max_s=1.0, beta_a=0.01, chain="P_W(. | ., theta = 1) of the calibration (5.44)",
                         runs=cfg["runs"], max_steps=cfg["max_steps"], seed=1, x0=x0.tolist(),
                         w0=problem.disturbance.values[w0].tolist(), lane_limit=False,
                         calibration=driving.load_calibration().source.get("command"),
-                        solver="HiGHS (highspy), MIP start at zero controls, mip_rel_gap 1e-9")
+                        form=ctl.form, solver="HiGHS (highspy), MIP start at zero controls, mip_rel_gap 1e-9"
+                        + ("; no presolve (the lane-state form)" if ctl.form == "lane-state" else ""))
     ctx.note("the plant is the SUMO-calibrated hybrid model (not the dissertation's simulator); the SMPC's model "
              "keeps only theta = 1 (the closest cars stay the closest cars)")
     mc = model_metrics(ctx, problem, ctl, x0, w0, runs=cfg["runs"], seed=1, max_steps=cfg["max_steps"],
