@@ -145,3 +145,34 @@ def test_an_smpc_monte_carlo_brings_its_step_records_back(cluster):
     np.testing.assert_array_equal(remote.exit_times, here.exit_times)
     assert remote_ctl.timing()["steps"] == here_ctl.timing()["steps"] == int(here.exit_times.sum())
     assert [r.program for r in remote_ctl.records] == [r.program for r in here_ctl.records]
+
+
+def _brake_or_change(x, t, w):
+    """Brake below a 1.2 s gap; change lanes when the other lane's gap is twice the current one."""
+    u = np.zeros((len(x), 2))
+    u[:, 0] = np.where(x[:, 0] < 1.2 * x[:, 2], -2.5, 0.5)
+    u[:, 1] = (x[:, 1] > 2.0 * x[:, 0]) & (x[:, 0] < 2.0 * x[:, 2])
+    return u
+
+
+def test_sumo_episodes_on_the_workers_are_the_local_episodes(cluster):
+    pytest.importorskip("libsumo")
+    from dcoc.models import driving
+    from dcoc.smpc.driving import LaneChangeSMPC
+    from dcoc.traffic import sumo_closed_loop
+
+    pr = driving.driving_problem(lane_limit=False)
+
+    def run(executor, controller, episodes, seed=21):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr("dcoc.traffic.closed_loop.current_executor", lambda: executor)
+            return sumo_closed_loop(pr, controller, episodes=episodes, seed=seed, max_steps=60)
+
+    remote, here = run(cluster, _brake_or_change, 5), run(LocalExecutor(), _brake_or_change, 5)
+    for name in ("exit_times", "censored", "lane_changes", "mean_abs_accel"):
+        np.testing.assert_array_equal(getattr(remote, name), getattr(here, name))
+    assert remote.exit_reasons == here.exit_reasons and remote.step_times.size == here.step_times.size
+    assert remote.lane_changes.sum() > 0 and np.unique(remote.exit_times).size > 1  # not all the same episode
+    ctl = LaneChangeSMPC(N=5)  # an SMPC's step records come back from the workers
+    ep = run(cluster, ctl, 2, seed=1000)
+    assert ctl.timing()["steps"] == ep.step_times.size > 0

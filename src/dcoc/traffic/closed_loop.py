@@ -14,6 +14,7 @@ import numpy as np
 
 from ..models.driving import L_MAX, speed_pair_index
 from ..montecarlo import normal_interval95
+from ..parallel import current_executor
 from ..problem import StochasticProblem
 from ..progress import bar as progress_bar
 from ..validation import check_int
@@ -56,27 +57,18 @@ def _reason(x: np.ndarray) -> str:
     return "speed limit"
 
 
-def sumo_closed_loop(problem: StochasticProblem, controller, *, episodes: int = 10, seed: int = 0,
-                     max_steps: int = 3000, L_max: float = L_MAX, settings: TrafficSettings | None = None,
-                     progress: bool = False) -> SumoEpisodes:
-    """Run ``controller`` for ``episodes`` seeded SUMO episodes (seeds seed, seed + 1, ...)."""
-    if not isinstance(problem, StochasticProblem) or problem.n not in (3, 4):
-        raise TypeError("problem must be the driving problem of dcoc.models.driving (a StochasticProblem with "
-                        f"x = [s_c, s_o, v_m(, L)]), got {problem!r}")
-    episodes = check_int(episodes, "episodes", 1)
-    max_steps = check_int(max_steps, "max_steps", 1)
-    if not callable(controller):
-        raise TypeError("controller must be callable as controller(x, t, w)")
+def _episodes(seeds, *, problem, controller, max_steps, L_max, settings, tick=None):
+    """The episodes of ``seeds`` in one :class:`TrafficSimulation`: their results by name, the controller's step
+    times, and the controller if it records its steps (a copy on a Dask worker, merged by the caller)."""
     lane_limit = problem.n == 4
     reset = getattr(controller, "reset", None)
     out = {k: [] for k in ("t", "c", "lc", "a", "why")}
     steps = []
-    t0 = time.perf_counter()
-    with TrafficSimulation(settings) as sim, progress_bar(episodes, enabled=progress, desc="SUMO episodes") as bar:
-        for e in range(episodes):
+    with TrafficSimulation(settings) as sim:
+        for seed in seeds:
             if callable(reset):
                 reset()
-            scene = sim.reset(seed=seed + e)
+            scene = sim.reset(seed=int(seed))
             L = float(L_max)
             n_lc, acc, why = 0, [], None
             for t in range(max_steps):
@@ -102,6 +94,40 @@ def sumo_closed_loop(problem: StochasticProblem, controller, *, episodes: int = 
             out["lc"].append(n_lc)
             out["a"].append(float(np.mean(acc)) if acc else 0.0)
             out["why"].append(why or "censored")
-            bar.update(1)
+            if tick is not None:
+                tick.update(1)
+    return out, steps, (controller if callable(getattr(controller, "merge", None)) else None)
+
+
+def sumo_closed_loop(problem: StochasticProblem, controller, *, episodes: int = 10, seed: int = 0,
+                     max_steps: int = 3000, L_max: float = L_MAX, settings: TrafficSettings | None = None,
+                     progress: bool = False) -> SumoEpisodes:
+    """Run ``controller`` for ``episodes`` seeded SUMO episodes (seeds seed, seed + 1, ...). Inside
+    :func:`dcoc.parallel.use_cluster` the episodes go to the workers in batches (each worker runs its own SUMO),
+    with the same results: an episode depends only on its seed."""
+    if not isinstance(problem, StochasticProblem) or problem.n not in (3, 4):
+        raise TypeError("problem must be the driving problem of dcoc.models.driving (a StochasticProblem with "
+                        f"x = [s_c, s_o, v_m(, L)]), got {problem!r}")
+    episodes = check_int(episodes, "episodes", 1)
+    max_steps = check_int(max_steps, "max_steps", 1)
+    if not callable(controller):
+        raise TypeError("controller must be callable as controller(x, t, w)")
+    common = dict(problem=problem, controller=controller, max_steps=max_steps, L_max=float(L_max), settings=settings)
+    seeds = np.arange(seed, seed + episodes)
+    executor = current_executor()
+    t0 = time.perf_counter()
+    if executor.name == "local" or episodes < 2:
+        with progress_bar(episodes, enabled=progress, desc="SUMO episodes") as bar:
+            parts = [_episodes(seeds.tolist(), tick=bar, **common)[:2]]
+    else:  # a few batches per worker, so that long and short episodes even out; each batch starts one SUMO
+        batches = [b.tolist() for b in np.array_split(seeds, min(episodes, 4 * len(executor.workers)))]
+        with progress_bar(len(batches), enabled=progress, desc="SUMO episodes (batches)", unit="batch") as bar:
+            done = executor.map(_episodes, batches, tick=bar, **common)
+        for *_, copy in done:  # in the order of the episodes, as a local run would have recorded them
+            if copy is not None:
+                controller.merge(copy)
+        parts = [d[:2] for d in done]
+    out = {k: [v for part, _ in parts for v in part[k]] for k in ("t", "c", "lc", "a", "why")}
+    steps = [v for _, st in parts for v in st]
     return SumoEpisodes(np.array(out["t"]), np.array(out["c"]), np.array(out["lc"]), np.array(out["a"]),
                         np.array(steps), out["why"], time.perf_counter() - t0)
