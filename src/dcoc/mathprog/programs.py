@@ -107,16 +107,33 @@ class RowBuilder:
         self.hi.append(hi)
         self.r += hi.size
 
-    def controls(self, Cc, bc, first_col: int, col_lo, col_hi) -> None:
-        """u in {C_c u <= b_c} for the p columns from ``first_col``: single-variable rows become bounds."""
-        p = Cc.shape[1]
-        blo, bhi, rest = _bound_rows(Cc, bc)
-        col_lo[first_col:first_col + p] = blo
-        col_hi[first_col:first_col + p] = bhi
-        if rest.size:
-            i, j = np.nonzero(Cc[rest])
-            self.add(self.r + i, first_col + j, Cc[rest][i, j])
-            self.bounds(-np.inf, bc[rest])
+    def controls(self, steps, first_cols, col_lo, col_hi) -> None:
+        """u in {C_c u <= b_c} for blocks of p columns, block k from ``first_cols[k]`` with the U of ``steps[k]`` (a
+        :class:`NormalizedStep`): single-variable rows become bounds, the other rows follow block by block. Blocks
+        that share a step object are assembled together (a time-invariant U is split into bounds once)."""
+        first_cols = np.asarray(first_cols, dtype=np.int64)
+        groups = {}
+        for k, s in enumerate(steps):
+            groups.setdefault(id(s), (s, []))[1].append(k)
+        split = {g: _bound_rows(s.Cc, s.bc) for g, (s, _) in groups.items()}
+        m = np.empty(len(steps), dtype=np.int64)
+        for g, (_, ks) in groups.items():
+            m[ks] = split[g][2].size
+        start = np.concatenate([[0], np.cumsum(m)])  # the first row of each block
+        hi = np.empty(int(start[-1]))
+        for g, (s, ks) in groups.items():
+            blo, bhi, rest = split[g]
+            ks = np.asarray(ks)
+            cols = first_cols[ks][:, None] + np.arange(s.Cc.shape[1])[None, :]
+            col_lo[cols], col_hi[cols] = blo, bhi
+            if rest.size:
+                C = s.Cc[rest]
+                i, j = np.nonzero(C)
+                self.add(self.r + start[ks][:, None] + i[None, :], first_cols[ks][:, None] + j[None, :],
+                         np.broadcast_to(C[i, j], (ks.size, i.size)))
+                hi[start[ks][:, None] + np.arange(rest.size)[None, :]] = s.bc[rest]
+        if hi.size:
+            self.bounds(-np.inf, hi)
 
     def absolute(self, u_first: int, z_first: int, count: int) -> None:
         """u - zeta <= 0 and -u - zeta <= 0 for ``count`` consecutive pairs of columns, (3.34)."""
@@ -256,8 +273,7 @@ def build_program(model: LinearDCOC, x0, N: int, tau_lb: int = 1, kind: str = "m
     x0h = model.normalize(np.asarray(x0, dtype=float))
     rb = RowBuilder()
     dyn_rows = _dynamics_rows(rb, steps, N, n, p, offsets, x0h)
-    for t in range(N):
-        rb.controls(steps[t].Cc, steps[t].bc, uo + t * p, col_lo, col_hi)
+    rb.controls(steps[:N], uo + np.arange(N) * p, col_lo, col_hi)
     if has_zeta:
         rb.absolute(uo, zo, nu)
     e_coef = exit_big_m(model, x0h, t0, N, big_m) if kind == "milp" else -1.0

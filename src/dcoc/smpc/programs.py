@@ -245,9 +245,8 @@ def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t
     x0 = np.asarray(x0, dtype=float)
     x0h = model.normalize(x0)
     dyn = _tree_dynamics_rows(rb, model, tree, t0, x0h, Wv, E, slot, offsets)
-    for k in range(ni):  # controls of the inner nodes
-        s = model.step_data(int(t0 + tree.depth[inner[k]]))
-        rb.controls(s.Cc, s.bc, uo + k * p, col_lo, col_hi)
+    rb.controls([model.step_data(int(t)) for t in t0 + tree.depth[inner]], uo + np.arange(ni) * p, col_lo,
+                col_hi)  # controls of the inner nodes
     if fixed_controls is not None:
         fx = np.asarray(fixed_controls, dtype=float)
         if fx.shape != (ni, p):
