@@ -125,3 +125,48 @@ def test_tree_big_m_follows_unstable_dynamics():
     huge = HighsSolver().solve(build_tree_program(model, tree, [0.0], chain.values, kind="milp", big_m=1e7))
     assert derived.status == "optimal" and huge.status == "optimal"
     assert derived.objective == pytest.approx(huge.objective, abs=1e-7)
+
+
+def _program_arrays(prog):
+    return [prog.A.toarray(), prog.row_lower, prog.row_upper, prog.col_lower, prog.col_upper, prog.c,
+            prog.integrality, prog.point(np.zeros((prog.n_inner, prog.p)))]
+
+
+def test_a_template_gives_every_root_the_program_built_from_scratch():
+    """One TreeProgramTemplate completed for several roots (MILP with its big-M, LP, penalty and fixed controls)
+    equals a fresh build for each, array for array: nothing of one root stays in the next."""
+    import pickle
+
+    from dcoc.models.driving_smpc import lane_choice_model, smpc_chain
+    from dcoc.smpc import TemplateCache, TreeProgramTemplate
+
+    chain = smpc_chain()
+    tree = build_tree(chain, 7, 25)
+    m = lane_choice_model(big=400.0)
+    ni = int((~tree.is_leaf).sum())
+    rng = np.random.default_rng(0)
+    settings = dict(E=m.E, links=m.links, penalty=m.penalty(1.0), big_m=0.5)  # a low floor: M from the boxes
+    pairs = []
+    for kind in ("milp", "lp"):
+        tpl = TreeProgramTemplate(m.model, tree, chain.values, kind=kind, **settings)
+        for _ in range(4):
+            sc, so, vm = rng.uniform(8, 80), rng.uniform(-10, 80), rng.uniform(20, 27)
+            fixed = np.full((ni, 7), np.nan)
+            fixed[:, 0], fixed[:, 1] = rng.uniform(-2.5, 2.5, ni), rng.uniform(-2.5, 2.5, ni)
+            x0 = [sc, so, sc, vm, 0.0]
+            pairs.append((tpl.program(x0, fixed), build_tree_program(m.model, tree, x0, chain.values, kind=kind,
+                                                                     fixed_controls=fixed, **settings)))
+    for got, ref in pairs:  # compared after all were made: a later root must not change an earlier program
+        for a, b in zip(_program_arrays(got), _program_arrays(ref)):
+            np.testing.assert_array_equal(a, b)
+    cache = TemplateCache()
+    a = cache(m.model, tree, chain.values, kind="milp", **settings)
+    assert cache(m.model, tree, chain.values, kind="milp", **settings) is a and len(cache) == 1
+    assert cache(m.model, tree, chain.values, kind="lp", **settings) is not a and len(cache) == 2
+    assert cache(m.model, tree, chain.values, kind="milp", **{**settings, "big_m": 100.0}) is not a
+    assert len(pickle.loads(pickle.dumps(cache))) == 0  # a copy sent elsewhere starts empty
+    tv = LinearDCOC(lambda t: np.array([[1.0 + 0.01 * t]]), [[1.0]], Box([-5.0], [5.0]), Box([-1.0], [1.0]))
+    walk = MarkovChain(np.array([-0.5, 0.5]), np.array([[0.5, 0.5], [0.5, 0.5]]))
+    n_before = len(cache)
+    cache(tv, build_tree(walk, 0, 4), walk.values, t0=3, kind="milp")
+    assert len(cache) == n_before  # a time-varying model's template depends on t0: not kept

@@ -73,6 +73,7 @@ class LinearDCOC(ConstrainedModel):
         self._Babs = None if B_abs is None else as_fn(B_abs, "B_abs", check((n, p)))
         # A, B, B_abs, G and U the same at every t (d_t may still vary): what a kept solver model needs
         self.constant_structure = not any(is_time_varying(v) for v in (A, B, B_abs, G, U))
+        self.time_invariant = self.constant_structure and not is_time_varying(d)  # every step_data(t) alike
         self._init_sets(n, p, G, U, scale, feasibility_tol, integer_controls, name)
 
     # -- time steps ------------------------------------------------------------------------------------------
@@ -131,6 +132,7 @@ class LinearDCOC(ConstrainedModel):
         other.__dict__.update(self.__dict__)
         other._G = halfspaces(G, self.n, "G")
         other.constant_structure = self.constant_structure and not is_time_varying(G)
+        other.time_invariant = self.time_invariant and not is_time_varying(G)
         other._G_constant = not is_time_varying(G)
         other._cache = {}
         other.name = name or f"{self.name} (G~)"

@@ -93,11 +93,13 @@ class RowBuilder:
     def __init__(self):
         self.rows, self.cols, self.vals, self.lo, self.hi = [], [], [], [], []
         self.r = 0
+        self.nnz = 0  # triplets so far: where the next :meth:`add` puts its values
 
     def add(self, rr, cc, vv) -> None:
         self.rows.append(np.asarray(rr, dtype=np.int64).ravel())
         self.cols.append(np.asarray(cc, dtype=np.int64).ravel())
         self.vals.append(np.asarray(vv, dtype=float).ravel())
+        self.nnz += self.vals[-1].size
 
     def bounds(self, lo, hi) -> None:
         """Bounds of the next rows (advances ``r`` by their number)."""

@@ -13,7 +13,7 @@ from ..disturbances import MarkovChain
 from ..mathprog.linear_model import LinearDCOC
 from ..mathprog.solver import HighsSolver
 from ..validation import check_int
-from .programs import build_tree_program
+from .programs import TemplateCache
 from .tree import TreeCache
 
 __all__ = ["SMPCController", "StepRecord", "TreeControllerLoop"]
@@ -87,6 +87,7 @@ class SMPCController(TreeControllerLoop):
         if not self.t_max > 0:
             raise ValueError(f"t_max must be > 0 seconds, got {self.t_max}")
         self.trees = TreeCache(self.chain, self.N, self.normalize_leaves)
+        self.templates = TemplateCache()  # the programs' x0-free parts, per tree (and t for a time-varying model)
         self.milp = HighsSolver(time_limit=self.t_max)
         self.lp = HighsSolver()
 
@@ -94,11 +95,11 @@ class SMPCController(TreeControllerLoop):
         t_start = time.perf_counter()
         tree = self.trees(int(w))
         args = dict(t0=int(t), E=self.E, big_m=self.big_m, beta=self.beta)
-        prog = build_tree_program(self.model, tree, x, self.chain.values, kind="milp", **args)
+        prog = self.templates(self.model, tree, self.chain.values, kind="milp", **args).program(x)
         out = self.milp.solve(prog)
         used = "milp"
         if out.status == "time_limit" or not out.has_solution:  # Steps 7-9 and 13
-            prog = build_tree_program(self.model, tree, x, self.chain.values, kind="lp", **args)
+            prog = self.templates(self.model, tree, self.chain.values, kind="lp", **args).program(x)
             lp = self.lp.solve(prog)
             if not lp.has_solution:
                 raise RuntimeError(f"both MILP (5.27) ({out.message}) and LP (5.41) ({lp.message}) failed at t = {t}")

@@ -23,7 +23,7 @@ from ..models.driving_smpc import (A_MAX, A_MIN, gap_bound, lane_change_model, l
 from ..result import Status
 from ..validation import check_int, check_number
 from .controller import StepRecord, TreeControllerLoop
-from .programs import build_tree_program
+from .programs import TemplateCache
 from .tree import ScenarioTree, TreeCache
 
 __all__ = ["LaneChangeSMPC", "HybridLaneSMPC", "cruise_acceleration", "cruise_tree_accelerations"]
@@ -77,6 +77,7 @@ class _DrivingSMPCBase(TreeControllerLoop):
         # the one-lane MILPs (2 states): HiGHS's presolve and restarts cost up to 1.4 s on them, 20-40 ms without
         self.small = HighsSolver(options={"presolve": "off"})
         self._models = {}
+        self.templates = TemplateCache()  # the programs' x0-free parts, per model and tree
 
     def _with_big(self, factory, tree: ScenarioTree, gaps, vm):
         """The model of ``factory`` with M = gap_bound for this root (cached per M)."""
@@ -86,9 +87,9 @@ class _DrivingSMPCBase(TreeControllerLoop):
             self._models[key] = factory(self.v_min, self.v_max, big=big)
         return self._models[key]
 
-    def _solve(self, m, tree, x0, kind, solver, **extra):
-        prog = build_tree_program(m.model, tree, x0, self.chain.values, kind=kind, E=m.E, beta=m.weights(self.beta_a),
-                                  links=m.links, big_m=100.0, **extra)
+    def _solve(self, m, tree, x0, kind, solver):
+        prog = self.templates(m.model, tree, self.chain.values, kind=kind, E=m.E, beta=m.weights(self.beta_a),
+                              links=m.links, big_m=100.0).program(x0)
         return prog, solve_from_zero(prog, solver)
 
 
@@ -189,9 +190,8 @@ class HybridLaneSMPC(_DrivingSMPCBase):
         fixed = np.full((a1.size, 7), np.nan)
         fixed[:, 0], fixed[:, 1] = a1, a2
         choice = self._with_big(lane_choice_model, tree, (sc, so), vm)
-        prog = build_tree_program(choice.model, tree, [sc, so, sc, vm, 0.0], self.chain.values, kind="milp",
-                                  E=choice.E, links=choice.links, penalty=choice.penalty(self.beta_l),
-                                  fixed_controls=fixed, big_m=100.0)
+        prog = self.templates(choice.model, tree, self.chain.values, kind="milp", E=choice.E, links=choice.links,
+                              penalty=choice.penalty(self.beta_l), big_m=100.0).program([sc, so, sc, vm, 0.0], fixed)
         out = solve_from_zero(prog, self.milp)
         if out.status == "time_limit" or not out.has_solution:  # Steps 19-21
             u, used = np.array([a1[0], 0.0]), "lane-1"

@@ -11,12 +11,13 @@ sum_eta leaf_mass_eta delta_eta + beta sum_eta 1' gamma_eta.
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 from ..mathprog.linear_model import LinearDCOC
 from ..mathprog.programs import Program, RowBuilder
 from .tree import ScenarioTree
 
-__all__ = ["build_tree_program", "TreeProgram"]
+__all__ = ["build_tree_program", "TreeProgram", "TreeProgramTemplate", "TemplateCache"]
 
 
 class TreeProgram(Program):
@@ -64,9 +65,10 @@ def _tree_columns(tree: ScenarioTree, n: int, p: int, kind: str, weights: np.nda
     return inner, slot, (xo, uo, do, go), has_g, nv, c, col_lo, col_hi, integ
 
 
-def _tree_dynamics_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, t0: int, x0h, Wv, E, slot, offsets):
-    """x_eta - A x_pre(eta) - B u_pre(eta) = d + E w_pre(eta) (normalized; + A x0 where the parent is the root),
-    one block of n rows per node eta = 1..N. Returns the row indices (N, n)."""
+def _tree_dynamics_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, t0: int, Wv, E, slot, offsets):
+    """x_eta - A x_pre(eta) - B u_pre(eta) = d + E w_pre(eta) (normalized; the term A x0 of the root's children is
+    added by :meth:`TreeProgramTemplate.program`), one block of n rows per node eta = 1..N (the first rows). Returns
+    the row indices (N, n)."""
     n, p, N = model.n, model.p, tree.N
     xo, uo, _, _ = offsets
     add = rb.add
@@ -90,7 +92,6 @@ def _tree_dynamics_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, t
         add(dyn[sel][:, ii], uo + slot[pr][:, None] * p + jj[None, :],
             np.broadcast_to(-s.B[ii, jj], (sel.size, ii.size)))
         rhs[sel] = s.d + (Wv[tree.w[pr]] @ E.T) * model.O
-        rhs[sel[~nonroot]] += s.A @ x0h
     rb.bounds(rhs, rhs)
     return dyn
 
@@ -117,13 +118,15 @@ def tree_big_m(model: LinearDCOC, tree: ScenarioTree, t0: int, x0h, Wv, E, big_m
     return out
 
 
-def _tree_state_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, t0: int, offsets, big_m) -> None:
-    """C x_eta - M delta_eta <= b for every node eta = 1..N (``big_m``: None for the LP, where M = 1, or the
-    per-node M of :func:`tree_big_m` for the MILP)."""
+def _tree_state_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, t0: int, offsets, milp: bool) -> list:
+    """C x_eta - M delta_eta <= b for every node eta = 1..N (M = 1 for the LP; for the MILP the per-node M of
+    :func:`tree_big_m`, filled in per root by :meth:`TreeProgramTemplate.program`). Returns, for the MILP, the
+    blocks of M coefficients as (first triplet, nodes, rows per node)."""
     n = model.n
     xo, _, do, _ = offsets
     eta = np.arange(1, tree.N + 1)
     t_node = t0 + tree.depth[eta]
+    blocks = []
     for t in np.unique(t_node):
         s = model.step_data(int(t))
         sel = eta[t_node == t]
@@ -132,9 +135,12 @@ def _tree_state_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, t0: 
         rr = rb.r + np.arange(sel.size)[:, None] * m
         rb.add(rr + ii[None, :], xo + (sel[:, None] - 1) * n + jj[None, :],
                np.broadcast_to(s.Cs[ii, jj], (sel.size, ii.size)))
-        coef = -np.ones((sel.size, m)) if big_m is None else -np.stack([big_m[int(e)] for e in sel])
-        rb.add(rr + np.arange(m)[None, :], np.broadcast_to(do + sel[:, None] - 1, (sel.size, m)), coef)
+        if milp:
+            blocks.append((rb.nnz, sel, m))
+        rb.add(rr + np.arange(m)[None, :], np.broadcast_to(do + sel[:, None] - 1, (sel.size, m)),
+               -np.ones((sel.size, m)))
         rb.bounds(-np.inf, np.tile(s.bs, sel.size))
+    return blocks
 
 
 def _physical_rows(model: LinearDCOC, D: np.ndarray):
@@ -164,20 +170,22 @@ def _penalty_terms(model: LinearDCOC, beta, penalty):
     return np.concatenate(Px), np.concatenate(Pu), np.concatenate(wts)
 
 
-def _penalty_rows(rb: RowBuilder, model: LinearDCOC, inner, x0, offsets, Px, Pu) -> None:
+def _penalty_rows(rb: RowBuilder, model: LinearDCOC, inner, offsets, Px, Pu) -> list:
     """gamma >= P_x x_eta + P_u u_eta and gamma >= -(P_x x_eta + P_u u_eta) for every inner node and term
-    (x_eta0 = x0 is a constant); node-major, term-minor, as the columns."""
+    (x_eta0 = x0 is a constant: its rows' bounds are set per root by :meth:`TreeProgramTemplate.program`);
+    node-major, term-minor, as the columns. Returns (sign, rows) of the root's rows."""
     n, p = model.n, model.p
     xo, uo, _, go = offsets
     K = Px.shape[0]
     Pxh, off = _physical_rows(model, Px)
     ni = inner.size
     const = np.zeros((ni, K))  # the part of P_x x_eta that is not a variable
-    const[inner == 0] = Px @ x0
     const[inner != 0] = -off
     g = go + np.arange(ni * K).reshape(ni, K)
+    root = []
     for sign in (1.0, -1.0):
         rows = rb.r + np.arange(ni * K).reshape(ni, K)
+        root.append((sign, rows[inner == 0].ravel()))
         ii, jj = np.nonzero(Pu)
         rb.add(rows[:, ii], uo + np.arange(ni)[:, None] * p + jj[None, :], np.broadcast_to(sign * Pu[ii, jj],
                                                                                             (ni, ii.size)))
@@ -188,6 +196,7 @@ def _penalty_rows(rb: RowBuilder, model: LinearDCOC, inner, x0, offsets, Px, Pu)
                    np.broadcast_to(sign * Pxh[ii, jj], (nr.size, ii.size)))
         rb.add(rows, g, -np.ones((ni, K)))
         rb.bounds(-np.inf, -sign * const)
+    return root
 
 
 def _link_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, offsets, slot, links) -> None:
@@ -212,6 +221,101 @@ def _link_rows(rb: RowBuilder, model: LinearDCOC, tree: ScenarioTree, offsets, s
     rb.bounds(-np.inf, np.tile(h + off, N))
 
 
+class TreeProgramTemplate:
+    """MILP (5.27) (``kind="milp"``) or LP (5.41) (``"lp"``) on ``tree`` with everything that does not depend on
+    the root state x0 assembled once: :meth:`program` completes it for an x0 (the term A x0 of the root's children,
+    the big-M of every node from x0's reachable boxes, the root's penalty rows, fixed controls). A closed loop that
+    meets the same tree again (the trees depend on w only) builds each program in a fraction of the time.
+    Arguments as :func:`build_tree_program`."""
+
+    def __init__(self, model: LinearDCOC, tree: ScenarioTree, w_values, *, t0: int = 0, kind: str = "milp", E=None,
+                 big_m: float = 100.0, beta=0.0, penalty=None, links=None):
+        if kind not in ("milp", "lp"):
+            raise ValueError(f"kind must be 'milp' or 'lp', got {kind!r}")
+        if tree.N < 1:
+            raise ValueError("the tree needs at least one node besides the root")
+        n, p, N = model.n, model.p, tree.N
+        Wv = np.asarray(w_values, dtype=float).reshape(-1, 1) if np.ndim(w_values) == 1 else np.asarray(w_values,
+                                                                                                          float)
+        E = np.eye(n) if E is None else np.asarray(E, dtype=float).reshape(n, -1)
+        if E.shape[1] != Wv.shape[1]:
+            raise ValueError(f"E must have shape (n, q) = ({n}, {Wv.shape[1]}), got {E.shape}")
+        Px, Pu, weights = _penalty_terms(model, beta, penalty)
+        inner, slot, offsets, has_g, nv, c, col_lo, col_hi, integ = _tree_columns(tree, n, p, kind, weights,
+                                                                                  model.integer_mask)
+        _, uo, do, go = offsets
+        ni = inner.size
+        rb = RowBuilder()
+        dyn = _tree_dynamics_rows(rb, model, tree, t0, Wv, E, slot, offsets)
+        rb.controls([model.step_data(int(t)) for t in t0 + tree.depth[inner]], uo + np.arange(ni) * p, col_lo,
+                    col_hi)  # controls of the inner nodes
+        root_penalty = _penalty_rows(rb, model, inner, offsets, Px, Pu) if has_g else []
+        if links is not None:
+            _link_rows(rb, model, tree, offsets, slot, links)
+        m_blocks = _tree_state_rows(rb, model, tree, t0, offsets, kind == "milp")
+        eta = np.arange(1, N + 1)
+        pre = tree.parent[1:]
+        nr = np.nonzero(pre > 0)[0]  # delta_pre - delta_eta <= 0
+        if nr.size:
+            k = np.arange(nr.size)
+            rb.add(rb.r + k, do + pre[nr] - 1, np.ones(nr.size))
+            rb.add(rb.r + k, do + eta[nr] - 1, -np.ones(nr.size))
+            rb.bounds(-np.inf, np.zeros(nr.size))
+        rows, cols, vals = (np.concatenate(v) for v in (rb.rows, rb.cols, rb.vals))
+        # the matrix's structure once, and where each triplet's value sits in it (no triplet repeats a position)
+        order = sp.csr_matrix((np.arange(1.0, vals.size + 1.0), (rows, cols)), shape=(rb.r, nv))
+        if order.nnz != vals.size:
+            raise AssertionError("tree program: two coefficients at one position")
+        taken = order.data.astype(np.int64) - 1
+        self.slot_of = np.empty(vals.size, dtype=np.int64)
+        self.slot_of[taken] = np.arange(vals.size)
+        self.A = sp.csr_matrix((vals[taken], order.indices, order.indptr), shape=(rb.r, nv))
+        self.row_lo, self.row_hi = np.concatenate(rb.lo), np.concatenate(rb.hi)
+        self.model, self.tree, self.t0, self.kind, self.Wv, self.E, self.big_m = model, tree, t0, kind, Wv, E, big_m
+        self.c, self.col_lo, self.col_hi, self.integ = c, col_lo, col_hi, integ
+        self.inner, self.slot, self.offsets, self.nv, self.Px, self.Pu, self.has_g = (inner, slot, offsets, nv,
+                                                                                      Px, Pu, has_g)
+        self.dyn, self.m_blocks, self.root_penalty = dyn, m_blocks, root_penalty
+        self.root_children = np.nonzero(pre == 0)[0]
+
+    def program(self, x0, fixed_controls=None) -> TreeProgram:
+        """The program from the root state ``x0`` (the caller's units); ``fixed_controls`` as in
+        :func:`build_tree_program`."""
+        model, tree, t0 = self.model, self.tree, self.t0
+        ni, p = self.inner.size, model.p
+        x0 = np.asarray(x0, dtype=float)
+        x0h = model.normalize(x0)
+        lo, hi = self.row_lo.copy(), self.row_hi.copy()
+        r = self.dyn[self.root_children].ravel()
+        lo[r] += np.tile(model.step_data(int(t0)).A @ x0h, self.root_children.size)
+        hi[r] = lo[r]
+        for sign, rows in self.root_penalty:
+            hi[rows] = -sign * np.tile(self.Px @ x0, rows.size // self.Px.shape[0])
+        A = self.A
+        if self.m_blocks:
+            data = A.data.copy()
+            M = tree_big_m(model, tree, t0, x0h, self.Wv, self.E, self.big_m)
+            for first, sel, m in self.m_blocks:
+                data[self.slot_of[first:first + sel.size * m]] = -np.stack([M[int(e)] for e in sel]).ravel()
+            A = sp.csr_matrix((data, A.indices, A.indptr), shape=A.shape)
+        col_lo, col_hi = self.col_lo, self.col_hi
+        if fixed_controls is not None:
+            fx = np.asarray(fixed_controls, dtype=float)
+            if fx.shape != (ni, p):
+                raise ValueError(f"fixed_controls must have shape (inner nodes, p) = ({ni}, {p}), got {fx.shape}")
+            k, j = np.nonzero(~np.isnan(fx))
+            uo = self.offsets[1]
+            col_lo, col_hi = col_lo.copy(), col_hi.copy()
+            col_lo[uo + k * p + j] = col_hi[uo + k * p + j] = fx[k, j]
+        prog = TreeProgram(self.kind, tree.N, 1, self.c, A, lo, hi, col_lo, col_hi, self.integ, model.n, p,
+                           self.has_g, self.dyn.astype(np.int64), np.zeros(1, dtype=np.int64), -1)
+        prog.n_inner = ni
+        prog.inner = self.inner
+        prog.point = _point_function(model, tree, t0, x0, x0h, self.Wv, self.E, self.slot, self.offsets, self.nv,
+                                     self.Px, self.Pu, fixed_controls)
+        return prog
+
+
 def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t0: int = 0, kind: str = "milp",
                        E=None, big_m: float = 100.0, beta=0.0, penalty=None, links=None,
                        fixed_controls=None) -> TreeProgram:
@@ -220,60 +324,54 @@ def build_tree_program(model: LinearDCOC, tree: ScenarioTree, x0, w_values, *, t
     beta : weight of gamma_eta >= |u_eta| in the objective, one number for every control or one per control
         (0: not penalized), as (5.27a) with the penalty of Section 5.5.2 or (5.51m).
     penalty : optional (P_x (k, n), P_u (k, p), weights (k,)): more terms weight * |P_x x_eta + P_u u_eta| for every
-        inner node (x_eta0 = x0), e.g. the lane-change penalty |l_eta - l_pre(eta)| of (5.60q)-(5.60r) with the
-        previous lane held in the state.
+        inner node (x_eta0 = x0 is a constant), e.g. the lane-change penalty |l_eta - l_pre(eta)| of (5.60q)-(5.60r)
+        with the previous lane held in the state.
     links : optional (D_x (r, n), D_u (r, p), h (r,)): D_x x_eta + D_u u_pre(eta) <= h for every node eta != eta0,
         e.g. (5.51h)-(5.51i) (caller's units).
     fixed_controls : optional (inner nodes, p) with NaN where free: controls fixed per node by their bounds, e.g.
         the per-lane accelerations of (5.60e) (node order: ``TreeProgram.inner``).
-    """
-    if kind not in ("milp", "lp"):
-        raise ValueError(f"kind must be 'milp' or 'lp', got {kind!r}")
-    if tree.N < 1:
-        raise ValueError("the tree needs at least one node besides the root")
-    n, p, N = model.n, model.p, tree.N
-    Wv = np.asarray(w_values, dtype=float).reshape(-1, 1) if np.ndim(w_values) == 1 else np.asarray(w_values, float)
-    E = np.eye(n) if E is None else np.asarray(E, dtype=float).reshape(n, -1)
-    if E.shape[1] != Wv.shape[1]:
-        raise ValueError(f"E must have shape (n, q) = ({n}, {Wv.shape[1]}), got {E.shape}")
-    Px, Pu, weights = _penalty_terms(model, beta, penalty)
-    inner, slot, offsets, has_g, nv, c, col_lo, col_hi, integ = _tree_columns(tree, n, p, kind, weights,
-                                                                              model.integer_mask)
-    _, uo, do, go = offsets
-    ni = inner.size
-    rb = RowBuilder()
-    x0 = np.asarray(x0, dtype=float)
-    x0h = model.normalize(x0)
-    dyn = _tree_dynamics_rows(rb, model, tree, t0, x0h, Wv, E, slot, offsets)
-    rb.controls([model.step_data(int(t)) for t in t0 + tree.depth[inner]], uo + np.arange(ni) * p, col_lo,
-                col_hi)  # controls of the inner nodes
-    if fixed_controls is not None:
-        fx = np.asarray(fixed_controls, dtype=float)
-        if fx.shape != (ni, p):
-            raise ValueError(f"fixed_controls must have shape (inner nodes, p) = ({ni}, {p}), got {fx.shape}")
-        k, j = np.nonzero(~np.isnan(fx))
-        col_lo[uo + k * p + j] = col_hi[uo + k * p + j] = fx[k, j]
-    if has_g:
-        _penalty_rows(rb, model, inner, x0, offsets, Px, Pu)
-    if links is not None:
-        _link_rows(rb, model, tree, offsets, slot, links)
-    _tree_state_rows(rb, model, tree, t0, offsets,
-                     tree_big_m(model, tree, t0, x0h, Wv, E, big_m) if kind == "milp" else None)
-    eta = np.arange(1, N + 1)
-    pre = tree.parent[1:]
-    nr = np.nonzero(pre > 0)[0]  # delta_pre - delta_eta <= 0
-    if nr.size:
-        k = np.arange(nr.size)
-        rb.add(rb.r + k, do + pre[nr] - 1, np.ones(nr.size))
-        rb.add(rb.r + k, do + eta[nr] - 1, -np.ones(nr.size))
-        rb.bounds(-np.inf, np.zeros(nr.size))
-    A = rb.matrix(nv)
-    prog = TreeProgram(kind, N, 1, c, A, np.concatenate(rb.lo), np.concatenate(rb.hi), col_lo, col_hi, integ, n, p,
-                       has_g, dyn.astype(np.int64), np.zeros(1, dtype=np.int64), -1)
-    prog.n_inner = ni
-    prog.inner = inner
-    prog.point = _point_function(model, tree, t0, x0, x0h, Wv, E, slot, offsets, nv, Px, Pu, fixed_controls)
-    return prog
+
+    One call of :class:`TreeProgramTemplate` and its :meth:`~TreeProgramTemplate.program`; a controller that
+    solves on the same trees again keeps the templates (:class:`TemplateCache`)."""
+    return TreeProgramTemplate(model, tree, w_values, t0=t0, kind=kind, E=E, big_m=big_m, beta=beta,
+                               penalty=penalty, links=links).program(x0, fixed_controls)
+
+
+def _frozen(v):
+    """A hashable stand-in for a setting (arrays by shape and bytes)."""
+    if isinstance(v, (tuple, list)):
+        return tuple(_frozen(x) for x in v)
+    if isinstance(v, np.ndarray):
+        return (v.shape, v.dtype.str, v.tobytes())
+    return v
+
+
+class TemplateCache:
+    """:class:`TreeProgramTemplate` s by (model, tree, settings), for controllers that meet the same trees again.
+    The model and the tree are held with their template, so that their ids stay theirs; a copy (a controller sent
+    to a Dask worker) starts empty. A time-varying model's template (it depends on t0) is built and not kept."""
+
+    def __init__(self):
+        self._templates = {}
+
+    def __getstate__(self):
+        return {"_templates": {}}
+
+    def __len__(self) -> int:
+        return len(self._templates)
+
+    def __call__(self, model: LinearDCOC, tree: ScenarioTree, w_values, *, t0: int = 0,
+                 **settings) -> TreeProgramTemplate:
+        if not getattr(model, "time_invariant", False):
+            return TreeProgramTemplate(model, tree, w_values, t0=t0, **settings)
+        key = (id(model), id(tree), _frozen(np.asarray(w_values, dtype=float)),
+               tuple(sorted((k, _frozen(np.asarray(v, dtype=float) if isinstance(v, (list, float, int)) else v))
+                            for k, v in settings.items())))
+        hit = self._templates.get(key)
+        if hit is None or hit.model is not model or hit.tree is not tree:
+            hit = TreeProgramTemplate(model, tree, w_values, **settings)  # t0 = 0: every step alike
+            self._templates[key] = hit
+        return hit
 
 
 def _point_function(model, tree, t0, x0, x0h, Wv, E, slot, offsets, nv, Px, Pu, fixed):
