@@ -122,3 +122,69 @@ def test_layered_pass_equals_global_sweeps():
     assert lay.info["sweeps_per_layer"] == [2] * 21  # one sweep per layer and one to confirm it
     with pytest.raises(ValueError, match="time component"):
         layered_value_iteration(p, g, 0)
+
+
+def _long_budget_problem():
+    """The budget problem with b in 0 .. 9: ten budget levels, V(a, b) = 6 - a + b, one Jacobi sweep per level."""
+    p, _ = _budget_problem()
+    return Problem(p.dynamics, Box([0.0, 0.0], [5.0, 9.0]), p.U, name="budget"), \
+        Grid([np.arange(6.0), np.arange(10.0)])
+
+
+def _interrupt_at(k, seen):
+    def cb(n, e):
+        seen.append(n)
+        if n == k:
+            raise KeyboardInterrupt
+    return cb
+
+
+@pytest.mark.parametrize("stage_axis", [None, 1])
+def test_an_interrupted_solve_resumes_where_it_stopped(stage_axis, tmp_path):
+    """Interrupted after 4 sweeps (or levels) and resumed from its checkpoint: the same values and count as one
+    uninterrupted solve, the resumed run making only the sweeps left; resuming a finished solve returns it. The
+    sweeps keep the frozen maximizers (i_th = 3) in the checkpoint, the per-level pass its values in a
+    memory-mapped file beside it (float32 here)."""
+    p, g = _long_budget_problem()
+    kw = dict(eps=0.5, i_th=3) if stage_axis is None else dict(stage_axis=1, values="float32")
+    whole = base_trajectory_vi(p, g, **kw)
+    a, b = np.meshgrid(np.arange(6.0), np.arange(10.0), indexing="ij")
+    np.testing.assert_allclose(whole.value, 6 - a + b)
+    ck, seen = tmp_path / "bt.npz", []
+    cut = base_trajectory_vi(p, g, checkpoint=ck, checkpoint_every=1e9, callback=_interrupt_at(4, seen), **kw)
+    assert cut.status == "interrupted" and cut.iterations == 4
+    later = []
+    rest = base_trajectory_vi(p, g, checkpoint=ck, resume=True, callback=lambda n, e: later.append(n), **kw)
+    assert rest.success and rest.iterations == whole.iterations and later == list(range(5, whole.iterations + 1))
+    np.testing.assert_array_equal(rest.values, whole.values)
+    again = base_trajectory_vi(p, g, checkpoint=ck, resume=True, **kw)
+    assert again.success and "resumed a finished" in again.message
+    np.testing.assert_array_equal(again.values, whole.values)
+    if stage_axis is not None:
+        assert isinstance(rest.values, np.memmap) and rest.values.dtype == np.float32
+    with pytest.raises(ValueError, match="other settings"):
+        base_trajectory_vi(p, g, checkpoint=ck, resume=True, **{**kw, "max_steps": 99})
+
+
+def test_a_damaged_level_checkpoint_is_refused(tmp_path):
+    p, g = _long_budget_problem()
+    ck = tmp_path / "bt.npz"
+    base_trajectory_vi(p, g, stage_axis=1, checkpoint=ck, callback=_interrupt_at(3, []))
+    values = tmp_path / "bt.npz.values.npy"
+    v = np.load(values, mmap_mode="r+")
+    v[7] = np.nan
+    v.flush()
+    del v
+    with pytest.raises(ValueError, match="NaN"):
+        base_trajectory_vi(p, g, stage_axis=1, checkpoint=ck, resume=True)
+    np.save(values, np.zeros(g.size, dtype=np.float32))
+    with pytest.raises(ValueError, match="expected float64"):
+        base_trajectory_vi(p, g, stage_axis=1, checkpoint=ck, resume=True)
+    values.write_bytes(b"short")
+    with pytest.raises(ValueError, match="cannot be opened"):
+        base_trajectory_vi(p, g, stage_axis=1, checkpoint=ck, resume=True)
+    values.unlink()
+    with pytest.raises(ValueError, match="cannot be opened"):
+        base_trajectory_vi(p, g, stage_axis=1, checkpoint=ck, resume=True)
+    fresh = base_trajectory_vi(p, g, stage_axis=1, checkpoint=ck)  # without resume: a new solve, a new file
+    assert fresh.success and values.exists()

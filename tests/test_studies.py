@@ -109,6 +109,44 @@ def test_interrupted_run_leaves_no_results(tmp_path):
         REGISTRY.pop("_boom")
 
 
+def test_an_interrupted_study_run_resumes_from_its_checkpoints(tmp_path, capsys):
+    """Ctrl-C inside a study's solve ends the run (no results from a solve cut short, the checkpoint kept); the
+    same command with --resume finishes it as one uninterrupted run would and removes the checkpoints."""
+    import numpy as np
+
+    from conftest import drift_problem
+    from dcoc import Grid, value_iteration
+
+    cut = {"at": None, "seen": []}
+
+    def solve(ctx):
+        def cb(n, e):
+            cut["seen"].append(n)
+            if n == cut["at"]:
+                raise KeyboardInterrupt
+        res = value_iteration(drift_problem(), Grid([np.arange(0.0, 11.0)]), sweep="jacobi", initial=0.0, eps=0.5,
+                              callback=cb, **ctx.solve_options("values"))
+        ctx.metric("iterations", res.nit)
+        ctx.metric("status", res.status)
+
+    register(Study("_resumable", "0", "test", {"iterations": None, "status": None}, solve))
+    try:
+        whole = run_study("_resumable", out=tmp_path / "whole", progress=False, log=lambda s: None)["metrics"]
+        assert whole["status"] == "converged" and whole["iterations"] > 5
+        out, cut["at"], cut["seen"] = tmp_path / "run", 3, []
+        args = ["run", "_resumable", "--no-progress", "--out", str(out)]
+        assert main(args + ["--checkpoint"]) == 130
+        assert "--resume continues" in capsys.readouterr().err
+        assert not (out / "results.json").exists() and (out / "checkpoints" / "values.npz").exists()
+        cut["at"], cut["seen"] = None, []
+        assert main(args + ["--resume"]) == 0
+        res = json.loads((out / "results.json").read_text())
+        assert res["metrics"] == whole and cut["seen"][0] == 4 and not (out / "checkpoints").exists()
+        assert any("resumed from its checkpoint" in n for n in res["notes"])
+    finally:
+        REGISTRY.pop("_resumable")
+
+
 def test_cli_lists_and_rejects(capsys):
     assert main(["studies"]) == 0
     out = capsys.readouterr().out

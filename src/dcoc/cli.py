@@ -55,6 +55,10 @@ def main(argv=None) -> int:
                      help="run on a Dask cluster: a scheduler's address, or 'local' for a LocalCluster here "
                           "(needs the extra dcoc[cluster]; the results are those of a local run)")
     run.add_argument("--workers", type=int, default=2, help="workers of --scheduler local (2)")
+    run.add_argument("--checkpoint", action="store_true",
+                     help="the long solves write checkpoints into OUT/checkpoints (removed when the run completes)")
+    run.add_argument("--resume", action="store_true",
+                     help="continue an interrupted --checkpoint run from OUT/checkpoints (same --out and --set)")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="replace one of the mode's settings (VALUE in JSON, e.g. runs=100 or grids=[2,3]; "
                           "repeatable); the run goes to results/STUDY-set unless --out is given")
@@ -153,7 +157,7 @@ def _run_command(args, REGISTRY, run_study) -> int:
                     print(f"dcoc: skipped {sid}: {why}", file=sys.stderr)
                     continue
                 run_study(sid, quick=args.quick, out=root / sid, progress=not args.no_progress,
-                          figure_format=args.format)
+                          figure_format=args.format, checkpoints=args.checkpoint, resume=args.resume)
         except KeyboardInterrupt:
             print("dcoc: interrupted; the studies finished so far keep their results files", file=sys.stderr)
             return 130
@@ -174,9 +178,11 @@ def _run_command(args, REGISTRY, run_study) -> int:
         return 2
     try:
         run_study(args.study, quick=args.quick, out=args.out, progress=not args.no_progress, overrides=overrides,
-                  figure_format=args.format)
+                  figure_format=args.format, checkpoints=args.checkpoint, resume=args.resume)
     except KeyboardInterrupt:
-        print("dcoc: interrupted; no results file was written", file=sys.stderr)
+        again = (" (the solves' checkpoints are kept: the same command with --resume continues)"
+                 if args.checkpoint or args.resume else "")
+        print(f"dcoc: interrupted; no results file was written{again}", file=sys.stderr)
         return 130
     except NotADirectoryError as exc:
         print(f"dcoc: {exc}", file=sys.stderr)

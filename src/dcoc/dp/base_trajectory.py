@@ -31,15 +31,18 @@ does not hit exactly (the resource axis always is): ``benchmarks/bench_level_pas
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
 
 from ..grid import Grid
 from ..interpolation import locate
+from ..io import SolutionFileError
 from ..kernels import corner_offsets
 from ..problem import Problem
-from .engine import Monitor, Passes, Tolerance, iterate
+from ..result import Status
+from .engine import Monitor, Passes, Tolerance, iterate, read_checkpoint, write_checkpoint
 from .result import VIResult
 from .settings import BaseTrajectorySettings, RunOptions, prepare_run
 
@@ -78,8 +81,8 @@ def _base_trajectories(problem: Problem, grid: Grid, base, max_steps: int):
 
 
 def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySettings | None = None, *,
-                       options: RunOptions | None = None, progress: bool = False, callback=None,
-                       **overrides) -> VIResult:
+                       options: RunOptions | None = None, progress: bool = False, callback=None, checkpoint=None,
+                       checkpoint_every: float = 60.0, resume: bool = False, **overrides) -> VIResult:
     """Base-trajectory VI on ``grid`` (time maximization, g = 1).
 
     settings : :class:`dcoc.dp.BaseTrajectorySettings`, or its fields as keywords: base_control (None: u = 0,
@@ -91,6 +94,9 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
         matrix-free pass per level, in chunks of ``chunk`` trajectories; ``nit`` is then the number of levels and
         i_th and initial have no effect; ``values='float32'`` halves the value array), max_steps, memory_limit,
         beyond_grid, backend.
+    options, or progress, callback, checkpoint, checkpoint_every, resume : the run options
+        (:class:`dcoc.dp.RunOptions`). A checkpoint of the sweeps holds V_n and the maximizers; one of the per-level
+        pass holds the number of final levels, its values being memory-mapped in ``CHECKPOINT.values.npy``.
     """
     from .value_iteration import check_problem_grid
 
@@ -98,7 +104,9 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
     if problem.constant_yield != 1.0:
         raise ValueError("base-trajectory VI is for time maximization (g = 1), Section 2.5")
     settings, options, backend = prepare_run(BaseTrajectorySettings, settings, overrides, "base_trajectory_vi",
-                                             options, dict(progress=progress, callback=callback))
+                                             options, dict(progress=progress, callback=callback,
+                                                           checkpoint=checkpoint, checkpoint_every=checkpoint_every,
+                                                           resume=resume))
     t_start = time.perf_counter()
     U = problem.U.points
     base_control = settings.base_control
@@ -147,6 +155,13 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
                 raise ValueError(f"sweep_axis must be a state index in 0 .. {grid.ndim - 1}, got {settings.sweep_axis}")
             order = np.argsort(points[:, settings.sweep_axis], kind="stable").astype(np.int64)
     best = np.zeros(grid.size, dtype=np.int64)
+    meta = _meta(problem, grid, settings, options)
+    errs, dvs = [], []
+    if options.resume and os.path.exists(options.checkpoint):  # V_n and the maximizers (frozen ones included)
+        arrays, it["n"], errs, dvs, _ = read_checkpoint(options.checkpoint, meta, {"V": it["V"], "best": best},
+                                                        resumable=settings.RESUMABLE)
+        it["V"], best = arrays["V"], arrays["best"]
+        it["other"] = it["V"] if settings.sweep == "inplace" else it["V"].copy()
     thresholds = _thresholds(settings.i_th, points)
     t_build = time.perf_counter() - t_start
 
@@ -158,14 +173,56 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
         it["n"] += 1
         return e, e
 
-    monitor = Monitor(options, settings.max_iter, 0, "base-trajectory VI")
+    monitor = Monitor(options, settings.max_iter, it["n"], "base-trajectory VI",
+                      lambda: {"V": it["V"], "best": best}, meta)
+    monitor.errs, monitor.dvs = errs, dvs
     stop = Tolerance(settings.eps, settings.threshold, strict=True, label="max |V_n - V_n-1|", unit="sweeps")
-    status, message, n = iterate(step, stop, n0=0, max_iter=settings.max_iter, monitor=monitor)
+    if errs and stop(it["n"], errs[-1]) is not None:  # a checkpoint of a finished solve: returned as it is
+        (status, message), n = stop(it["n"], errs[-1]), it["n"]
+        message = f"resumed a finished solve: {message}"
+    else:
+        status, message, n = iterate(step, stop, n0=it["n"], max_iter=settings.max_iter, monitor=monitor)
     info = {"solver": "base_trajectory_vi", "grid_shape": list(grid.shape), "trajectory_states": int(K),
             "switch_controls": int(M), "build_s": round(t_build, 3), "problem": problem.name}
     return VIResult(problem=problem, grid=grid, values=it["V"], status=status, message=message, nit=n,
                     max_error=np.asarray(monitor.errs), delta_v=np.asarray(monitor.dvs),
                     wall_time=time.perf_counter() - t_start, settings=settings.record(), info=info)
+
+
+def _meta(problem: Problem, grid: Grid, settings, options) -> dict:
+    """What a checkpoint of base-trajectory VI records, and a resuming run must match."""
+    return {"solver": "base_trajectory_vi", "problem": problem.name, "grid_shape": list(grid.shape),
+            "states": int(grid.size), "settings": settings.record(),
+            "fingerprint": problem.fingerprint() if options.checkpoint is not None else None}
+
+
+def _level_values(grid: Grid, settings, options, meta: dict):
+    """The value array of the per-level pass, the levels already final and the longest base trajectory so far.
+    In memory without a checkpoint. With one, the values are memory-mapped in ``CHECKPOINT.values.npy`` (a .npy
+    file, written level by level and flushed before each checkpoint records how many levels are final): a resumed
+    pass starts at the first level not final, and a grid whose values exceed the free memory still runs, the
+    operating system paging the file."""
+    if options.checkpoint is None:
+        return np.zeros(grid.size, dtype=settings.values), 0, 0
+    path = os.fspath(options.checkpoint)
+    values_path = f"{path}.values.npy"
+    longest = {"longest": np.zeros(1, dtype=np.int64)}
+    if options.resume and os.path.exists(path):
+        arrays, n0, _, _, _ = read_checkpoint(path, meta, longest, resumable=settings.RESUMABLE)
+        try:
+            V = np.load(values_path, mmap_mode="r+")
+        except Exception as exc:  # missing, truncated or not a .npy file
+            raise SolutionFileError(f"checkpoint {path}: its values file {values_path} cannot be opened: "
+                                    f"{type(exc).__name__}: {exc}") from None
+        if V.shape != (grid.size,) or V.dtype != np.dtype(settings.values):
+            raise SolutionFileError(f"checkpoint {path}: {values_path} holds {V.dtype} {V.shape}, expected "
+                                    f"{settings.values} ({grid.size},)")
+        for lo in range(0, grid.size, 1 << 26):
+            if not np.isfinite(V[lo:lo + (1 << 26)]).all():
+                raise SolutionFileError(f"checkpoint {path}: {values_path} holds NaN or inf")
+        return V, n0, int(arrays["longest"][0])
+    write_checkpoint(path, longest, 0, [], [], meta)  # before the values file is emptied: no stale level count
+    return np.lib.format.open_memmap(values_path, mode="w+", dtype=settings.values, shape=(grid.size,)), 0, 0
 
 
 def _thresholds(i_th, points: np.ndarray) -> np.ndarray:
@@ -209,7 +266,10 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
         raise ValueError("stage_axis needs a constant base control (the base trajectory must keep the level)")
     U_switch = np.ascontiguousarray(problem.U.points[switch], dtype=np.float64)
     levels = grid.axes[axis]
-    V = np.zeros(grid.size, dtype=settings.values)
+    meta = _meta(problem, grid, settings, options)
+    V, n0, longest = _level_values(grid, settings, options, meta)
+    mapped = V
+    V = np.asarray(V)  # the kernels take a plain array (a view of the mapped file where there is one)
     others = [i for i in range(grid.ndim) if i != axis]
     slice_shape = tuple(grid.shape[i] for i in others)
     slice_size = int(np.prod(slice_shape))
@@ -224,7 +284,7 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
             pts[:, i] = grid.axes[i][sub[j]]
         return flat.astype(np.int64), pts
 
-    state = {"m": 0, "longest": 0}
+    state = {"m": n0, "longest": longest}
 
     def step():
         m = state["m"]
@@ -247,14 +307,23 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
         state["m"] += 1
         return 0.0, 0.0
 
+    def saved():
+        """The checkpoint's arrays, once the levels it counts are on disk."""
+        mapped.flush()
+        return {"longest": np.array([state["longest"]], dtype=np.int64)}
+
     n_levels = len(levels)
-    monitor = Monitor(options, n_levels, 0, "base-trajectory VI levels", unit="level")
+    monitor = Monitor(options, n_levels, n0, "base-trajectory VI levels", saved, meta, unit="level")
+    monitor.errs, monitor.dvs = [0.0] * n0, [0.0] * n0
     stop = Passes(n_levels, f"exact after one pass per level of state {axis} ({n_levels} levels)")
-    status, message, n = iterate(step, stop, n0=0, max_iter=n_levels, monitor=monitor)
+    if n0 >= n_levels:
+        status, message, n = Status.CONVERGED, f"resumed a finished pass: {stop.message}", n0
+    else:
+        status, message, n = iterate(step, stop, n0=n0, max_iter=n_levels, monitor=monitor)
     compiled = getattr(backend, "can_compile_set", None)
     info = {"solver": "base_trajectory_vi", "grid_shape": list(grid.shape), "problem": problem.name,
             "longest_base_trajectory": state["longest"], "switch_controls": int(len(switch)), "matrix_free": True,
             "compiled": bool(problem.jit_dynamics is not None and compiled is not None and compiled(problem.G))}
-    return VIResult(problem=problem, grid=grid, values=V, status=status, message=message, nit=n,
+    return VIResult(problem=problem, grid=grid, values=mapped, status=status, message=message, nit=n,
                     max_error=np.zeros(n), delta_v=np.zeros(n), wall_time=time.perf_counter() - t_start,
                     settings=settings.record(), info=info)

@@ -9,6 +9,8 @@ solver that wrote it, its settings, and the shape, dtype and finiteness of every
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import json
 import math
 import os
@@ -23,9 +25,22 @@ from ..progress import bar
 from ..result import Status
 
 __all__ = ["Tolerance", "ModifiedTolerance", "Passes", "Monitor", "iterate", "write_checkpoint", "read_checkpoint",
-           "CHECKPOINT_FORMAT"]
+           "CHECKPOINT_FORMAT", "interrupts_propagate"]
 
 CHECKPOINT_FORMAT = 2
+_PROPAGATE = contextvars.ContextVar("dcoc_interrupts_propagate", default=False)
+
+
+@contextlib.contextmanager
+def interrupts_propagate():
+    """Inside this block Ctrl-C ends a solve by raising KeyboardInterrupt again (after its final checkpoint), where
+    it would otherwise return the last iterate with status 'interrupted': for callers, such as a study run, that
+    must not go on with an unfinished solve."""
+    token = _PROPAGATE.set(True)
+    try:
+        yield
+    finally:
+        _PROPAGATE.reset(token)
 
 
 @dataclass(frozen=True)
@@ -140,7 +155,8 @@ class Monitor:
 def iterate(step: Callable[[], tuple], stop, *, n0: int, max_iter: int, monitor: Monitor):
     """Call ``step() -> (max |e|, signed Delta V)`` until ``stop(n, max |e|)`` gives a status, ``max_iter`` steps
     are done, or Ctrl-C. Appends to ``monitor.errs`` / ``monitor.dvs`` and runs ``monitor.after`` after each step;
-    writes the final checkpoint. Returns (status, message, n)."""
+    writes the final checkpoint. Returns (status, message, n); Ctrl-C raises again inside
+    :func:`interrupts_propagate`."""
     status, message = stop.exhausted(max_iter)
     n = n0
     with monitor:
@@ -158,6 +174,9 @@ def iterate(step: Callable[[], tuple], stop, *, n0: int, max_iter: int, monitor:
         except KeyboardInterrupt:
             status, message = Status.INTERRUPTED, f"interrupted after {n} iterations; the last completed iterate " \
                                                   "is kept"
+            if _PROPAGATE.get():
+                monitor.final(n, status)
+                raise
         monitor.final(n, status)
     return status, message, n
 

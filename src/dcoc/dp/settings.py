@@ -193,6 +193,8 @@ class BaseTrajectorySettings(_Iterative):
     steps); the interpolation sums in float64 with weights summing to 1, so after L levels the values differ from
     the float64 pass by at most L such roundings."""
 
+    RESUMABLE = _Iterative.RESUMABLE + ("chunk", "memory_limit")
+
     def __post_init__(self):
         super().__post_init__()
         check_choice(self.values, "values", ("float64", "float32"))

@@ -7,6 +7,7 @@ import json
 import math
 import os
 import re
+import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +36,19 @@ class StudyRun:
     figure_data: dict = field(default_factory=dict)
     log: Callable[[str], None] = print
     figure_format: str = "png"
+    checkpoints: Path | None = None  # the folder of the long solves' checkpoints (dcoc run --checkpoint)
+    resume: bool = False  # continue those solves from their checkpoints (dcoc run --resume)
+
+    def solve_options(self, name: str) -> dict:
+        """The run keywords of the long solve ``name``: this run's progress setting and, with ``dcoc run
+        --checkpoint`` or ``--resume``, its checkpoint CHECKPOINTS/NAME.npz (continued where one is there)."""
+        if self.checkpoints is None:
+            return {"progress": self.progress}
+        self.checkpoints.mkdir(parents=True, exist_ok=True)
+        path = self.checkpoints / f"{name}.npz"
+        if self.resume and path.exists():
+            self.note(f"the solve {name} was resumed from its checkpoint: its time counts the resumed part only")
+        return {"progress": self.progress, "checkpoint": path, "resume": self.resume}
 
     def metric(self, key: str, value) -> None:
         self.metrics[key] = _plain(value)
@@ -268,11 +282,13 @@ def _fmt(v, width: int = 36) -> str:
 
 def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None = None, progress: bool = True,
               log: Callable[[str], None] = print, overrides: Mapping | None = None,
-              figure_format: str = "png") -> dict:
+              figure_format: str = "png", checkpoints: bool = False, resume: bool = False) -> dict:
     """Run a study and write DIR/results.json (atomically, last) and its figures; returns the results dict.
     ``overrides`` replaces some of the mode's settings (``dcoc run STUDY --set KEY=VALUE``); results.json records
     them, and such a run goes to results/STUDY-set (results/STUDY-quick-set) unless ``out`` is given, so that it
-    never replaces a run of the study's own settings."""
+    never replaces a run of the study's own settings. ``checkpoints``: the long solves write checkpoints into
+    DIR/checkpoints, and ``resume`` (which implies it) continues an interrupted run from them; the folder is removed
+    once results.json is written. Ctrl-C ends the run (after the solve's checkpoint) and writes no results."""
     if study_id not in REGISTRY:
         raise KeyError(f"unknown study {study_id!r}; known: {', '.join(sorted(REGISTRY))}")
     study = REGISTRY[study_id]
@@ -287,7 +303,8 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"--out {out} is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    run = StudyRun(quick=quick, out=out, progress=progress, log=log, config=config, figure_format=figure_format)
+    run = StudyRun(quick=quick, out=out, progress=progress, log=log, config=config, figure_format=figure_format,
+                   checkpoints=out / "checkpoints" if checkpoints or resume else None, resume=resume)
     run.settings["config"] = dict(run.config)
     if overrides:
         run.settings["overrides"] = dict(overrides)
@@ -296,8 +313,11 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
     executor = current_executor()
     if executor.name != "local":
         run.settings["cluster"] = {"executor": executor.name, "workers": len(executor.workers)}
+    from ..dp.engine import interrupts_propagate
+
     t0 = time.perf_counter()
-    study.run(run)
+    with interrupts_propagate():  # never results from a solve cut short
+        study.run(run)
     wall = time.perf_counter() - t0
     # a key the run did not compute is written as null and named, never a reason to lose what it did compute: a run
     # with overrides may leave out what the keys need (a grid left out of rocket-attitude's ``grids``); in a run of
@@ -324,6 +344,8 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
     tmp = out / ".results.json.tmp"
     tmp.write_text(json.dumps(results, indent=2, allow_nan=False))
     os.replace(tmp, out / "results.json")
+    if run.checkpoints is not None and run.checkpoints.exists():  # the run is complete: nothing left to resume
+        shutil.rmtree(run.checkpoints)
     log(format_table(study, run.metrics, quick))
     for n in run.notes:
         log(f"  note: {n}")

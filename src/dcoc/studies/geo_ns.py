@@ -59,7 +59,7 @@ def run(ctx: StudyRun) -> None:
                         ephemeris="astropy builtin", interpolation="linear")
     _perturbation_orders(ctx)
     results = {"bt": base_trajectory_vi(problem, grid, stage_axis=2, i_th=30, max_steps=2 * model.horizon // STEPS,
-                                        progress=ctx.progress),
+                                        **ctx.solve_options("values_bt")),
                "vi": layered_value_iteration(problem, grid, 3, eps=1e-3)}
     runs = {}
     for name, r in results.items():

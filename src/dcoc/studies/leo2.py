@@ -47,12 +47,12 @@ def _lifetime_days(problem, policy, max_days) -> float:
     return traj.exit_time * DT2 / DAY
 
 
-def _dp(problem, q0, gain, cfg, op=None):
+def _dp(problem, q0, gain, cfg, op=None, run_options=None):
     grid = leo2_grid(q0)
     if op is None:
         op, _ = build_operator(problem, grid, beyond_grid=BEYOND_GRID)
     return value_iteration(problem, grid, initial=1.0, eps=EPS, gain=gain, max_iter=cfg["dp_max_iter"],
-                           operator=op, hold_k0=False), op
+                           operator=op, hold_k0=False, **(run_options or {})), op
 
 
 def _adp(problem, n_lhs, gain, cfg):
@@ -82,7 +82,7 @@ def run(ctx: StudyRun) -> None:
                         x0="circular 300 km, m = 4.04 kg", max_days=cfg["max_days"])
     for label, q0 in zip(Q0, cfg["q0"]):
         t0 = time.perf_counter()
-        res, op = _dp(problem, q0, 1.0, cfg)
+        res, op = _dp(problem, q0, 1.0, cfg, run_options=ctx.solve_options(f"values_dp_q{label}"))
         tcomp = time.perf_counter() - t0
         ctx.metric(f"lifetime_dp_q{label}_days", _lifetime_days(problem, res.policy(), cfg["max_days"]))
         ctx.metric(f"tcomp_h_dp_q{label}", tcomp / 3600.0)

@@ -70,7 +70,7 @@ def run(ctx: StudyRun) -> None:
             ctx.metric(f"tcomp_s_{name}", None)
             continue
         res = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=BURN_STEPS + 5, values=dtype,
-                                 progress=ctx.progress)
+                                 **ctx.solve_options(f"values_{name}"))
         ctx.metric(f"grid_{name}", list(grid.shape))
         ctx.metric(f"tcomp_s_{name}", round(res.wall_time, 1))
         ctx.metric(f"longest_base_trajectory_steps_{name}", res.info["longest_base_trajectory"])
