@@ -162,13 +162,14 @@ def lane_state_model(v_min: float = V_MIN, v_max: float = V_MAX, *, big: float =
     2's; lambda_0 = 0), s_i' = s_i + dt (v_i - v_m) (5.46), v_m' = v_m + dt a_m (5.47), and the gap of (5.53) on
     the lane the ego is in by two big-M rows,
 
-        s_1 - 0.5 v_m >= -M lambda,   s_2 - 0.5 v_m >= -M (1 - lambda),   M = big + 0.5 v_max,
+        s_1 - 0.5 v_m >= -M lambda,   s_2 - 0.5 v_m >= -M (1 - lambda),   M = big + 0.5 v_max + margin,
 
     with the speed rows (5.54). ``big`` bounds |s_i| at every node (:func:`gap_bound`), so a row is slack in the
     other lane. For lambda in {0, 1}, as l is binary in the MILP, this is the G of s_m = s_1 - z_1 + z_2 with z_i
     = l_pre s_i of (5.45), (5.51f)-(5.51i), and the optimum is (5.51)'s (tested against it and by enumeration). It
-    has no z (2 variables fewer per inner node) and one row of G per node in place of the rows (5.51f)-(5.51i) (4 per inner node, 4 per node);
-    HiGHS solves it faster, most of all without presolve (``benchmarks/bench_driving_smpc.py``). ``finite_accelerations`` as in :func:`lane_change_model`."""
+    has no z (2 variables fewer per inner node) and no link rows (5.51f)-(5.51i) (4 per node); HiGHS solves it
+    faster, most of all without presolve (``benchmarks/bench_driving_smpc.py``). ``finite_accelerations`` as in
+    :func:`lane_change_model`."""
     v_min, v_max, big, margin = _check(v_min, v_max, big, margin)
     ka = A_MAX if finite_accelerations else 1.0
     M = big + 0.5 * v_max + margin

@@ -87,7 +87,7 @@ class SMPCController(TreeControllerLoop):
         if not self.t_max > 0:
             raise ValueError(f"t_max must be > 0 seconds, got {self.t_max}")
         self.trees = TreeCache(self.chain, self.N, self.normalize_leaves)
-        self.templates = TemplateCache()  # the programs' x0-free parts, per tree (and t for a time-varying model)
+        self.templates = TemplateCache()  # the programs' x0-free parts, per tree (none kept for a time-varying model)
         self.milp = HighsSolver(time_limit=self.t_max)
         self.lp = HighsSolver()
 

@@ -19,8 +19,8 @@ REFERENCE = {"mean_exit_s": 912, "step_mean_ms": 81, "step_worst_ms": 1030, "lan
              "sumo_mean_exit_s": None, "dp_mean_exit_s_no_lane_limit": 1703.8,
              "dp_lane_change_period_s_no_lane_limit": 2.9}
 MODES = {
-    "full": {"N": 50, "form": "lane-state", "runs": 1000, "max_steps": 20_000, "sumo_episodes": 100, "sumo_max_steps": 3000,
-             "dp_grid": 8, "dp_max_iter": 200_000, "dp_runs": 1000},
+    "full": {"N": 50, "form": "lane-state", "runs": 1000, "max_steps": 20_000, "sumo_episodes": 100,
+             "sumo_max_steps": 3000, "dp_grid": 8, "dp_max_iter": 200_000, "dp_runs": 1000},
     "quick": {"N": 50, "form": "lane-state", "runs": 2, "max_steps": 8, "sumo_episodes": 1, "sumo_max_steps": 8,
               "dp_grid": 3, "dp_max_iter": 10, "dp_runs": 10},
 }
