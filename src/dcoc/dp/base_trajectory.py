@@ -177,9 +177,9 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
                       lambda: {"V": it["V"], "best": best}, meta)
     monitor.errs, monitor.dvs = errs, dvs
     stop = Tolerance(settings.eps, settings.threshold, strict=True, label="max |V_n - V_n-1|", unit="sweeps")
-    if errs and stop(it["n"], errs[-1]) is not None:  # a checkpoint of a finished solve: returned as it is
-        (status, message), n = stop(it["n"], errs[-1]), it["n"]
-        message = f"resumed a finished solve: {message}"
+    done = stop(it["n"], errs[-1]) if errs else None
+    if done is not None:  # a checkpoint of a finished solve: returned as it is
+        status, message, n = done[0], f"resumed a finished solve: {done[1]}", it["n"]
     else:
         status, message, n = iterate(step, stop, n0=it["n"], max_iter=settings.max_iter, monitor=monitor)
     info = {"solver": "base_trajectory_vi", "grid_shape": list(grid.shape), "trajectory_states": int(K),
