@@ -201,7 +201,7 @@ def test_base_trajectory_sweep_matches_reference(backend):
     f = (lambda x, u: np.stack([x[..., 0] + 0.37 + 0.1 * x[..., 1], x[..., 1] - 0.6 * u[..., 0]], axis=-1))
     p = Problem(f, Box([0.0, -1.0], [4.0, 1.0]), FiniteControls([[0.0], [1.0], [-1.0]]))
     g = Grid([np.linspace(0.0, 4.0, 9), np.linspace(-1.0, 1.0, 5)])
-    ptr, pts, tsteps, V0 = _base_trajectories(p, g, np.zeros(1), 1000)
+    ptr, pts, tsteps, V0 = _base_trajectories(p, g.points(), np.zeros(1), 1000)
     U = p.U.points[1:]
     base = np.full((len(pts), 2), -1, dtype=np.int32)
     frac = np.zeros((len(pts), 2, 2), dtype=np.float32)

@@ -124,6 +124,67 @@ def test_layered_pass_equals_global_sweeps():
         layered_value_iteration(p, g, 0)
 
 
+def _timed_budget_problem():
+    """x = [a, b, t]: a' = a + 0.45 + 0.25 sin(0.7 t) - u, b' = b - 0.4 u, t' = t + 1, u in {0, 1}, G = [0, 4] x
+    [0, 3] (t free). Neither the t grid (spacing 2.4) nor the budget levels are aligned with the step, so a
+    layer's successors interpolate between it and the next (its sweeps take tens of iterations), and times beyond
+    the last layer are clamped onto it."""
+    def f(x, u):
+        return np.stack([x[..., 0] + 0.45 + 0.25 * np.sin(0.7 * x[..., 2]) - u[..., 0], x[..., 1] - 0.4 * u[..., 0],
+                         x[..., 2] + 1.0], axis=-1)
+
+    p = Problem(f, Box([0.0, 0.0, -np.inf], [4.0, 3.0, np.inf]), FiniteControls([[0.0], [1.0]]), name="timed")
+    return p, Grid([np.linspace(0.0, 4.0, 7), np.arange(4.0), np.linspace(0.0, 12.0, 6)])
+
+
+@pytest.mark.parametrize("sweep,backend,solve", [("jacobi", "numpy", "sweeps"), ("inplace", "numpy", "sweeps"),
+                                                 ("jacobi", "numba", "sweeps"), ("inplace", "numba", "sweeps"),
+                                                 ("jacobi", "numpy", "policy"), ("jacobi", "numba", "policy")])
+def test_the_layer_pass_reaches_the_fixed_point_of_the_global_sweeps(sweep, backend, solve):
+    """layer_axis: the layers solved from the last, each by its own sweeps or by policy iteration, give the values
+    of the global stored sweeps (the second algorithm) to the tolerance, from a store of one layer's successors."""
+    p, g = _timed_budget_problem()
+    glob = base_trajectory_vi(p, g, eps=1e-11, max_iter=5000)
+    lay = base_trajectory_vi(p, g, layer_axis=2, eps=1e-11, sweep=sweep, backend=backend, layer_solve=solve)
+    assert glob.success and lay.success, (glob.message, lay.message)
+    np.testing.assert_allclose(lay.values, glob.values, atol=1e-8)
+    per_layer = lay.info["sweeps_per_layer"]
+    assert len(per_layer) == 6 and lay.iterations == sum(per_layer) and min(per_layer) >= 2
+    # policy iteration: a few exact evaluations per layer where the sweeps need tens
+    assert max(per_layer) <= 6 if solve == "policy" else max(per_layer) >= 30
+    stored_all = glob.info["trajectory_states"] * glob.info["switch_controls"] * (4 + 4 * g.ndim)
+    assert 0 < lay.info["stored_bytes_per_layer_max"] < stored_all / 2  # one layer's successors, not all
+    assert np.ptp(glob.values) > 3  # not a trivial fixed point
+
+
+def test_the_layer_pass_refuses_what_it_cannot_solve(tmp_path):
+    p, g = _timed_budget_problem()
+    with pytest.raises(ValueError, match="stage_axis or layer_axis"):
+        base_trajectory_vi(p, g, layer_axis=2, stage_axis=1)
+    with pytest.raises(ValueError, match="layer_axis must be a state index"):
+        base_trajectory_vi(p, g, layer_axis=3)
+    with pytest.raises(ValueError, match="does not increase state 0"):  # a falls under u = 1
+        base_trajectory_vi(p, g, layer_axis=0)
+    with pytest.raises(MemoryError, match="of layer 5"):
+        base_trajectory_vi(p, g, layer_axis=2, memory_limit=100)
+    with pytest.raises(ValueError, match="layer_solve"):
+        base_trajectory_vi(p, g, layer_axis=2, layer_solve="newton")
+    hold = Problem(lambda x, u: np.stack([x[..., 0] + 1 - u[..., 0], x[..., 1] + 1], axis=-1),
+                   Box([0.0, -np.inf], [3.0, np.inf]), FiniteControls([[0.0], [1.0]]))  # u = 1 holds a forever
+    with pytest.raises(FloatingPointError, match="singular"):
+        base_trajectory_vi(hold, Grid([np.arange(4.0), np.arange(3.0)]), layer_axis=1, layer_solve="policy")
+    few = base_trajectory_vi(p, g, layer_axis=2, eps=1e-11, max_iter=2, backend="numpy")
+    assert few.status == "max_iter" and "layer 5 did not reach" in few.message
+    ck, seen = tmp_path / "lay.npz", []
+    whole = base_trajectory_vi(p, g, layer_axis=2, eps=1e-9, backend="numpy")
+    cut = base_trajectory_vi(p, g, layer_axis=2, eps=1e-9, backend="numpy", checkpoint=ck, checkpoint_every=1e9,
+                             callback=_interrupt_at(3, seen))
+    assert cut.status == "interrupted" and seen == [1, 2, 3]
+    rest = base_trajectory_vi(p, g, layer_axis=2, eps=1e-9, backend="numpy", checkpoint=ck, resume=True)
+    assert rest.success and rest.info["sweeps_per_layer"] == whole.info["sweeps_per_layer"]
+    np.testing.assert_array_equal(rest.values, whole.values)
+
+
 def _long_budget_problem():
     """The budget problem with b in 0 .. 9: ten budget levels, V(a, b) = 6 - a + b, one Jacobi sweep per level."""
     p, _ = _budget_problem()

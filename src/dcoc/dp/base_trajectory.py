@@ -27,12 +27,20 @@ trajectory's length times the switching controls times one interpolation of 2^k 
 does not hit exactly (the resource axis always is): ``benchmarks/bench_level_pass.py`` counts it. ``values=
 'float32'`` stores the values in single precision (a grid whose float64 values do not fit; rounding only, see
 :class:`dcoc.dp.BaseTrajectorySettings`).
+
+Time layers (``layer_axis``): where one state component is the time, which the base step and every switch
+increase (vdp2's t of Section 2.6.3.1), a layer's values depend on its own and on later layers only. The layers
+are then solved from the last to the first, each by its own sweeps to eps, storing only that layer's base
+trajectories and successors: the same fixed point as the global sweeps, in one layer's memory (vdp2's dense grid
+needs 37.8 GB of stored successors at once, 0.36 GB a layer). The maximizers are not frozen (``i_th`` has no
+effect).
 """
 
 from __future__ import annotations
 
 import os
 import time
+import warnings
 
 import numpy as np
 
@@ -49,9 +57,8 @@ from .settings import BaseTrajectorySettings, RunOptions, prepare_run
 __all__ = ["base_trajectory_vi"]
 
 
-def _base_trajectories(problem: Problem, grid: Grid, base, max_steps: int):
-    """The base trajectory of every grid state in G: (ptr, points, tsteps, V0)."""
-    X = grid.points()
+def _base_trajectories(problem: Problem, X: np.ndarray, base, max_steps: int):
+    """The base trajectory of every state X[s] in G: (ptr, points, tsteps, V0), V0 = 0 outside G."""
     S = X.shape[0]
     alive = np.nonzero(problem.in_G(X))[0]
     V0 = np.zeros(S)
@@ -92,8 +99,10 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
         Section 2.6.4.4), sweep ('jacobi' as printed, or 'inplace' in the order of sweep_axis), stage_axis (a
         state component on exact resource levels, see the module docstring: one
         matrix-free pass per level, in chunks of ``chunk`` trajectories; ``nit`` is then the number of levels and
-        i_th and initial have no effect; ``values='float32'`` halves the value array), max_steps, memory_limit,
-        beyond_grid, backend.
+        i_th and initial have no effect; ``values='float32'`` halves the value array), layer_axis (a time
+        component: the layers solved from the last to the first, each by its own sweeps, see the module
+        docstring; ``nit`` is then the total of the layers' sweeps), max_steps, memory_limit, beyond_grid,
+        backend.
     options, or progress, callback, checkpoint, checkpoint_every, resume : the run options
         (:class:`dcoc.dp.RunOptions`). A checkpoint of the sweeps holds V_n and the maximizers; one of the per-level
         pass holds the number of final levels, its values being memory-mapped in ``CHECKPOINT.values.npy``.
@@ -122,23 +131,12 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
         raise ValueError("U holds no control besides the base control: nothing to switch to")
     if settings.stage_axis is not None:
         return _staged(problem, grid, base_control, switch, settings, options, backend, t_start)
-    ptr, pts, tsteps, V0 = _base_trajectories(problem, grid, base_control, settings.max_steps)
-    K, M, d = pts.shape[0], switch.size, grid.ndim
-    need = K * M * (4 + 4 * d)
-    if need > settings.memory_limit:
-        raise MemoryError(f"base-trajectory successors need {need / 1e9:.1f} GB (> memory_limit "
-                          f"{settings.memory_limit / 1e9:.1f} GB): {K} trajectory states x {M} controls")
-    base = np.full((K, M), -1, dtype=np.int32)
-    frac = np.zeros((K, M, d), dtype=np.float32)
-    for jj, j in enumerate(switch):
-        Y = np.asarray(problem.step(pts, np.broadcast_to(U[j], (K, problem.p))), dtype=float)
-        inside = problem.in_G(Y)
-        if settings.beyond_grid == "zero":
-            inside &= np.all((Y >= grid.lower) & (Y <= grid.upper), axis=1)
-        b, f = locate(grid, Y)
-        b[~inside] = -1
-        base[:, jj], frac[:, jj] = b, f
+    if settings.layer_axis is not None:
+        return _layered(problem, grid, base_control, switch, settings, options, backend, t_start)
     points = grid.points()
+    ptr, pts, tsteps, V0 = _base_trajectories(problem, points, base_control, settings.max_steps)
+    base, frac = _successors(problem, grid, pts, switch, settings)
+    K, M = base.shape
     active = problem.in_G(points)
     offsets = corner_offsets(grid.strides, grid.shape)
     if settings.initial == "exit-sets":  # Section 2.6.4.4: 1 on K0 (every switch and the base step leave G), 2 else
@@ -189,6 +187,28 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
                     wall_time=time.perf_counter() - t_start, settings=settings.record(), info=info)
 
 
+def _successors(problem: Problem, grid: Grid, pts: np.ndarray, switch: np.ndarray, settings, where: str = ""):
+    """The stored successors f(x_k, u_j) of the trajectory states ``pts`` for the switching controls: lower-corner
+    indices (K, M) int32 (-1 outside G) and cell fractions (K, M, d) float32; refused beyond ``memory_limit``."""
+    U = problem.U.points
+    K, M, d = pts.shape[0], switch.size, grid.ndim
+    need = K * M * (4 + 4 * d)
+    if need > settings.memory_limit:
+        raise MemoryError(f"base-trajectory successors{where} need {need / 1e9:.1f} GB (> memory_limit "
+                          f"{settings.memory_limit / 1e9:.1f} GB): {K} trajectory states x {M} controls")
+    base = np.full((K, M), -1, dtype=np.int32)
+    frac = np.zeros((K, M, d), dtype=np.float32)
+    for jj, j in enumerate(switch):
+        Y = np.asarray(problem.step(pts, np.broadcast_to(U[j], (K, problem.p))), dtype=float)
+        inside = problem.in_G(Y)
+        if settings.beyond_grid == "zero":
+            inside &= np.all((Y >= grid.lower) & (Y <= grid.upper), axis=1)
+        b, f = locate(grid, Y)
+        b[~inside] = -1
+        base[:, jj], frac[:, jj] = b, f
+    return base, frac
+
+
 def _meta(problem: Problem, grid: Grid, settings, options) -> dict:
     """What a checkpoint of base-trajectory VI records, and a resuming run must match."""
     return {"solver": "base_trajectory_vi", "problem": problem.name, "grid_shape": list(grid.shape),
@@ -196,19 +216,18 @@ def _meta(problem: Problem, grid: Grid, settings, options) -> dict:
             "fingerprint": problem.fingerprint() if options.checkpoint is not None else None}
 
 
-def _level_values(grid: Grid, settings, options, meta: dict):
-    """The value array of the per-level pass, the levels already final and the longest base trajectory so far.
-    In memory without a checkpoint. With one, the values are memory-mapped in ``CHECKPOINT.values.npy`` (a .npy
-    file, written level by level and flushed before each checkpoint records how many levels are final): a resumed
-    pass starts at the first level not final, and a grid whose values exceed the free memory still runs, the
-    operating system paging the file."""
+def _level_values(grid: Grid, settings, options, meta: dict, extra: dict):
+    """The value array of the per-level (or per-layer) pass, the levels already final and the small arrays
+    ``extra`` (name -> initial array) as the checkpoint left them. In memory without a checkpoint. With one, the
+    values are memory-mapped in ``CHECKPOINT.values.npy`` (a .npy file, written level by level and flushed before
+    each checkpoint records how many levels are final): a resumed pass starts at the first level not final, and a
+    grid whose values exceed the free memory still runs, the operating system paging the file."""
     if options.checkpoint is None:
-        return np.zeros(grid.size, dtype=settings.values), 0, 0
+        return np.zeros(grid.size, dtype=settings.values), 0, extra
     path = os.fspath(options.checkpoint)
     values_path = f"{path}.values.npy"
-    longest = {"longest": np.zeros(1, dtype=np.int64)}
     if options.resume and os.path.exists(path):
-        arrays, n0, _, _, _ = read_checkpoint(path, meta, longest, resumable=settings.RESUMABLE)
+        arrays, n0, _, _, _ = read_checkpoint(path, meta, extra, resumable=settings.RESUMABLE)
         try:
             V = np.load(values_path, mmap_mode="r+")
         except Exception as exc:  # missing, truncated or not a .npy file
@@ -220,9 +239,9 @@ def _level_values(grid: Grid, settings, options, meta: dict):
         for lo in range(0, grid.size, 1 << 26):
             if not np.isfinite(V[lo:lo + (1 << 26)]).all():
                 raise SolutionFileError(f"checkpoint {path}: {values_path} holds NaN or inf")
-        return V, n0, int(arrays["longest"][0])
-    write_checkpoint(path, longest, 0, [], [], meta)  # before the values file is emptied: no stale level count
-    return np.lib.format.open_memmap(values_path, mode="w+", dtype=settings.values, shape=(grid.size,)), 0, 0
+        return V, n0, arrays
+    write_checkpoint(path, extra, 0, [], [], meta)  # before the values file is emptied: no stale level count
+    return np.lib.format.open_memmap(values_path, mode="w+", dtype=settings.values, shape=(grid.size,)), 0, extra
 
 
 def _thresholds(i_th, points: np.ndarray) -> np.ndarray:
@@ -267,7 +286,8 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
     U_switch = np.ascontiguousarray(problem.U.points[switch], dtype=np.float64)
     levels = grid.axes[axis]
     meta = _meta(problem, grid, settings, options)
-    V, n0, longest = _level_values(grid, settings, options, meta)
+    V, n0, restored = _level_values(grid, settings, options, meta, {"longest": np.zeros(1, dtype=np.int64)})
+    longest = int(restored["longest"][0])
     mapped = V
     V = np.asarray(V)  # the kernels take a plain array (a view of the mapped file where there is one)
     others = [i for i in range(grid.ndim) if i != axis]
@@ -325,5 +345,161 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
             "longest_base_trajectory": state["longest"], "switch_controls": int(len(switch)), "matrix_free": True,
             "compiled": bool(problem.jit_dynamics is not None and compiled is not None and compiled(problem.G))}
     return VIResult(problem=problem, grid=grid, values=mapped, status=status, message=message, nit=n,
+                    max_error=np.zeros(n), delta_v=np.zeros(n), wall_time=time.perf_counter() - t_start,
+                    settings=settings.record(), info=info)
+
+
+def _pair_values(V, idx, local, pairs, tsteps, base, frac, offsets, layer: int) -> np.ndarray:
+    """The values of a layer's states under fixed maximizing pairs (k, j) (Remark 2.8's frozen pairs, their
+    sweeps' limit): v_s = t_k + 1 + sum_c w_c V(corner_c) of (2.57), the corners on the layer's own states being
+    unknowns, every other corner's value known (later layers final, 0 outside G). One sparse solve of
+    (I - P) v = r."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import MatrixRankWarning, spsolve
+
+    from ..kernels.reference import corner_weights
+
+    M = base.shape[1]
+    k, j = pairs // M, pairs % M
+    b = base[k, j].astype(np.int64)
+    w = corner_weights(frac[k, j], offsets.size)
+    w[b < 0] = 0.0
+    cols = np.where(b >= 0, b, 0)[:, None] + offsets[None, :]
+    loc = local[cols]
+    own = (loc >= 0) & (w != 0.0)
+    rhs = tsteps[k] + 1.0 + np.where(own, 0.0, w * V[cols]).sum(axis=1)
+    rows = np.broadcast_to(np.arange(idx.size)[:, None], own.shape)
+    A = sp.identity(idx.size, format="csc") - sp.csc_matrix((w[own], (rows[own], loc[own])),
+                                                             shape=(idx.size, idx.size))
+    with warnings.catch_warnings():  # a singular system is reported below, by name
+        warnings.simplefilter("ignore", MatrixRankWarning)
+        v = spsolve(A, rhs)
+    if not np.all(np.isfinite(v)) or np.any(v < 0):
+        raise FloatingPointError(f"layer {layer}: the system of the maximizing pairs is singular (pairs that stay in "
+                                 "G forever); use layer_solve='sweeps'")
+    return v
+
+
+def _check_layers(problem: Problem, x: np.ndarray, axis: int, base_control, U_switch) -> None:
+    """layer_axis applies: the base step and every switching control increase state ``axis``; checked on the
+    starts of a layer."""
+    ub = base_control(x) if callable(base_control) else np.broadcast_to(base_control, (x.shape[0], problem.p))
+    for name, u in [("the base control", np.asarray(ub, dtype=float))] + [
+            (f"control {v.tolist()}", np.broadcast_to(v, (x.shape[0], problem.p))) for v in U_switch]:
+        Y = np.asarray(problem.step(x, u), dtype=float)
+        if np.any(Y[:, axis] <= x[:, axis]):
+            raise ValueError(f"{name} does not increase state {axis}: layer_axis does not apply")
+
+
+def _layered(problem: Problem, grid: Grid, base_control, switch, settings, options, backend,
+             t_start: float) -> VIResult:
+    """Base-trajectory VI layer by layer of the time axis ``layer_axis``, from the last layer to the first. Every
+    successor's time is later than its start's, so a layer's values depend on its own and on later (final) layers
+    only: each layer is iterated by its own sweeps of (2.57) over its states (Jacobi or in place, as ``sweep``),
+    from V_0 = its base exit times (Algorithm 2.2), until max |V_n - V_n-1| <= eps, with only that layer's base
+    trajectories and successors stored. The fixed point is the one of the global sweeps; the storage is one
+    layer's instead of the grid's. Each layer is one step of the engine (progress, callback, Ctrl-C, checkpoint
+    of the final layers with the values memory-mapped as in the per-level pass)."""
+    axis = int(settings.layer_axis)
+    if axis >= grid.ndim:
+        raise ValueError(f"layer_axis must be a state index in 0 .. {grid.ndim - 1}, got {axis}")
+    U_switch = problem.U.points[switch]
+    S, n_layers = grid.size, grid.shape[axis]
+    points = grid.points()
+    layer_of = (np.arange(S) // grid.strides[axis]) % n_layers
+    in_g = problem.in_G(points)
+    offsets = corner_offsets(grid.strides, grid.shape)
+    meta = _meta(problem, grid, settings, options)
+    V, n0, restored = _level_values(grid, settings, options, meta,
+                                    {"longest": np.zeros(1, dtype=np.int64),
+                                     "sweeps": np.zeros(n_layers, dtype=np.int64)})
+    mapped = V
+    V = np.asarray(V)
+    other = V if settings.sweep == "inplace" else V.copy()  # Jacobi: V_n into the other array, then swapped
+    state = {"n": n0, "longest": int(restored["longest"][0]), "sweeps": restored["sweeps"].copy(), "failed": [],
+             "stored": 0}
+    stop = Tolerance(settings.eps, settings.threshold, strict=True, label="max |V_n - V_n-1|", unit="sweeps")
+    quiet = RunOptions()
+
+    def step():
+        layer = n_layers - 1 - state["n"]
+        idx = np.nonzero((layer_of == layer) & in_g)[0]
+        if idx.size:
+            X = points[idx]
+            _check_layers(problem, X[:: max(1, idx.size // 2000)], axis, base_control, U_switch)
+            ptr_l, pts, tsteps, V0 = _base_trajectories(problem, X, base_control, settings.max_steps)
+            base, frac = _successors(problem, grid, pts, switch, settings, where=f" of layer {layer}")
+            state["stored"] = max(state["stored"], base.nbytes + frac.nbytes)
+            counts = np.zeros(S, dtype=np.int64)
+            counts[idx] = np.diff(ptr_l)
+            state["longest"] = max(state["longest"], int(counts.max()))
+            ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+            active = np.zeros(S, dtype=bool)
+            active[idx] = True
+            best, frozen = np.zeros(S, dtype=np.int64), np.zeros(S, dtype=bool)
+            arrays = [V, other]
+            V[idx] = other[idx] = V0
+            order = idx.astype(np.int64)
+
+            if settings.layer_solve == "policy":
+                arrays = [V, V.copy() if other is V else other]  # the sweep picks the pairs into the other array
+                local = np.full(S, -1, dtype=np.int64)
+                local[idx] = np.arange(idx.size)
+
+            def sweep():
+                if settings.layer_solve == "sweeps":
+                    e = backend.base_trajectory_sweep(arrays[0], arrays[1], ptr, tsteps, base, frac, offsets,
+                                                      active, best, frozen, order)
+                    arrays.reverse()
+                    return e, e
+                # policy iteration: the improving sweep, then the improved pairs' values solved exactly
+                e = backend.base_trajectory_sweep(V, arrays[1], ptr, tsteps, base, frac, offsets, active, best,
+                                                  frozen, None)
+                if e > settings.eps:
+                    V[idx] = _pair_values(V, idx, local, best[idx], tsteps, base, frac, offsets, layer)
+                else:
+                    V[idx] = arrays[1][idx]
+                return e, e
+
+            status, _, m = iterate(sweep, stop, n0=0, max_iter=settings.max_iter,
+                                   monitor=Monitor(quiet, settings.max_iter, 0, ""))
+            if arrays[0] is not V:  # the layer's last iterate into the array that is returned
+                V[idx] = arrays[0][idx]
+            other[idx] = V[idx]
+            state["sweeps"][layer] = m
+            if status == Status.DIVERGED:
+                return float("nan"), float("nan")
+            if status == Status.INTERRUPTED:
+                raise KeyboardInterrupt
+            if status != Status.CONVERGED:
+                state["failed"].append(f"layer {layer} did not reach max |V_n - V_n-1| <= {settings.eps:g} in "
+                                       f"{settings.max_iter} sweeps")
+        state["n"] += 1
+        return 0.0, 0.0
+
+    def saved():
+        mapped.flush()
+        return {"longest": np.array([state["longest"]], dtype=np.int64), "sweeps": state["sweeps"]}
+
+    monitor = Monitor(options, n_layers, n0, "base-trajectory VI layers", saved, meta, unit="layer")
+    monitor.errs, monitor.dvs = [0.0] * n0, [0.0] * n0
+    passes = Passes(n_layers, "")
+    if n0 >= n_layers:
+        status, message, n = Status.CONVERGED, "resumed a finished pass", n0
+    else:
+        status, message, n = iterate(step, passes, n0=n0, max_iter=n_layers, monitor=monitor)
+    total = int(state["sweeps"].sum())
+    if status == Status.CONVERGED and state["failed"]:
+        status, message = Status.MAX_ITER, "; ".join(state["failed"])
+    elif status == Status.DIVERGED:
+        message = f"non-finite values in layer {n_layers - n}"
+    elif status == Status.CONVERGED:
+        message = (f"every layer of state {axis} reached max |V_n - V_n-1| <= {settings.eps:g}; {total} layer "
+                   f"sweeps{' (resumed)' if n0 else ''}")
+    info = {"solver": "base_trajectory_vi", "grid_shape": list(grid.shape), "problem": problem.name,
+            "layer_axis": axis, "sweeps_per_layer": state["sweeps"].tolist(), "longest_base_trajectory":
+            state["longest"], "switch_controls": int(len(switch)), "stored_bytes_per_layer_max": state["stored"],
+            "equivalent_global_sweeps": round(total / n_layers, 2)}
+    return VIResult(problem=problem, grid=grid, values=mapped, status=status, message=message, nit=total,
                     max_error=np.zeros(n), delta_v=np.zeros(n), wall_time=time.perf_counter() - t_start,
                     settings=settings.record(), info=info)

@@ -183,8 +183,19 @@ class BaseTrajectorySettings(_Iterative):
     """The longest base trajectory allowed (Assumption 2.4 needs a finite exit time)."""
     stage_axis: int | None = None
     """A state component on exact resource levels: one matrix-free pass per level (see the module docstring)."""
+    layer_axis: int | None = None
+    """A time component that the base step and every switching control increase (later times beyond the grid on
+    its last layer): the layers are solved from the last to the first, each by its own sweeps (``sweep``, up to
+    ``max_iter``, to ``eps``) with only its own base trajectories' successors stored (see the module docstring);
+    ``i_th`` and ``initial`` have no effect. Not with ``stage_axis``."""
+    layer_solve: str = "sweeps"
+    """With ``layer_axis``: 'sweeps' (each layer iterated by sweeps of (2.57) until max |V_n - V_n-1| <= eps) or
+    'policy' (policy iteration: a sweep picks each state's maximizing pair, the values of those pairs are solved
+    exactly, the limit of Remark 2.8's frozen sweeps, as one sparse linear system of the layer's states, until a
+    sweep changes no value by more than eps; ``max_iter`` counts those sweeps)."""
     memory_limit: float = 8e9
-    """Bytes the stored successors of the base trajectories may take (without ``stage_axis``)."""
+    """Bytes the stored successors of the base trajectories may take (without ``stage_axis``; with
+    ``layer_axis``, those of one layer)."""
     chunk: int = 400_000
     """Trajectories per chunk of the per-level pass."""
     values: str = "float64"
@@ -207,6 +218,11 @@ class BaseTrajectorySettings(_Iterative):
         check_choice(self.sweep, "sweep", ("jacobi", "inplace"))
         if self.sweep_axis is not None:
             object.__setattr__(self, "sweep_axis", check_int(self.sweep_axis, "sweep_axis", 0))
+        if self.layer_axis is not None:
+            object.__setattr__(self, "layer_axis", check_int(self.layer_axis, "layer_axis", 0))
+            if self.stage_axis is not None:
+                raise ValueError("give stage_axis or layer_axis, not both")
+        check_choice(self.layer_solve, "layer_solve", ("sweeps", "policy"))
         object.__setattr__(self, "max_steps", check_int(self.max_steps, "max_steps", 1))
         object.__setattr__(self, "chunk", check_int(self.chunk, "chunk", 1))
 

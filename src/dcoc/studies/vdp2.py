@@ -41,11 +41,27 @@ def run(ctx: StudyRun) -> None:
             grid = _coarse_2u()
         base = [0.0, 5.0] if controls == "1u" else None
         results = {}
+        # the dense grid's stored successors (37.8 GB) do not fit: solved one t layer at a time (layer_axis)
+        form = {"layer_axis": 2, "layer_solve": "policy"} if grid_name == "dense-1u" else {"i_th": i_th}
         try:
-            results["bt"] = base_trajectory_vi(problem, grid, base_control=base, i_th=i_th, eps=1e-3,
-                                               memory_limit=6e9)
+            results["bt"] = base_trajectory_vi(problem, grid, base_control=base, eps=1e-3, memory_limit=6e9, **form)
         except MemoryError as exc:
             ctx.note(f"base-trajectory VI on the {grid_name} grid {list(grid.shape)} not run: {exc}")
+        if "layer_axis" in form and "bt" in results:
+            info = results["bt"].info
+            ctx.metric(f"bt_equivalent_global_sweeps_{key}", info["equivalent_global_sweeps"])
+            ctx.metric(f"bt_stored_gb_per_layer_{key}", round(info["stored_bytes_per_layer_max"] / 1e9, 3))
+            ctx.note(f"base-trajectory VI on the {grid_name} grid: one t layer at a time from the last "
+                     "(layer_axis=2) by policy iteration, the fixed point of the global sweeps with one layer's "
+                     "successors stored instead of 37.8 GB; i_th (Remark 2.8) has no effect there")
+        if grid_name == "nominal-1u" and "bt" in results:  # the same layer form where the stored sweeps also run
+            lay = base_trajectory_vi(problem, grid, base_control=base, eps=1e-3, layer_axis=2, layer_solve="policy")
+            ctx.metric("exit_bt_layers_nominal_1u", simulate(problem, lay.policy(), X0, 5000).exit_time)
+            ctx.metric("bt_layers_vs_sweeps_max_abs_diff_nominal_1u",
+                       round(float(np.max(np.abs(np.asarray(lay.values) - results["bt"].values))), 4))
+            ctx.note("bt_layers_vs_sweeps_max_abs_diff_nominal_1u: the layer form's fixed point against the stored "
+                     f"sweeps, whose pairs are frozen after i_th = {i_th} sweeps (Remark 2.8) and left short where "
+                     "the sweeps converge slowly (the last t layer, the stationary problem)")
         results["vi"] = value_iteration(problem, grid, initial=0.0, eps=1e-3, max_iter=20_000,
                                         progress=ctx.progress)
         for name in ("bt", "vi"):
