@@ -174,7 +174,7 @@ def test_the_layer_pass_refuses_what_it_cannot_solve(tmp_path):
     with pytest.raises(FloatingPointError, match="singular"):
         base_trajectory_vi(hold, Grid([np.arange(4.0), np.arange(3.0)]), layer_axis=1, layer_solve="policy")
     few = base_trajectory_vi(p, g, layer_axis=2, eps=1e-11, max_iter=2, backend="numpy")
-    assert few.status == "max_iter" and "layer 5 did not reach" in few.message
+    assert few.status == "max_iter" and few.message.startswith("layers 5, 4, 3, 2, 1, 0 did not reach")
     ck, seen = tmp_path / "lay.npz", []
     whole = base_trajectory_vi(p, g, layer_axis=2, eps=1e-9, backend="numpy")
     cut = base_trajectory_vi(p, g, layer_axis=2, eps=1e-9, backend="numpy", checkpoint=ck, checkpoint_every=1e9,
@@ -183,6 +183,12 @@ def test_the_layer_pass_refuses_what_it_cannot_solve(tmp_path):
     rest = base_trajectory_vi(p, g, layer_axis=2, eps=1e-9, backend="numpy", checkpoint=ck, resume=True)
     assert rest.success and rest.info["sweeps_per_layer"] == whole.info["sweeps_per_layer"]
     np.testing.assert_array_equal(rest.values, whole.values)
+    # the layers that failed before the interrupt are still reported after the resume
+    ck2 = tmp_path / "few.npz"
+    base_trajectory_vi(p, g, layer_axis=2, eps=1e-11, max_iter=2, backend="numpy", checkpoint=ck2,
+                       checkpoint_every=1e9, callback=_interrupt_at(3, []))
+    again = base_trajectory_vi(p, g, layer_axis=2, eps=1e-11, max_iter=2, backend="numpy", checkpoint=ck2, resume=True)
+    assert again.status == "max_iter" and again.message == few.message
 
 
 def _long_budget_problem():

@@ -412,12 +412,15 @@ def _layered(problem: Problem, grid: Grid, base_control, switch, settings, optio
     meta = _meta(problem, grid, settings, options)
     V, n0, restored = _level_values(grid, settings, options, meta,
                                     {"longest": np.zeros(1, dtype=np.int64),
-                                     "sweeps": np.zeros(n_layers, dtype=np.int64)})
+                                     "sweeps": np.zeros(n_layers, dtype=np.int64),
+                                     "failed": np.zeros(n_layers, dtype=np.int64)})
     mapped = V
     V = np.asarray(V)
     other = V if settings.sweep == "inplace" else V.copy()  # Jacobi: V_n into the other array, then swapped
-    state = {"n": n0, "longest": int(restored["longest"][0]), "sweeps": restored["sweeps"].copy(), "failed": [],
-             "stored": 0}
+    # policy iteration: the improving sweep writes the new values and pairs into a second array
+    picked = (V.copy() if other is V else other) if settings.layer_solve == "policy" else None
+    state = {"n": n0, "longest": int(restored["longest"][0]), "sweeps": restored["sweeps"].copy(),
+             "failed": restored["failed"].copy(), "stored": 0}
     stop = Tolerance(settings.eps, settings.threshold, strict=True, label="max |V_n - V_n-1|", unit="sweeps")
     quiet = RunOptions()
 
@@ -442,7 +445,7 @@ def _layered(problem: Problem, grid: Grid, base_control, switch, settings, optio
             order = idx.astype(np.int64)
 
             if settings.layer_solve == "policy":
-                arrays = [V, V.copy() if other is V else other]  # the sweep picks the pairs into the other array
+                arrays = [V, picked]
                 local = np.full(S, -1, dtype=np.int64)
                 local[idx] = np.arange(idx.size)
 
@@ -471,15 +474,14 @@ def _layered(problem: Problem, grid: Grid, base_control, switch, settings, optio
                 return float("nan"), float("nan")
             if status == Status.INTERRUPTED:
                 raise KeyboardInterrupt
-            if status != Status.CONVERGED:
-                state["failed"].append(f"layer {layer} did not reach max |V_n - V_n-1| <= {settings.eps:g} in "
-                                       f"{settings.max_iter} sweeps")
+            state["failed"][layer] = status != Status.CONVERGED
         state["n"] += 1
         return 0.0, 0.0
 
     def saved():
         mapped.flush()
-        return {"longest": np.array([state["longest"]], dtype=np.int64), "sweeps": state["sweeps"]}
+        return {"longest": np.array([state["longest"]], dtype=np.int64), "sweeps": state["sweeps"],
+                "failed": state["failed"]}
 
     monitor = Monitor(options, n_layers, n0, "base-trajectory VI layers", saved, meta, unit="layer")
     monitor.errs, monitor.dvs = [0.0] * n0, [0.0] * n0
@@ -489,8 +491,11 @@ def _layered(problem: Problem, grid: Grid, base_control, switch, settings, optio
     else:
         status, message, n = iterate(step, passes, n0=n0, max_iter=n_layers, monitor=monitor)
     total = int(state["sweeps"].sum())
-    if status == Status.CONVERGED and state["failed"]:
-        status, message = Status.MAX_ITER, "; ".join(state["failed"])
+    failed = np.nonzero(state["failed"])[0][::-1]
+    if status == Status.CONVERGED and failed.size:
+        status = Status.MAX_ITER
+        message = (f"layer{'s' if failed.size > 1 else ''} {', '.join(map(str, failed))} did not reach "
+                   f"max |V_n - V_n-1| <= {settings.eps:g} in {settings.max_iter} sweeps")
     elif status == Status.DIVERGED:
         message = f"non-finite values in layer {n_layers - n}"
     elif status == Status.CONVERGED:
