@@ -30,9 +30,11 @@ does not hit exactly (the resource axis always is): ``benchmarks/bench_level_pas
 
 Time layers (``layer_axis``): where one state component is the time, which the base step and every switch
 increase (vdp2's t of Section 2.6.3.1), a layer's values depend on its own and on later layers only. The layers
-are then solved from the last to the first, each by its own sweeps to eps, storing only that layer's base
-trajectories and successors: the same fixed point as the global sweeps, in one layer's memory (vdp2's dense grid
-needs 37.8 GB of stored successors at once, 0.36 GB a layer). The maximizers are not frozen (``i_th`` has no
+are then solved from the last to the first, storing only that layer's base trajectories and successors: the same
+fixed point as the global sweeps, in one layer's memory (vdp2's dense grid needs 37.8 GB of stored successors at
+once, 0.36 GB a layer). A layer is solved by its own sweeps to eps (``layer_solve='sweeps'``) or by policy
+iteration (``'policy'``: an improving sweep, then the values of the maximizing pairs solved exactly as one sparse
+linear system; a few sweeps where the plain sweeps need hundreds). The maximizers are not frozen (``i_th`` has no
 effect).
 """
 
@@ -395,7 +397,8 @@ def _layered(problem: Problem, grid: Grid, base_control, switch, settings, optio
              t_start: float) -> VIResult:
     """Base-trajectory VI layer by layer of the time axis ``layer_axis``, from the last layer to the first. Every
     successor's time is later than its start's, so a layer's values depend on its own and on later (final) layers
-    only: each layer is iterated by its own sweeps of (2.57) over its states (Jacobi or in place, as ``sweep``),
+    only: each layer is iterated by its own sweeps of (2.57) over its states (Jacobi or in place, as ``sweep``; or,
+    with layer_solve='policy', improving sweeps each followed by the exact values of its pairs, ``_pair_values``),
     from V_0 = its base exit times (Algorithm 2.2), until max |V_n - V_n-1| <= eps, with only that layer's base
     trajectories and successors stored. The fixed point is the one of the global sweeps; the storage is one
     layer's instead of the grid's. Each layer is one step of the engine (progress, callback, Ctrl-C, checkpoint
