@@ -186,7 +186,8 @@ class BaseTrajectorySettings(_Iterative):
     layer_axis: int | None = None
     """A time component that the base step and every switching control increase (later times beyond the grid on
     its last layer): the layers are solved from the last to the first, each by its own sweeps (``sweep``, up to
-    ``max_iter``, to ``eps``) with only its own base trajectories' successors stored (see the module docstring);
+    ``max_iter``, to ``eps``) or by policy iteration (``layer_solve``), with only its own base trajectories'
+    successors stored (see the module docstring);
     ``i_th`` and ``initial`` have no effect. Not with ``stage_axis``."""
     layer_solve: str = "sweeps"
     """With ``layer_axis``: 'sweeps' (each layer iterated by sweeps of (2.57) until max |V_n - V_n-1| <= eps) or
