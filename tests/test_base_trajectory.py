@@ -182,6 +182,11 @@ def test_the_layer_pass_refuses_what_it_cannot_solve(tmp_path):
     assert cut.status == "interrupted" and seen == [1, 2, 3]
     rest = base_trajectory_vi(p, g, layer_axis=2, eps=1e-9, backend="numpy", checkpoint=ck, resume=True)
     assert rest.success and rest.info["sweeps_per_layer"] == whole.info["sweeps_per_layer"]
+    done = base_trajectory_vi(p, g, layer_axis=2, eps=1e-9, backend="numpy", checkpoint=ck, resume=True)
+    assert done.success and "(resumed)" in done.message  # the info is what the checkpoint holds
+    for key in ("sweeps_per_layer", "longest_base_trajectory", "stored_bytes_per_layer_max"):
+        assert done.info[key] == whole.info[key], key
+    assert whole.info["stored_bytes_per_layer_max"] > 0
     np.testing.assert_array_equal(rest.values, whole.values)
     # the layers that failed before the interrupt are still reported after the resume
     ck2 = tmp_path / "few.npz"

@@ -416,14 +416,15 @@ def _layered(problem: Problem, grid: Grid, base_control, switch, settings, optio
     V, n0, restored = _level_values(grid, settings, options, meta,
                                     {"longest": np.zeros(1, dtype=np.int64),
                                      "sweeps": np.zeros(n_layers, dtype=np.int64),
-                                     "failed": np.zeros(n_layers, dtype=np.int64)})
+                                     "failed": np.zeros(n_layers, dtype=np.int64),
+                                     "stored": np.zeros(1, dtype=np.int64)})
     mapped = V
     V = np.asarray(V)
     other = V if settings.sweep == "inplace" else V.copy()  # Jacobi: V_n into the other array, then swapped
     # policy iteration: the improving sweep writes the new values and pairs into a second array
     picked = (V.copy() if other is V else other) if settings.layer_solve == "policy" else None
     state = {"n": n0, "longest": int(restored["longest"][0]), "sweeps": restored["sweeps"].copy(),
-             "failed": restored["failed"].copy(), "stored": 0}
+             "failed": restored["failed"].copy(), "stored": int(restored["stored"][0])}
     stop = Tolerance(settings.eps, settings.threshold, strict=True, label="max |V_n - V_n-1|", unit="sweeps")
     quiet = RunOptions()
 
@@ -484,7 +485,7 @@ def _layered(problem: Problem, grid: Grid, base_control, switch, settings, optio
     def saved():
         mapped.flush()
         return {"longest": np.array([state["longest"]], dtype=np.int64), "sweeps": state["sweeps"],
-                "failed": state["failed"]}
+                "failed": state["failed"], "stored": np.array([state["stored"]], dtype=np.int64)}
 
     monitor = Monitor(options, n_layers, n0, "base-trajectory VI layers", saved, meta, unit="layer")
     monitor.errs, monitor.dvs = [0.0] * n0, [0.0] * n0
