@@ -53,7 +53,7 @@ def compare(name, problem, grid, stage_axis, i_ths, max_steps, repeats, x0, init
         print(f"  Algorithm 2.3 stored, {how}, V_0 {initial}, i_th = {label}: {t_stored:.2f} s ({stored.iterations} "
               f"sweeps, "
               f"{stored.status}; build {stored.info['build_s']:.1f} s; {K} trajectory states x {M} controls = "
-              f"{K * M * (4 + 4 * grid.ndim) / 2**30:.2f} GiB stored), {t_stored / t_staged:.1f}x the per-level "
+              f"{stored.info['stored_bytes'] / 2**30:.2f} GiB stored), {t_stored / t_staged:.1f}x the per-level "
               f"pass; max |V_stored - V_levels| = {gap:.3g} steps; at the study's x0 {at_x0[0]:.2f} against "
               f"{at_x0[1]:.2f} steps")
 

@@ -49,10 +49,7 @@ def layers_against_stored(problem, grid, repeats):
             return base_trajectory_vi(problem, grid, base_control=BASE, eps=1e-3, **kw)
         res = solve()
         times[label] = median_time(solve, repeats)
-        if "layer_axis" in kw:
-            stored = res.info["stored_bytes_per_layer_max"] / 1e9
-        else:
-            stored = res.info["trajectory_states"] * res.info["switch_controls"] * (4 + 4 * grid.ndim) / 1e9
+        stored = res.info["stored_bytes_per_layer_max" if "layer_axis" in kw else "stored_bytes"] / 1e9
         gap = float(np.max(np.abs(np.asarray(res.values) - ref)))
         print(f"  {label:<34} {times[label]:8.3f} s {res.iterations:6d} sweeps {res.status:<9} stored {stored:.4f} "
               f"GB, peak {peak_mb(solve):6.1f} MB, max |V - V_ref| {gap:.2e}, exit from x0 "

@@ -183,7 +183,8 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
     else:
         status, message, n = iterate(step, stop, n0=it["n"], max_iter=settings.max_iter, monitor=monitor)
     info = {"solver": "base_trajectory_vi", "grid_shape": list(grid.shape), "trajectory_states": int(K),
-            "switch_controls": int(M), "build_s": round(t_build, 3), "problem": problem.name}
+            "switch_controls": int(M), "stored_bytes": int(base.nbytes + frac.nbytes), "build_s": round(t_build, 3),
+            "problem": problem.name}
     return VIResult(problem=problem, grid=grid, values=it["V"], status=status, message=message, nit=n,
                     max_error=np.asarray(monitor.errs), delta_v=np.asarray(monitor.dvs),
                     wall_time=time.perf_counter() - t_start, settings=settings.record(), info=info)
@@ -491,7 +492,7 @@ def _layered(problem: Problem, grid: Grid, base_control, switch, settings, optio
     monitor.errs, monitor.dvs = [0.0] * n0, [0.0] * n0
     passes = Passes(n_layers, "")
     if n0 >= n_layers:
-        status, message, n = Status.CONVERGED, "resumed a finished pass", n0
+        status, message, n = Status.CONVERGED, None, n0  # the message is written below
     else:
         status, message, n = iterate(step, passes, n0=n0, max_iter=n_layers, monitor=monitor)
     total = int(state["sweeps"].sum())
