@@ -16,7 +16,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .common import GainState
 
@@ -125,88 +125,29 @@ def _best_q_source(d: int, pattern: tuple) -> str:
     return "\n".join(lines)
 
 
+def _sweep_specialization(d: int, MODE: int, pattern: tuple) -> str:
+    """The lines appended to :mod:`dcoc.kernels.sweep_source` for d axes, gain rule MODE and ``pattern``."""
+    lines = [f"MODE = {int(MODE)}"]
+    if pattern:
+        for j, exact in enumerate(pattern):
+            lines += [_stencil_source(d, exact, f"st{j}"), f"st{j} = njit(inline='always')(st{j})"]
+        lines += [_best_q_source(d, pattern), "best_q = njit(inline='always')(best_q)"]
+    elif d <= MAX_UNROLLED_AXES:
+        lines += [_stencil_source(d), "stencil_value = njit(inline='always')(stencil_value)"]
+    return "\n".join(lines) + "\n"
+
+
 @functools.lru_cache(maxsize=None)
 def _sweep_kernels(d: int, MODE: int = 0, pattern: tuple = ()):
-    """Sweep, in-place sweep and backup kernels specialized (unrolled) for d grid axes and compiled for one gain
-    rule ``MODE`` (a compile-time constant: the branches of the other rules are not in the loop). ``pattern``
-    (:func:`exact_axes`, when some control has an exact axis): the maximum over controls unrolled, each control's
-    stencil without its exact axes' corners."""
-    if pattern:
-        ns = {"np": np}
-        for j, exact in enumerate(pattern):
-            exec(_stencil_source(d, exact, f"st{j}"), ns)
-            ns[f"st{j}"] = njit(inline="always")(ns[f"st{j}"])
-        exec(_best_q_source(d, pattern), ns)
-        best_q = njit(inline="always")(ns["best_q"])
-    else:
-        if d <= MAX_UNROLLED_AXES:
-            ns = {"np": np}
-            exec(_stencil_source(d), ns)
-            stencil_value = njit(inline="always")(ns["stencil_value"])
-        else:
-            stencil_value = _stencil_value
+    """Sweep, in-place sweep and backup kernels (:mod:`dcoc.kernels.sweep_source`) specialized (unrolled) for d
+    grid axes and compiled for one gain rule ``MODE`` (a compile-time constant: the branches of the other rules are
+    not in the loop). ``pattern`` (:func:`exact_axes`, when some control has an exact axis): the maximum over
+    controls unrolled, each control's stencil without its exact axes' corners. Kept on disk between processes
+    (:mod:`dcoc.kernels.codecache`)."""
+    from .codecache import specialize
 
-        @njit(inline="always")
-        def best_q(V, s, base, frac, gy, use_gy, gconst, offsets):
-            best = -np.inf
-            for j in range(base.shape[1]):
-                q = gy[s, j] if use_gy else gconst
-                b = base[s, j]
-                if b >= 0:
-                    q += stencil_value(V, b, frac[s, j], offsets)
-                if q > best:
-                    best = q
-            return best
-
-    @njit(inline="always")
-    def sweep_range(V_read, V_write, lo, hi, s0, base, frac, gy, use_gy, gconst, offsets, active, K, e_prev,
-                    delta, zeta, kmin, kmax):
-        emax = 0.0
-        dvabs = -1.0
-        dvs = 0.0
-        for s in range(lo, hi):
-            sv = s0 + s
-            if not active[sv]:
-                V_write[sv] = V_read[sv]
-                continue
-            best = best_q(V_read, s, base, frac, gy, use_gy, gconst, offsets)
-            e, dv = gain_update(V_read, V_write, sv, best, K, e_prev, MODE, delta, zeta, kmin, kmax)
-            ae = abs(e)
-            if not ae <= emax:  # NaN propagates
-                emax = ae
-            if abs(dv) > dvabs:
-                dvabs = abs(dv)
-                dvs = dv
-        return emax, dvs
-
-    @njit(parallel=True)
-    def sweep_parallel(V_read, V_write, s0, base, frac, gy, use_gy, gconst, offsets, active, K, e_prev,
-                       delta, zeta, kmin, kmax, nchunks, emax_out, dv_out):
-        S = base.shape[0]
-        size = (S + nchunks - 1) // nchunks
-        for ci in prange(nchunks):
-            lo = ci * size
-            hi = min(S, lo + size)
-            emax_out[ci], dv_out[ci] = sweep_range(V_read, V_write, lo, hi, s0, base, frac, gy, use_gy, gconst,
-                                                   offsets, active, K, e_prev, delta, zeta, kmin, kmax)
-
-    @njit
-    def sweep_serial(V_read, V_write, s0, base, frac, gy, use_gy, gconst, offsets, active, K, e_prev,
-                     delta, zeta, kmin, kmax):
-        """Jacobi when V_write is another array, Gauss-Seidel in lexicographic order when it is V_read."""
-        return sweep_range(V_read, V_write, 0, base.shape[0], s0, base, frac, gy, use_gy, gconst, offsets, active,
-                           K, e_prev, delta, zeta, kmin, kmax)
-
-    @njit(parallel=True)
-    def backup(V_next, V_out, s0, base, frac, gy, use_gy, gconst, offsets, active):
-        for s in prange(base.shape[0]):
-            sv = s0 + s
-            if active[sv]:
-                V_out[sv] = best_q(V_next, s, base, frac, gy, use_gy, gconst, offsets)
-            else:
-                V_out[sv] = 0.0
-
-    return sweep_parallel, sweep_serial, backup
+    module = specialize("sweep_source.py", _sweep_specialization(d, MODE, pattern))
+    return module.sweep_parallel, module.sweep_serial, module.backup
 
 
 _EMPTY_G = np.zeros((1, 1))
@@ -374,107 +315,22 @@ def _cubic_sum_source(d: int) -> str:
     return "\n".join(lines)
 
 
-def _generated(source: str, name: str):
-    ns: dict = {"np": np}
-    exec(source, ns)
-    return njit(inline="always")(ns[name])
+def _point_specialization(d: int) -> str:
+    """The lines appended to :mod:`dcoc.kernels.point_source` for d grid axes."""
+    lines = [f"D = {int(d)}", _cubic_sum_source(d), "cubic_sum = njit(inline='always')(cubic_sum)"]
+    if d <= MAX_UNROLLED_AXES:
+        lines += [_stencil_source(d), "stencil_value = njit(inline='always')(stencil_value)"]
+    return "\n".join(lines) + "\n"
 
 
 @functools.lru_cache(maxsize=None)
 def _point_kernels(d: int):
-    """Point evaluation, batch interpolation and the closed-loop step loop, specialized for d grid axes."""
-    stencil_value = _generated(_stencil_source(d), "stencil_value") if d <= MAX_UNROLLED_AXES else _stencil_value
-    cubic_sum = _generated(_cubic_sum_source(d), "cubic_sum")
+    """Point evaluation, batch interpolation and the closed-loop step loop (:mod:`dcoc.kernels.point_source`),
+    specialized for d grid axes; the batch kernels kept on disk between processes (:mod:`dcoc.kernels.codecache`)."""
+    from .codecache import specialize
 
-    @njit(inline="always")
-    def value_at(V, x, method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx, wts, cnt, w):
-        if method == 1:
-            return _value_nearest(V, x, axes, starts, lens, strides, uni, spacing)
-        if method == 0:
-            b = 0
-            for i in range(d):
-                c, f = _locate(x[i], axes, starts[i], lens[i], uni[i], spacing[i])
-                b += c * strides[i]
-                fr[i] = f
-            return stencil_value(V, b, fr, offsets)
-        _cubic_weights(x, axes, starts, lens, uni, spacing, idx, wts, cnt, w)
-        return cubic_sum(V, idx, wts, cnt, strides)
-
-    @njit(inline="always")
-    def interpolate_range(V, X, lo, hi, method, axes, starts, lens, strides, uni, spacing, offsets, out):
-        fr = np.empty(d)
-        idx = np.empty((d, 4), dtype=np.int64)
-        wts = np.empty((d, 4))
-        cnt = np.empty(d, dtype=np.int64)
-        w = np.empty(4)
-        for p in range(lo, hi):
-            out[p] = value_at(V, X[p], method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx, wts,
-                              cnt, w)
-
-    @njit(parallel=True)
-    def interpolate_parallel(V, X, method, axes, starts, lens, strides, uni, spacing, offsets, out, nchunks):
-        N = X.shape[0]
-        size = (N + nchunks - 1) // nchunks
-        for ci in prange(nchunks):
-            interpolate_range(V, X, ci * size, min(N, (ci + 1) * size), method, axes, starts, lens, strides, uni,
-                              spacing, offsets, out)
-
-    @njit
-    def interpolate_serial(V, X, method, axes, starts, lens, strides, uni, spacing, offsets, out):
-        interpolate_range(V, X, 0, X.shape[0], method, axes, starts, lens, strides, uni, spacing, offsets, out)
-
-    @njit
-    def simulate(step, x0, t0, U, order, gconst, V, method, axes, starts, lens, strides, uni, spacing, offsets,
-                 C, b, Cv, bv, max_steps, record_every, tie_tol):
-        n = x0.shape[0]
-        fr = np.empty(d)
-        idx = np.empty((d, 4), dtype=np.int64)
-        wts = np.empty((d, 4))
-        cnt = np.empty(d, dtype=np.int64)
-        w = np.empty(4)
-        x = x0.copy()
-        y = np.empty(n)
-        ybest = np.empty(n)
-        nrec = max_steps // record_every + 2
-        X = np.empty((nrec, n))
-        T = np.empty(nrec, dtype=np.int64)
-        J = np.empty(nrec, dtype=np.int64)
-        rec = 0
-        t = 0
-        exited = False
-        while t < max_steps:
-            if not _in_poly(x, C, b):
-                exited = True
-                break
-            best = -np.inf
-            jbest = -1
-            for jj in range(order.shape[0]):
-                j = order[jj]
-                step(x, U[j], t0 + t, y)
-                q = gconst
-                if _in_poly(y, Cv, bv):
-                    q += value_at(V, y, method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx, wts,
-                                  cnt, w)
-                if q > best + tie_tol:
-                    best = q
-                    jbest = j
-                    ybest[:] = y
-            if t % record_every == 0:
-                X[rec] = x
-                T[rec] = t
-                J[rec] = jbest
-                rec += 1
-            x[:] = ybest
-            t += 1
-        if not exited and not _in_poly(x, C, b):
-            exited = True
-        X[rec] = x
-        T[rec] = t
-        J[rec] = -1
-        rec += 1
-        return t, exited, X[:rec], T[:rec], J[:rec]
-
-    return interpolate_serial, interpolate_parallel, simulate
+    module = specialize("point_source.py", _point_specialization(d))
+    return module.interpolate_serial, module.interpolate_parallel, module.simulate
 
 
 def interpolate(values, ga, points, method: int) -> np.ndarray:

@@ -16,7 +16,6 @@ import numpy as np
 from numba import njit
 
 from .common import GAIN_CONSTANT, GainState
-from .cpu import gain_update
 
 
 @njit(inline="always")
@@ -56,36 +55,12 @@ def _expected_q(V, s, w, base, frac, prob, rows, table, gy, use_gy, gconst, offs
 
 @functools.lru_cache(maxsize=None)
 def _sweep_kernel(MODE: int):
-    """The stochastic sweep compiled for one gain rule ``MODE`` (a compile-time constant)."""
+    """The stochastic sweep (:mod:`dcoc.kernels.stochastic_source`) compiled for one gain rule ``MODE`` (a
+    compile-time constant), kept on disk between processes (:mod:`dcoc.kernels.codecache`)."""
+    from .codecache import specialize
 
-    @njit
-    def stochastic_sweep_arrays(V_read, V_write, base, frac, prob, rows, table, gy, use_gy, gconst, offsets, active,
-                                K, e_prev, delta, zeta, kmin, kmax, EV, use_ev):
-        """One sweep; in place (Gauss-Seidel, w fastest) when V_write is V_read. Returns (max |e|, signed Delta V).
-        The gain rule is that of :class:`dcoc.kernels.common.GainState`. ``use_ev``: the expectations over w' at
-        the grid nodes, EV[node, row] = sum_w' P_W(w' | row) V(node, w'), are given (Jacobi sweeps only)."""
-        nW = table.shape[1]
-        emax = 0.0
-        dvabs = -1.0
-        dvs = 0.0
-        for s in range(base.shape[0]):
-            for w in range(nW):
-                sv = s * nW + w
-                if not active[sv]:
-                    V_write[sv] = V_read[sv]
-                    continue
-                best = _expected_q(V_read, s, w, base, frac, prob, rows, table, gy, use_gy, gconst, offsets, EV,
-                                   use_ev)
-                e, dv = gain_update(V_read, V_write, sv, best, K, e_prev, MODE, delta, zeta, kmin, kmax)
-                ae = abs(e)
-                if not ae <= emax:
-                    emax = ae
-                if abs(dv) > dvabs:
-                    dvabs = abs(dv)
-                    dvs = dv
-        return emax, dvs
-
-    return stochastic_sweep_arrays
+    module = specialize("stochastic_source.py", f"MODE = {int(MODE)}\n")
+    return module.stochastic_sweep_arrays
 
 
 _NO_YIELDS = np.zeros((1, 1))

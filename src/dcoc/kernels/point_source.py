@@ -1,0 +1,111 @@
+"""Source of the point-evaluation kernels of :mod:`dcoc.kernels.cpu`: an interpolant at points, in batches, and
+the closed-loop step loop of a greedy policy.
+
+:func:`dcoc.kernels.cpu._point_kernels` compiles this file's text followed by the lines that specialize it for
+the grid's number of axes: ``D``, ``stencil_value`` (the multilinear stencil unrolled) and ``cubic_sum`` (the cubic
+tensor-product sum as nested loops). It is loaded through :mod:`dcoc.kernels.codecache`, so numba keeps the
+compiled batch kernels on disk (the step loop takes the model's compiled dynamics as an argument, which numba's
+cache cannot key, so it is compiled in each process).
+"""
+
+import numpy as np
+from numba import njit, prange
+
+from dcoc.kernels.cpu import _cubic_weights, _in_poly, _locate, _stencil_value, _value_nearest
+
+D = 1
+stencil_value = _stencil_value
+cubic_sum = None  # set by the specialization (no generic form)
+
+
+@njit(inline="always")
+def value_at(V, x, method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx, wts, cnt, w):
+    if method == 1:
+        return _value_nearest(V, x, axes, starts, lens, strides, uni, spacing)
+    if method == 0:
+        b = 0
+        for i in range(D):
+            c, f = _locate(x[i], axes, starts[i], lens[i], uni[i], spacing[i])
+            b += c * strides[i]
+            fr[i] = f
+        return stencil_value(V, b, fr, offsets)
+    _cubic_weights(x, axes, starts, lens, uni, spacing, idx, wts, cnt, w)
+    return cubic_sum(V, idx, wts, cnt, strides)
+
+
+@njit(inline="always")
+def interpolate_range(V, X, lo, hi, method, axes, starts, lens, strides, uni, spacing, offsets, out):
+    fr = np.empty(D)
+    idx = np.empty((D, 4), dtype=np.int64)
+    wts = np.empty((D, 4))
+    cnt = np.empty(D, dtype=np.int64)
+    w = np.empty(4)
+    for p in range(lo, hi):
+        out[p] = value_at(V, X[p], method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx, wts,
+                          cnt, w)
+
+
+@njit(parallel=True, cache=True)
+def interpolate_parallel(V, X, method, axes, starts, lens, strides, uni, spacing, offsets, out, nchunks):
+    N = X.shape[0]
+    size = (N + nchunks - 1) // nchunks
+    for ci in prange(nchunks):
+        interpolate_range(V, X, ci * size, min(N, (ci + 1) * size), method, axes, starts, lens, strides, uni,
+                          spacing, offsets, out)
+
+
+@njit(cache=True)
+def interpolate_serial(V, X, method, axes, starts, lens, strides, uni, spacing, offsets, out):
+    interpolate_range(V, X, 0, X.shape[0], method, axes, starts, lens, strides, uni, spacing, offsets, out)
+
+
+@njit
+def simulate(step, x0, t0, U, order, gconst, V, method, axes, starts, lens, strides, uni, spacing, offsets,
+             C, b, Cv, bv, max_steps, record_every, tie_tol):
+    n = x0.shape[0]
+    fr = np.empty(D)
+    idx = np.empty((D, 4), dtype=np.int64)
+    wts = np.empty((D, 4))
+    cnt = np.empty(D, dtype=np.int64)
+    w = np.empty(4)
+    x = x0.copy()
+    y = np.empty(n)
+    ybest = np.empty(n)
+    nrec = max_steps // record_every + 2
+    X = np.empty((nrec, n))
+    T = np.empty(nrec, dtype=np.int64)
+    J = np.empty(nrec, dtype=np.int64)
+    rec = 0
+    t = 0
+    exited = False
+    while t < max_steps:
+        if not _in_poly(x, C, b):
+            exited = True
+            break
+        best = -np.inf
+        jbest = -1
+        for jj in range(order.shape[0]):
+            j = order[jj]
+            step(x, U[j], t0 + t, y)
+            q = gconst
+            if _in_poly(y, Cv, bv):
+                q += value_at(V, y, method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx, wts,
+                              cnt, w)
+            if q > best + tie_tol:
+                best = q
+                jbest = j
+                ybest[:] = y
+        if t % record_every == 0:
+            X[rec] = x
+            T[rec] = t
+            J[rec] = jbest
+            rec += 1
+        x[:] = ybest
+        t += 1
+    if not exited and not _in_poly(x, C, b):
+        exited = True
+    X[rec] = x
+    T[rec] = t
+    J[rec] = -1
+    rec += 1
+    return t, exited, X[:rec], T[:rec], J[:rec]
