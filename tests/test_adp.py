@@ -9,7 +9,7 @@ import pytest
 import dcoc
 from dcoc.dp import (ADPSettings, adp_value_iteration, stochastic_training_set, stochastic_value_iteration,
                      training_set, value_iteration)
-from dcoc.approximators import GridInterpolant, Kriging, NeuralNetwork
+from dcoc.approximators import DaceKriging, GridInterpolant, Kriging, NeuralNetwork, from_record
 from dcoc.dp.engine import ModifiedTolerance, Tolerance
 from dcoc.grid import Grid, gd
 from dcoc.io import SolutionFileError
@@ -199,3 +199,59 @@ def test_bad_adp_input_is_refused():
         GridInterpolant(pendulum_grid()).fit(np.zeros((4, 2)), np.zeros(4))
     with pytest.raises(ValueError, match="q must be an integer >= 0"):
         training_set([0, 0], [1, 1], [3, -1])
+
+
+def _smooth_data(n=60, d=4, seed=0):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-1, 1, (n, d)) * np.arange(1, d + 1)
+    return X, np.sin(X).sum(axis=1) + 3.0 * X[:, 0], rng.uniform(-1, 1, (200, d)) * np.arange(1, d + 1)
+
+
+def test_the_dace_form_with_the_exponential_correlation_is_smt_kriging():
+    """An independent implementation: DACE's fit and predictor with correxp equal SMT's KRG (abs_exp, linear
+    regression) at the same theta, to round-off."""
+    X, y, Xt = _smooth_data()
+    theta = np.array([0.3, 0.5, 0.2, 0.7])
+    smt = Kriging(optimize="never", theta0=theta)
+    dace = DaceKriging(correlation="abs_exp", optimize="never", theta0=theta)
+    smt.fit(X, y)
+    dace.fit(X, y)
+    assert np.max(np.abs(smt.predict(Xt) - dace.predict(Xt))) < 1e-8 * np.max(np.abs(y))
+
+
+def test_dace_corrlin_interpolates_reproduces_affine_data_and_reloads_bit_for_bit():
+    X, y, Xt = _smooth_data(seed=1)
+    k = DaceKriging()  # corrlin, regpoly1, theta by DACE's likelihood at the first fit
+    k.fit(X, y)
+    assert k.theta is not None and np.all((k.theta >= k.lower) & (k.theta <= k.upper))
+    assert np.max(np.abs(k.predict(X) - y)) < 1e-8 * np.max(np.abs(y))  # an interpolator (tiny nugget)
+    Z = (X - X.mean(axis=0)) / X.std(axis=0, ddof=1)
+    Y = (y - y.mean()) / y.std(ddof=1)
+    found = k._gls(Z, Y, k.theta)[0]
+    assert found <= k._gls(Z, Y, np.ones(4))[0] and found <= k._gls(Z, Y, np.full(4, 0.2))[0]
+    again = from_record(k.record())
+    again.restore(k.state())
+    assert np.array_equal(again.predict(Xt), k.predict(Xt))
+    affine = lambda Z: Z @ np.array([1.5, -2.0, 0.25, 4.0]) + 3.0  # noqa: E731
+    a = DaceKriging(optimize="every")
+    a.fit(X, affine(X))
+    assert np.max(np.abs(a.predict(Xt) - affine(Xt))) < 1e-8
+    # far beyond corrlin's support every correlation is 0: the prediction is the regression term alone
+    far = X.max(axis=0) + 100.0 * X.std(axis=0, ddof=1)
+    mS, sS, mY, sY, _, beta, _ = k._fitted
+    assert np.isclose(k.predict(far[None])[0], mY + sY * (beta[0] + ((far - mS) / sS) @ beta[1:]), rtol=1e-12)
+
+
+def test_bad_dace_kriging_settings_are_refused():
+    with pytest.raises(ValueError, match="regression must be one of"):
+        DaceKriging(regression="quadratic")
+    with pytest.raises(ValueError, match="correlation must be one of"):
+        DaceKriging(correlation="gauss")
+    with pytest.raises(ValueError, match=r"theta0 must lie in \[lower, upper\]"):
+        DaceKriging(theta0=50.0)
+    with pytest.raises(ValueError, match="lower must be"):
+        DaceKriging(lower=0.0)
+    with pytest.raises(RuntimeError, match="not fitted"):
+        DaceKriging().predict(np.zeros((1, 2)))
+    with pytest.raises(ValueError, match="do not determine the regression term"):
+        DaceKriging().fit(np.ones((5, 2)), np.arange(5.0))

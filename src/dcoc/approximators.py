@@ -21,6 +21,9 @@ Implementations, from well-kept libraries:
   DACE's dacefit with bounds does at each call); ``"first"`` fits it once, at the first fit to non-constant data
   (the likelihood of the constant V_0 = 1 does not depend on theta), and keeps it; ``"never"`` keeps theta0.
   On the VDP problem "every" converges where "first" does not (measured by the study ``vdp-adp``).
+- :class:`DaceKriging`: the DACE toolbox's own form (dacefit / predictor), for the linear correlation corrlin that
+  no library offers; written on SciPy's linear algebra, equal to :class:`Kriging` where both have a correlation
+  (abs_exp, checked by a test). leo2 measures what corrlin changes.
 - :class:`NeuralNetwork`: scikit-learn's ``MLPRegressor`` with logistic hidden layers and one linear output,
   trained by back-propagation with momentum (solver="sgd", plain momentum, constant learning rate) in mini-batches
   (``partial_fit``), as Algorithm 4.1. Inputs are scaled to [-1, 1] by the bounds of the first training set.
@@ -42,7 +45,7 @@ from .interpolation import ValueFunction
 from .sets import Box
 from .validation import check_choice, check_int, check_number
 
-__all__ = ["Approximator", "Kriging", "NeuralNetwork", "GridInterpolant", "from_record"]
+__all__ = ["Approximator", "Kriging", "DaceKriging", "NeuralNetwork", "GridInterpolant", "from_record"]
 
 
 def _xy(X, y=None, n: int | None = None):
@@ -90,7 +93,27 @@ class Approximator:
         return copy.deepcopy(self)
 
 
-class Kriging(Approximator):
+class _KrigingBase(Approximator):
+    """What both Kriging forms share: the fitted state is the training data and theta."""
+
+    def state(self) -> dict:
+        if self.X is None:
+            raise RuntimeError("the Kriging model is not fitted yet")
+        return {"X": self.X, "y": self.y, "theta": self.theta}
+
+    def restore(self, state: dict) -> None:
+        """Refit with the stored theta kept (no search): the same linear algebra, so the same predictions."""
+        self.theta = np.asarray(state["theta"], dtype=float)
+        self._searched = True
+        keep, self.optimize = self.optimize, "never"
+        try:
+            self.X = None
+            self.fit(state["X"], state["y"])
+        finally:
+            self.optimize = keep
+
+
+class Kriging(_KrigingBase):
     """Universal Kriging (SMT ``KRG``): regression 'constant' | 'linear' | 'quadratic', correlation 'abs_exp' |
     'squar_exp' | 'matern32' | 'matern52' | 'pow_exp'; theta0 (one value or one per input), optimize 'first' |
     'every' | 'never', n_start and seed of the hyperparameter search, nugget."""
@@ -177,21 +200,117 @@ class Kriging(Approximator):
                 "n_start": self.n_start, "seed": self.seed, "nugget": self.nugget,
                 "theta": None if self.theta is None else self.theta.tolist()}
 
-    def state(self) -> dict:
-        if self._model is None:
-            raise RuntimeError("the Kriging model is not fitted yet")
-        return {"X": self.X, "y": self.y, "theta": self.theta}
+class DaceKriging(_KrigingBase):
+    """Universal Kriging in the form of the DACE toolbox that the dissertation used (Section 2.6.2): ``dacefit`` /
+    ``predictor`` with the regression ``"constant"`` | ``"linear"`` (regpoly0 / regpoly1) and the correlation
+    ``"linear"`` (corrlin, r = prod_j max(0, 1 - theta_j |d_j|)) or ``"abs_exp"`` (correxp), on inputs and data
+    normalized to mean 0 and standard deviation 1, with DACE's nugget (10 + m) eps on R.
 
-    def restore(self, state: dict) -> None:
-        """Refit with the stored theta kept (no search): the same linear algebra, so the same predictions."""
-        self.theta = np.asarray(state["theta"], dtype=float)
-        self._searched = True
-        keep, self.optimize = self.optimize, "never"
+    No well-kept Python library offers corrlin (SMT's ``KRG`` and scikit-learn's GPR have no linear correlation,
+    scikit-learn no regression term), so this is written here on SciPy's Cholesky, QR and triangular solves; with
+    ``"abs_exp"`` it is the same predictor as :class:`Kriging` (SMT), which a test checks. theta maximizes DACE's
+    concentrated likelihood, i.e. minimizes sigma^2 det(R)^(1/m), within [``lower``, ``upper``] per input: DACE
+    searches that box with its own pattern search (boxmin), this with SciPy's bounded Nelder-Mead on log theta
+    from theta0 and two more starts (0.2 and 5 times it). ``optimize`` as for :class:`Kriging`."""
+
+    kind = "dace_kriging"
+    REGRESSIONS = ("constant", "linear")
+    CORRELATIONS = ("linear", "abs_exp")
+    OPTIMIZE = Kriging.OPTIMIZE
+
+    def __init__(self, regression: str = "linear", correlation: str = "linear", theta0=1.0, lower: float = 1e-2,
+                 upper: float = 20.0, optimize: str = "first"):
+        check_choice(regression, "regression", self.REGRESSIONS)
+        check_choice(correlation, "correlation", self.CORRELATIONS)
+        check_choice(optimize, "optimize", self.OPTIMIZE)
+        theta = np.atleast_1d(np.asarray(theta0, dtype=float))
+        if theta.ndim != 1 or not np.all(np.isfinite(theta) & (theta > 0)):
+            raise ValueError(f"theta0 must be a positive number or one per input, got {theta0!r}")
+        self.lower = check_number(lower, "lower", low=0.0, low_inclusive=False)
+        self.upper = check_number(upper, "upper", low=self.lower)
+        if np.any(theta < self.lower) or np.any(theta > self.upper):
+            raise ValueError(f"theta0 must lie in [lower, upper] = [{self.lower}, {self.upper}], got {theta0!r}")
+        self.regression, self.correlation, self.optimize, self.theta0 = regression, correlation, optimize, theta
+        self.theta: np.ndarray | None = None
+        self._searched = False
+        self.X = self.y = None
+        self._fitted = None
+
+    def _corr(self, theta, D):
+        if self.correlation == "linear":
+            return np.prod(np.maximum(0.0, 1.0 - np.abs(D) * theta), axis=-1)
+        return np.exp(-(np.abs(D) @ theta))
+
+    def _regressors(self, Z):
+        return np.hstack([np.ones((Z.shape[0], 1)), Z]) if self.regression == "linear" else np.ones((Z.shape[0], 1))
+
+    def _gls(self, Z, Y, theta):
+        """DACE's fit for one theta: (objective sigma^2 det(R)^(1/m), beta, gamma), or (inf, None, None) where R is
+        not positive definite."""
+        from scipy.linalg import cholesky, qr, solve_triangular
+
+        m = Z.shape[0]
+        R = self._corr(theta, Z[:, None, :] - Z[None, :, :]) + (10 + m) * np.finfo(float).eps * np.eye(m)
         try:
-            self.X = None
-            self.fit(state["X"], state["y"])
-        finally:
-            self.optimize = keep
+            C = cholesky(R, lower=True)
+        except np.linalg.LinAlgError:
+            return np.inf, None, None
+        Ft = solve_triangular(C, self._regressors(Z), lower=True)
+        Q, G = qr(Ft, mode="economic")
+        if np.min(np.abs(np.diag(G))) < 1e-10 * max(1.0, np.max(np.abs(np.diag(G)))):
+            raise ValueError("the training inputs do not determine the regression term (too few distinct points)")
+        Yt = solve_triangular(C, Y, lower=True)
+        beta = solve_triangular(G, Q.T @ Yt)
+        rho = Yt - Ft @ beta
+        objective = float(rho @ rho) / m * float(np.prod(np.diag(C) ** (2.0 / m)))
+        return objective, beta, solve_triangular(C.T, rho)
+
+    def fit(self, X, y) -> None:
+        from scipy.optimize import minimize
+
+        X, y = _xy(X, y, None if self.X is None else self.X.shape[1])
+        d = X.shape[1]
+        if self.theta0.size not in (1, d):
+            raise ValueError(f"theta0 must be one value or {d} (one per input), got {self.theta0.size}")
+        mS, sS = X.mean(axis=0), X.std(axis=0, ddof=1) if X.shape[0] > 1 else np.ones(d)
+        sS = np.where(sS > 0, sS, 1.0)
+        mY, sY = float(y.mean()), float(y.std(ddof=1)) if y.size > 1 else 1.0
+        sY = sY if sY > 0 else 1.0
+        Z, Y = (X - mS) / sS, (y - mY) / sY
+        start = self.theta if self.theta is not None else np.broadcast_to(self.theta0, (d,)).copy()
+        search = np.ptp(y) > 0 and (self.optimize == "every" or (self.optimize == "first" and not self._searched))
+        if search:
+            box = [(np.log(self.lower), np.log(self.upper))] * d
+            starts = [np.clip(start * f, self.lower, self.upper) for f in (1.0, 0.2, 5.0)]
+            runs = [minimize(lambda lt: self._gls(Z, Y, np.exp(lt))[0], np.log(t0), method="Nelder-Mead", bounds=box,
+                             options={"maxiter": 400 * d, "xatol": 1e-3, "fatol": 1e-12}) for t0 in starts]
+            start = np.exp(min(runs, key=lambda r: r.fun).x)
+            self._searched = True
+        objective, beta, gamma = self._gls(Z, Y, start)
+        if beta is None:
+            raise ValueError(f"the correlation matrix is not positive definite at theta = {start.tolist()}")
+        self.theta = np.asarray(start, dtype=float)
+        self.X, self.y = X.copy(), y.copy()
+        self._fitted = (mS, sS, mY, sY, Z, beta, gamma)
+
+    def predict(self, X) -> np.ndarray:
+        if self._fitted is None:
+            raise RuntimeError("the Kriging model is not fitted yet")
+        X = _xy(X, n=self.X.shape[1])
+        mS, sS, mY, sY, Zt, beta, gamma = self._fitted
+        Z = (X - mS) / sS
+        out = np.empty(Z.shape[0])
+        for s in range(0, Z.shape[0], 2048):
+            Zb = Z[s:s + 2048]
+            out[s:s + 2048] = mY + sY * (self._regressors(Zb) @ beta + self._corr(self.theta, Zb[:, None, :] - Zt)
+                                          @ gamma)
+        return out
+
+    def record(self) -> dict:
+        return {"kind": self.kind, "library": "dcoc (DACE's dacefit / predictor)", "regression": self.regression,
+                "correlation": self.correlation, "theta0": self.theta0.tolist(), "lower": self.lower,
+                "upper": self.upper, "optimize": self.optimize,
+                "theta": None if self.theta is None else self.theta.tolist()}
 
 
 class NeuralNetwork(Approximator):
@@ -347,6 +466,9 @@ def from_record(record: dict) -> Approximator:
     if kind == Kriging.kind:
         return Kriging(record["regression"], record["correlation"], record["theta0"], record["optimize"],
                        record["n_start"], record["seed"], record["nugget"])
+    if kind == DaceKriging.kind:
+        return DaceKriging(record["regression"], record["correlation"], record["theta0"], record["lower"],
+                           record["upper"], record["optimize"])
     if kind == NeuralNetwork.kind:
         return NeuralNetwork(tuple(record["hidden"]), record["learning_rate"], record["momentum"],
                              record["batch_size"], record["epochs_per_fit"], record["seed"])

@@ -10,6 +10,13 @@ its training box (``beyond_training='zero'``): extrapolated linearly instead, th
 once, at the first informative fit (``optimize='first'``): refitting it at every iteration takes over 20 s per
 iteration for 331 points here. The quick mode runs small stand-ins
 for the grids and training sets under the same keys (recorded in the settings) and caps the simulated lifetime.
+
+Kriging: SMT's KRG with the linear regression term and abs_exp for every training set; DACE's corrlin, the
+dissertation's choice, which no library offers, in :class:`dcoc.approximators.DaceKriging` on the first training
+set beside it (``_dace_corrlin`` keys), to measure what the correlation function changes.
+
+Gains: the DP of Table 2.3 runs with k = 1 and the ADP of Table 2.4 with k = 1.8, as the two captions print them
+(the text names neither; an earlier reading ran both tables with k = 1). Figure 2.8 sweeps k for both.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ import time
 import numpy as np
 
 from ..dp import adp_value_iteration, training_set, value_iteration
-from ..approximators import Kriging
+from ..approximators import DaceKriging, Kriging
 from ..models.leo import DT2, M2_0, circular_orbit, leo2_box, leo2_grid, leo2_problem
 from ..operator import build_operator
 from ..simulation import simulate
@@ -33,6 +40,8 @@ REFERENCE = {**{f"lifetime_dp_q{q}_days": v for q, v in zip(Q0, (2.6, 1.7, 23.7,
              "tcomp_h_adp_nlhs275": 0.04, "dp_fails_from_k": 1.5, "adp_fails_from_k": 2.1}
 DAY = 86400.0
 EPS, BEYOND_GRID = 0.5, "zero"
+# the gains of the tables: Table 2.3's caption gives k = 1 for the DP, Table 2.4's k = 1.8 for the ADP
+DP_GAIN, ADP_GAIN = 1.0, 1.8
 
 MODES = {"full": {"q0": list(Q0), "nlhs": list(NLHS), "dp_curve_q0": 50, "dp_gains": [1.0, 1.1, 1.2, 1.3, 1.4, 1.5],
                   "adp_curve_nlhs": 275, "adp_gains": [1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 2.1, 2.2], "optimize": "first",
@@ -55,11 +64,14 @@ def _dp(problem, q0, gain, cfg, op=None, run_options=None):
                            operator=op, hold_k0=False, **(run_options or {})), op
 
 
-def _adp(problem, n_lhs, gain, cfg):
+def _adp(problem, n_lhs, gain, cfg, form="smt"):
+    """Table 2.4's ADP: SMT's KRG with abs_exp (``form="smt"``), or DACE's form with corrlin (``"dace"``)."""
     a, b = leo2_box()
     X = training_set(a, b, [3, 3, 3, 3], n_lhs, seed=cfg["seed"])
-    return adp_value_iteration(problem, X, Kriging(optimize=cfg["optimize"], seed=cfg["seed"]), gain=gain, eps=EPS,
-                               initial=1.0, max_iter=cfg["adp_max_iter"], beyond_training=BEYOND_GRID)
+    krg = (Kriging(optimize=cfg["optimize"], seed=cfg["seed"]) if form == "smt"
+           else DaceKriging(correlation="linear", optimize=cfg["optimize"]))
+    return adp_value_iteration(problem, X, krg, gain=gain, eps=EPS, initial=1.0, max_iter=cfg["adp_max_iter"],
+                               beyond_training=BEYOND_GRID)
 
 
 def _fails_from(gains, results) -> float | None:
@@ -78,11 +90,13 @@ def run(ctx: StudyRun) -> None:
     ctx.settings.update(dt_s=DT2, m0_kg=M2_0, eps=EPS, initial=1.0, beyond_grid_dp=BEYOND_GRID,
                         beyond_training_adp=BEYOND_GRID,
                         box=[v.tolist() for v in leo2_box()], q0_used=cfg["q0"], nlhs_used=cfg["nlhs"],
-                        kriging="smt.KRG, poly='linear', corr='abs_exp'", theta=cfg["optimize"],
-                        x0="circular 300 km, m = 4.04 kg", max_days=cfg["max_days"])
+                        kriging="smt.KRG, poly='linear', corr='abs_exp'; beside it on the first training set "
+                                "DACE's form with corrlin (dcoc.approximators.DaceKriging)", theta=cfg["optimize"],
+                        x0="circular 300 km, m = 4.04 kg", max_days=cfg["max_days"], gain_dp_table=DP_GAIN,
+                        gain_adp_table=ADP_GAIN)
     for label, q0 in zip(Q0, cfg["q0"]):
         t0 = time.perf_counter()
-        res, op = _dp(problem, q0, 1.0, cfg, run_options=ctx.solve_options(f"values_dp_q{label}"))
+        res, op = _dp(problem, q0, DP_GAIN, cfg, run_options=ctx.solve_options(f"values_dp_q{label}"))
         tcomp = time.perf_counter() - t0
         ctx.metric(f"lifetime_dp_q{label}_days", _lifetime_days(problem, res.policy(), cfg["max_days"]))
         ctx.metric(f"tcomp_h_dp_q{label}", tcomp / 3600.0)
@@ -92,11 +106,17 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"operator_mib_dp_q{label}", op.nbytes / 2**20)
         del op, res
     for label, n_lhs in zip(NLHS, cfg["nlhs"]):
-        res = _adp(problem, n_lhs, 1.0, cfg)
+        res = _adp(problem, n_lhs, ADP_GAIN, cfg)
         ctx.metric(f"lifetime_adp_nlhs{label}_days", _lifetime_days(problem, res.policy(), cfg["max_days"]))
         ctx.metric(f"tcomp_h_adp_nlhs{label}", res.wall_time / 3600.0)
         ctx.metric(f"iterations_adp_nlhs{label}", res.nit)
         ctx.metric(f"status_adp_nlhs{label}", res.status)
+    # what the correlation function changes: DACE's own corrlin (the dissertation's choice) on the first set
+    res = _adp(problem, cfg["nlhs"][0], ADP_GAIN, cfg, form="dace")
+    ctx.metric(f"lifetime_adp_nlhs{NLHS[0]}_days_dace_corrlin", _lifetime_days(problem, res.policy(), cfg["max_days"]))
+    ctx.metric(f"tcomp_h_adp_nlhs{NLHS[0]}_dace_corrlin", res.wall_time / 3600.0)
+    ctx.metric(f"iterations_adp_nlhs{NLHS[0]}_dace_corrlin", res.nit)
+    ctx.metric(f"status_adp_nlhs{NLHS[0]}_dace_corrlin", res.status)
     dp_it, op = [], None
     for k in cfg["dp_gains"]:
         res, op = _dp(problem, cfg["dp_curve_q0"], k, cfg, op)
