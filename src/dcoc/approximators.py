@@ -96,6 +96,22 @@ class Approximator:
 class _KrigingBase(Approximator):
     """What both Kriging forms share: the fitted state is the training data and theta."""
 
+    REGRESSIONS: tuple = ()
+    CORRELATIONS: tuple = ()
+    OPTIMIZE = ("first", "every", "never")
+
+    def _settings(self, regression, correlation, optimize, theta0) -> None:
+        check_choice(regression, "regression", self.REGRESSIONS)
+        check_choice(correlation, "correlation", self.CORRELATIONS)
+        check_choice(optimize, "optimize", self.OPTIMIZE)
+        theta = np.atleast_1d(np.asarray(theta0, dtype=float))
+        if theta.ndim != 1 or not np.all(np.isfinite(theta) & (theta > 0)):
+            raise ValueError(f"theta0 must be a positive number or one per input, got {theta0!r}")
+        self.regression, self.correlation, self.optimize, self.theta0 = regression, correlation, optimize, theta
+        self.theta: np.ndarray | None = None
+        self._searched = False
+        self.X = self.y = None
+
     def state(self) -> dict:
         if self.X is None:
             raise RuntimeError("the Kriging model is not fitted yet")
@@ -121,7 +137,6 @@ class Kriging(_KrigingBase):
     kind = "kriging"
     REGRESSIONS = ("constant", "linear", "quadratic")
     CORRELATIONS = ("abs_exp", "squar_exp", "matern32", "matern52", "pow_exp")
-    OPTIMIZE = ("first", "every", "never")
 
     def __init__(self, regression: str = "linear", correlation: str = "abs_exp", theta0=1.0,
                  optimize: str = "every", n_start: int = 1, seed: int = 0, nugget: float = 1e-10):
@@ -129,20 +144,10 @@ class Kriging(_KrigingBase):
             import smt  # noqa: F401
         except ImportError as e:  # pragma: no cover - the extra is installed by the test command
             raise ImportError("Kriging needs SMT: pip install 'dcoc[adp]'") from e
-        check_choice(regression, "regression", self.REGRESSIONS)
-        check_choice(correlation, "correlation", self.CORRELATIONS)
-        check_choice(optimize, "optimize", self.OPTIMIZE)
-        theta = np.atleast_1d(np.asarray(theta0, dtype=float))
-        if theta.ndim != 1 or not np.all(np.isfinite(theta) & (theta > 0)):
-            raise ValueError(f"theta0 must be a positive number or one per input, got {theta0!r}")
-        self.regression, self.correlation, self.optimize = regression, correlation, optimize
-        self.theta0 = theta
+        self._settings(regression, correlation, optimize, theta0)
         self.n_start = check_int(n_start, "n_start", low=1)
         self.seed = check_int(seed, "seed", low=0)
         self.nugget = check_number(nugget, "nugget", low=0.0, low_inclusive=False)
-        self.theta: np.ndarray | None = None
-        self._searched = False
-        self.X = self.y = None
         self._model = None
 
     def _krg(self, theta, search: bool):
@@ -216,24 +221,14 @@ class DaceKriging(_KrigingBase):
     kind = "dace_kriging"
     REGRESSIONS = ("constant", "linear")
     CORRELATIONS = ("linear", "abs_exp")
-    OPTIMIZE = Kriging.OPTIMIZE
 
     def __init__(self, regression: str = "linear", correlation: str = "linear", theta0=1.0, lower: float = 1e-2,
                  upper: float = 20.0, optimize: str = "first"):
-        check_choice(regression, "regression", self.REGRESSIONS)
-        check_choice(correlation, "correlation", self.CORRELATIONS)
-        check_choice(optimize, "optimize", self.OPTIMIZE)
-        theta = np.atleast_1d(np.asarray(theta0, dtype=float))
-        if theta.ndim != 1 or not np.all(np.isfinite(theta) & (theta > 0)):
-            raise ValueError(f"theta0 must be a positive number or one per input, got {theta0!r}")
+        self._settings(regression, correlation, optimize, theta0)
         self.lower = check_number(lower, "lower", low=0.0, low_inclusive=False)
         self.upper = check_number(upper, "upper", low=self.lower)
-        if np.any(theta < self.lower) or np.any(theta > self.upper):
+        if np.any(self.theta0 < self.lower) or np.any(self.theta0 > self.upper):
             raise ValueError(f"theta0 must lie in [lower, upper] = [{self.lower}, {self.upper}], got {theta0!r}")
-        self.regression, self.correlation, self.optimize, self.theta0 = regression, correlation, optimize, theta
-        self.theta: np.ndarray | None = None
-        self._searched = False
-        self.X = self.y = None
         self._fitted = None
 
     def _corr(self, theta, D):
