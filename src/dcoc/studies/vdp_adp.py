@@ -8,8 +8,10 @@ Beside it, Algorithm 4.1's network ADP (18-12-6-1L, n_train = 2500, n_mb = 50, m
 k = 1.6, V_0 = 0, the modified stop rule) on the same problem (``exit_time_nn_adp``).
 
 Kriging: SMT's KRG with a linear regression term and the exponential correlation ``abs_exp`` in place of DACE's
-``corrlin`` (see :mod:`dcoc.approximators`); theta by maximum likelihood at every fit. The quick mode keeps
-theta fixed (``optimize="never"``, theta = 1) and caps the iterations, so its numbers are a smoke test only.
+``corrlin`` (see :mod:`dcoc.approximators`); theta by maximum likelihood at every fit. Beside it for n_lhs = 25:
+``squar_exp``, and DACE's own corrlin (:class:`dcoc.approximators.DaceKriging`, ``_dace_corrlin`` keys). The quick
+mode keeps theta fixed (``optimize="never"``, theta = 1) and caps the iterations, so its numbers are a smoke test
+only.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..dp import adp_value_iteration, training_set, value_iteration
-from ..approximators import Kriging, NeuralNetwork
+from ..approximators import DaceKriging, Kriging, NeuralNetwork
 from ..models.vdp import X0, vdp_grid, vdp_problem
 from ..simulation import simulate
 from ._base import Study, StudyRun, register
@@ -40,8 +42,10 @@ NN_GAIN, NN_LHS = 1.6, 2473  # 27 grid points + 2473 = n_train = 2500
 
 
 def _adp(problem, n_lhs, gain, cfg, correlation="abs_exp"):
+    """Algorithm 2.1 with SMT's KRG, or with DACE's own form where ``correlation="corrlin"``."""
     X = training_set(GRID_A, GRID_B, GRID_Q, n_lhs, seed=cfg["seed"])
-    krg = Kriging(regression="linear", correlation=correlation, optimize=cfg["optimize"], seed=cfg["seed"])
+    krg = (DaceKriging(correlation="linear", optimize=cfg["optimize"]) if correlation == "corrlin" else
+           Kriging(regression="linear", correlation=correlation, optimize=cfg["optimize"], seed=cfg["seed"]))
     return adp_value_iteration(problem, X, krg, gain=gain, eps=EPS, initial=1.0, max_iter=cfg["max_iter"])
 
 
@@ -78,10 +82,14 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"status_nn_adp{sfx}", nn.status)
         ctx.metric(f"tcomp_s_nn_adp{sfx}", nn.wall_time)
         best = max(best, nn_exit)
+        for corr in ("squar_exp", "corrlin"):  # what the correlation function changes (corrlin: DACE's own form)
+            other = _adp(problem, 25, GAIN, cfg, correlation=corr)
+            tag = "dace_corrlin" if corr == "corrlin" else corr
+            other_exit = simulate(problem, other.policy(), X0, 2000).exit_time
+            ctx.metric(f"exit_time_nlhs25_{tag}{sfx}", other_exit)
+            ctx.metric(f"iterations_nlhs25_{tag}{sfx}", other.nit)
+            best = max(best, other_exit)
         ctx.metric(f"adp_above_optimum{sfx}", bool(best > optimum))
-        sq = _adp(problem, 25, GAIN, cfg, correlation="squar_exp")
-        ctx.metric(f"exit_time_nlhs25_squar_exp{sfx}", simulate(problem, sq.policy(), X0, 2000).exit_time)
-        ctx.metric(f"iterations_nlhs25_squar_exp{sfx}", sq.nit)
         iters = []
         for k in cfg["gains"]:
             res = _adp(problem, 25, k, cfg)
