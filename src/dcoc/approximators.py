@@ -215,8 +215,9 @@ class DaceKriging(_KrigingBase):
     scikit-learn no regression term), so this is written here on SciPy's Cholesky, QR and triangular solves; with
     ``"abs_exp"`` it is the same predictor as :class:`Kriging` (SMT), which a test checks. theta maximizes DACE's
     concentrated likelihood, i.e. minimizes sigma^2 det(R)^(1/m), within [``lower``, ``upper``] per input: DACE
-    searches that box with its own pattern search (boxmin), this with SciPy's bounded Nelder-Mead on log theta
-    from theta0 and two more starts (0.2 and 5 times it). ``optimize`` as for :class:`Kriging`."""
+    searches that box with its own pattern search (boxmin), this with SciPy's bounded Nelder-Mead on log theta:
+    the first search from theta0 and two more starts (0.2 and 5 times it), a later one (``optimize="every"``)
+    from the last theta, as dacefit starts from the theta it is given. ``optimize`` as for :class:`Kriging`."""
 
     kind = "dace_kriging"
     REGRESSIONS = ("constant", "linear")
@@ -276,7 +277,8 @@ class DaceKriging(_KrigingBase):
         search = np.ptp(y) > 0 and (self.optimize == "every" or (self.optimize == "first" and not self._searched))
         if search:
             box = [(np.log(self.lower), np.log(self.upper))] * d
-            starts = [np.clip(start * f, self.lower, self.upper) for f in (1.0, 0.2, 5.0)]
+            factors = (1.0,) if self._searched else (1.0, 0.2, 5.0)  # later searches: from the last theta
+            starts = [np.clip(start * f, self.lower, self.upper) for f in factors]
             runs = [minimize(lambda lt: self._gls(Z, Y, np.exp(lt))[0], np.log(t0), method="Nelder-Mead", bounds=box,
                              options={"maxiter": 400 * d, "xatol": 1e-3, "fatol": 1e-12}) for t0 in starts]
             start = np.exp(min(runs, key=lambda r: r.fun).x)
