@@ -111,12 +111,13 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"tcomp_h_adp_nlhs{label}", res.wall_time / 3600.0)
         ctx.metric(f"iterations_adp_nlhs{label}", res.nit)
         ctx.metric(f"status_adp_nlhs{label}", res.status)
-    # what the correlation function changes: DACE's own corrlin (the dissertation's choice) on the first set
-    res = _adp(problem, cfg["nlhs"][0], ADP_GAIN, cfg, form="dace")
-    ctx.metric(f"lifetime_adp_nlhs{NLHS[0]}_days_dace_corrlin", _lifetime_days(problem, res.policy(), cfg["max_days"]))
-    ctx.metric(f"tcomp_h_adp_nlhs{NLHS[0]}_dace_corrlin", res.wall_time / 3600.0)
-    ctx.metric(f"iterations_adp_nlhs{NLHS[0]}_dace_corrlin", res.nit)
-    ctx.metric(f"status_adp_nlhs{NLHS[0]}_dace_corrlin", res.status)
+    if cfg["nlhs"]:  # what the correlation function changes: DACE's own corrlin (the dissertation's) on the first set
+        res = _adp(problem, cfg["nlhs"][0], ADP_GAIN, cfg, form="dace")
+        tag = f"nlhs{NLHS[0]}"
+        ctx.metric(f"lifetime_adp_{tag}_days_dace_corrlin", _lifetime_days(problem, res.policy(), cfg["max_days"]))
+        ctx.metric(f"tcomp_h_adp_{tag}_dace_corrlin", res.wall_time / 3600.0)
+        ctx.metric(f"iterations_adp_{tag}_dace_corrlin", res.nit)
+        ctx.metric(f"status_adp_{tag}_dace_corrlin", res.status)
     dp_it, op = [], None
     for k in cfg["dp_gains"]:
         res, op = _dp(problem, cfg["dp_curve_q0"], k, cfg, op)
