@@ -283,7 +283,7 @@ class DaceKriging(_KrigingBase):
                              options={"maxiter": 400 * d, "xatol": 1e-3, "fatol": 1e-12}) for t0 in starts]
             start = np.exp(min(runs, key=lambda r: r.fun).x)
             self._searched = True
-        objective, beta, gamma = self._gls(Z, Y, start)
+        _, beta, gamma = self._gls(Z, Y, start)
         if beta is None:
             raise ValueError(f"the correlation matrix is not positive definite at theta = {start.tolist()}")
         self.theta = np.asarray(start, dtype=float)

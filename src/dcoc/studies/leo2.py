@@ -64,12 +64,12 @@ def _dp(problem, q0, gain, cfg, op=None, run_options=None):
                            operator=op, hold_k0=False, **(run_options or {})), op
 
 
-def _adp(problem, n_lhs, gain, cfg, form="smt"):
-    """Table 2.4's ADP: SMT's KRG with abs_exp (``form="smt"``), or DACE's form with corrlin (``"dace"``)."""
+def _adp(problem, n_lhs, gain, cfg, correlation="abs_exp"):
+    """Table 2.4's ADP with SMT's KRG, or with DACE's own form where ``correlation="corrlin"`` (as vdp-adp)."""
     a, b = leo2_box()
     X = training_set(a, b, [3, 3, 3, 3], n_lhs, seed=cfg["seed"])
-    krg = (Kriging(optimize=cfg["optimize"], seed=cfg["seed"]) if form == "smt"
-           else DaceKriging(correlation="linear", optimize=cfg["optimize"]))
+    krg = (DaceKriging(correlation="linear", optimize=cfg["optimize"]) if correlation == "corrlin" else
+           Kriging(correlation=correlation, optimize=cfg["optimize"], seed=cfg["seed"]))
     return adp_value_iteration(problem, X, krg, gain=gain, eps=EPS, initial=1.0, max_iter=cfg["adp_max_iter"],
                                beyond_training=BEYOND_GRID)
 
@@ -112,7 +112,7 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"iterations_adp_nlhs{label}", res.nit)
         ctx.metric(f"status_adp_nlhs{label}", res.status)
     if cfg["nlhs"]:  # what the correlation function changes: DACE's own corrlin (the dissertation's) on the first set
-        res = _adp(problem, cfg["nlhs"][0], ADP_GAIN, cfg, form="dace")
+        res = _adp(problem, cfg["nlhs"][0], ADP_GAIN, cfg, correlation="corrlin")
         tag = f"nlhs{NLHS[0]}"
         ctx.metric(f"lifetime_adp_{tag}_days_dace_corrlin", _lifetime_days(problem, res.policy(), cfg["max_days"]))
         ctx.metric(f"tcomp_h_adp_{tag}_dace_corrlin", res.wall_time / 3600.0)
