@@ -264,12 +264,9 @@ def test_staged_level_matches_reference(backend):
     assert a[1] == b[1]
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_staged_level_skips_only_exact_axes(backend, seed):
-    """Four axes, two of them (a non-uniform one and the level) hit exactly by some successors and not by others:
-    the compiled pass, which leaves out the corners of exact axes and reuses an axis's cell between controls, gives
-    the reference's full multilinear interpolation."""
+def _exact_axes_case(seed):
+    """Four axes, two of them (a non-uniform one and the level) hit exactly by some successors and not by others;
+    the compiled step made anew at each call (a new dispatcher, as a new model instance gives)."""
     from dcoc.kernels import jit
 
     @jit
@@ -293,23 +290,39 @@ def test_staged_level_skips_only_exact_axes(backend, seed):
               np.linspace(-1.0, 1.0, 6)])
     rng = np.random.default_rng(seed)
     V = rng.random(g.size)
-    n = 40
-    pts = np.column_stack([rng.uniform(0.0, 1.5, n), rng.choice(g.axes[1], n), np.full(n, 3.0),
-                           rng.uniform(-0.5, 0.5, n)])
+    pts = np.column_stack([rng.uniform(0.0, 1.5, 40), rng.choice(g.axes[1], 40), np.full(40, 3.0),
+                           rng.uniform(-0.5, 0.5, 40)])
+    return p, g, V, pts
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_staged_level_skips_only_exact_axes(backend, seed):
+    """Four axes, two of them (a non-uniform one and the level) hit exactly by some successors and not by others:
+    the compiled pass, which leaves out the corners of exact axes and reuses an axis's cell between controls, gives
+    the reference's full multilinear interpolation."""
+    p, g, V, pts = _exact_axes_case(seed)
+    U = p.U
     a = get_backend(backend).staged_level(p, pts, U.points[1:], np.zeros(2), V, g, "clamp", 1000)
     b = REF.staged_level(p, pts, U.points[1:], np.zeros(2), V, g, "clamp", 1000)
     np.testing.assert_allclose(a[0], b[0], rtol=1e-12)
     assert a[1] == b[1]
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_simulate_greedy_matches_reference(backend):
+def _simulate_case(returns: bool = False):
+    """A greedy closed loop of the problem (1.1) on a fine grid, its compiled step made anew at each call (returning
+    1.0 where ``returns``, which the first-class signature does not fit); the arguments of ``simulate_greedy``."""
     from dcoc.kernels import jit
 
     @jit
     def step(x, u, t, out):
         out[0] = x[0] + 1.0 - u[0]
         out[1] = x[1] - 0.1 * u[0]
+
+    @jit
+    def step_returning(x, u, t, out):
+        step(x, u, t, out)
+        return 1.0
 
     f = (lambda x, u: np.stack([x[..., 0] - u[..., 0] + 1, x[..., 1] - 0.1 * u[..., 0]], axis=-1))
     p = Problem(f, Box([-3, 0], [3, 1], atol=1e-9), FiniteControls(np.linspace(0, 1, 11)[:, None]),
@@ -318,14 +331,37 @@ def test_simulate_greedy_matches_reference(backend):
     res = value_iteration(p, g, initial=0.0, eps=1e-9)
     vf = res.value_function()
     C, b = polytope_form(p.G)
-    pol = res.policy()
-    args = (step, np.array([-3.0, 1.0]), 0, p.U.points, pol.order, 1.0, vf.values, vf.arrays, 0, C, b, C, b, 100, 1,
-            1e-9)
+    return (step_returning if returns else step, np.array([-3.0, 1.0]), 0, p.U.points, res.policy().order, 1.0,
+            vf.values, vf.arrays, 0, C, b, C, b, 100, 1, 1e-9)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_simulate_greedy_matches_reference(backend):
+    args = _simulate_case()
     out_a = get_backend(backend).simulate_greedy(*args)
     out_b = REF.simulate_greedy(*args)
     assert out_a[0] == out_b[0] == 17 and out_a[1] == out_b[1]
     np.testing.assert_allclose(out_a[2], out_b[2])
     np.testing.assert_array_equal(out_a[4], out_b[4])
+
+
+@pytest.mark.skipif("numba" not in BACKENDS, reason="the compiled backend")
+def test_the_first_class_closed_loop_serves_every_model_and_the_direct_one_gives_its_numbers():
+    """Two models' steps run the closed loop compiled once for a first-class step (the form with the step compiled
+    in is not compiled for them); a step that does not fit that signature runs the direct form, with the same
+    trajectory bit for bit."""
+    from dcoc.kernels import cpu
+
+    direct = cpu._point_kernels(2)[2]
+    before = len(direct.signatures)
+    first = [get_backend("numba").simulate_greedy(*_simulate_case()) for _ in range(2)]
+    assert len(direct.signatures) == before
+    other = get_backend("numba").simulate_greedy(*_simulate_case(returns=True))
+    assert len(direct.signatures) == before + 1
+    for out in (first[1], other):
+        assert out[:2] == first[0][:2]
+        for a, b in zip(out[2:], first[0][2:]):
+            np.testing.assert_array_equal(a, b)
 
 
 def test_whole_solves_agree_across_backends():
@@ -364,3 +400,50 @@ def test_nothing_outside_kernels_imports_numba():
     offenders = [str(f.relative_to(root)) for f in root.rglob("*.py") if "kernels" not in f.parts
                  and re.search(r"^\s*(import numba|from numba)", f.read_text(), re.M)]
     assert offenders == []
+
+
+@pytest.mark.skipif("numba" not in BACKENDS, reason="the compiled backend")
+@pytest.mark.parametrize("values", ["float64", "float32"])
+def test_the_first_class_staged_pass_serves_every_model_without_compiling_the_pass_again(values):
+    """Two model instances (two dispatchers) run the pass compiled once for first-class functions: the form with
+    the dynamics compiled in is not compiled for either."""
+    from dcoc.kernels import staged_source
+
+    before = len(staged_source.staged_pass.signatures)
+    for seed in (0, 1):
+        p, g, V, pts = _exact_axes_case(seed)
+        a = get_backend("numba").staged_level(p, pts, p.U.points[1:], np.zeros(2), V.astype(values), g, "clamp", 1000)
+        b = REF.staged_level(p, pts, p.U.points[1:], np.zeros(2), V.astype(values), g, "clamp", 1000)
+        np.testing.assert_allclose(a[0], b[0], rtol=1e-12)
+    assert len(staged_source.staged_pass.signatures) == before
+
+
+@pytest.mark.skipif("numba" not in BACKENDS, reason="the compiled backend")
+def test_the_direct_staged_pass_gives_the_first_class_numbers_bit_for_bit(monkeypatch):
+    """The form with the dynamics compiled in runs for a step that does not fit the first-class signature (it
+    returns a value) and on grids from DIRECT_MIN_STATES states up; its numbers are the first-class form's, bit for
+    bit."""
+    from dcoc.kernels import base_trajectory, jit
+
+    p, g, V, pts = _exact_axes_case(2)
+    be = get_backend("numba")
+    first_class = be.staged_level(p, pts, p.U.points[1:], np.zeros(2), V, g, "clamp", 1000)
+    inner = p.jit_dynamics
+
+    @jit
+    def step(x, u, t, out):
+        inner(x, u, t, out)
+        return 1.0
+
+    p.jit_dynamics = step
+    direct = be.staged_level(p, pts, p.U.points[1:], np.zeros(2), V, g, "clamp", 1000)
+    np.testing.assert_array_equal(direct[0], first_class[0])
+    assert direct[1] == first_class[1]
+
+    def refuse(values):
+        raise AssertionError("the first-class form was tried on a grid above DIRECT_MIN_STATES")
+
+    monkeypatch.setattr(base_trajectory, "_first_class_pass", refuse)
+    monkeypatch.setattr(base_trajectory, "DIRECT_MIN_STATES", g.size)
+    again = be.staged_level(p, pts, p.U.points[1:], np.zeros(2), V, g, "clamp", 1000)
+    np.testing.assert_array_equal(again[0], first_class[0])

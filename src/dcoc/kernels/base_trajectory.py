@@ -6,10 +6,14 @@ index (-1 outside G) and d fractions. V_new[s] = max over (k, j) of F(f(x_k, u_j
 (2.45) being t_k + 1. Where ``frozen[s]`` (Remark 2.8) only the stored maximizer best[s] is evaluated.
 
 ``staged_pass`` is the matrix-free form for exact resource levels: it simulates each base trajectory with the
-problem's compiled dynamics and interpolates the successors on the fly, storing nothing but the values.
+problem's compiled dynamics and interpolates the successors on the fly, storing nothing but the values. Its source
+is :mod:`dcoc.kernels.staged_source`, compiled in one of two forms (the dynamics compiled in, or called as a
+first-class function and kept on disk), which give the same numbers bit for bit.
 """
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 from numba import get_num_threads, njit, prange
@@ -128,55 +132,39 @@ def _linear_at(V, y, axes, starts, lens, strides, uni, spacing, wbuf, obuf, ypre
     return total
 
 
-@njit(parallel=True, error_model="numpy")
+# grids of this many states and more use the pass with the model's dynamics compiled in: its compile (10 to 20 s for
+# each model and process) is then small beside the solve, and it is the faster form per successor; smaller grids
+# use the first-class form, compiled once and kept on disk
+DIRECT_MIN_STATES = 10_000_000
+
+
+@functools.lru_cache(maxsize=None)
+def _first_class_pass(values: str):
+    """The pass compiled for first-class ``step`` / ``inside`` arguments and values of dtype ``values``, loaded
+    through the kernel cache (:mod:`dcoc.kernels.codecache`)."""
+    from .codecache import specialize
+
+    lines = (f"VALUES = {values!r}\n"
+             "staged_pass_first_class = njit(first_class_signature(VALUES), parallel=True, error_model='numpy',\n"
+             "                               cache=True)(_staged_pass)\n")
+    return specialize("staged_source.py", lines).staged_pass_first_class
+
+
 def staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, strides, uni, spacing, offsets,
-                max_steps, best, length):
-    """Matrix-free base-trajectory pass with compiled dynamics ``step(x, u, t, out)``: for every start X[s],
-    best[s] = max over the base trajectory's states x_k and switching controls u_j of k + 1 + F(f(x_k, u_j))
-    (F = the linear interpolant of V where in_v(y), 0 elsewhere) and the base exit time; length[s] = that exit
-    time (-1 when the trajectory is still in G, in_g, after max_steps)."""
-    S, n = X.shape
-    M, nu = U_switch.shape
-    threads = get_num_threads()
-    size = 256
-    for th in prange(threads):
-        # chunks of starts dealt round-robin to the threads (neighbouring starts have similar trajectories, so
-        # contiguous halves would not balance); scratch once per thread (an allocation costs about as much as a
-        # successor); the controls copied into a local vector instead of row views of U_switch (a view counts
-        # references on the shared array, which the threads would contend for)
-        x = np.empty(n)
-        y = np.empty(n)
-        uj = np.empty(nu)
-        wbuf = np.empty(offsets.shape[0])
-        obuf = np.empty(offsets.shape[0], dtype=np.int64)
-        yprev = np.full(n, np.nan)  # the per-axis cell cache of _linear_at: valid across starts
-        cell = np.zeros(n, dtype=np.int64)
-        frac = np.zeros(n)
-        for s0 in range(th * size, S, threads * size):
-            for s in range(s0, min(S, s0 + size)):
-                for i in range(n):
-                    x[i] = X[s, i]
-                v = 0.0
-                length[s] = -1
-                for k in range(max_steps):
-                    for j in range(M):
-                        for i in range(nu):
-                            uj[i] = U_switch[j, i]
-                        step(x, uj, 0, y)
-                        q = k + 1.0
-                        if in_v(y):
-                            q += _linear_at(V, y, axes, starts, lens, strides, uni, spacing, wbuf, obuf, yprev, cell,
-                                            frac)
-                        if q > v:
-                            v = q
-                    for i in range(nu):
-                        uj[i] = u_base[i]
-                    step(x, uj, 0, y)
-                    for i in range(n):
-                        x[i] = y[i]
-                    if not in_g(x):
-                        if k + 1.0 > v:
-                            v = k + 1.0
-                        length[s] = k + 1
-                        break
-                best[s] = v
+                max_steps, best, length, direct: bool | None = None):
+    """Run the matrix-free pass of :mod:`dcoc.kernels.staged_source` (arguments as its ``staged_pass``): with the
+    dynamics compiled in where ``direct`` (default: V has at least DIRECT_MIN_STATES entries), else through the
+    first-class form. That form needs ``step`` and the tests to fit its signature (float64 vectors, an int64 time, a
+    bool result) and V writable; where they do not, the direct form runs."""
+    from . import staged_source
+
+    args = (step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, strides, uni, spacing, offsets,
+            max_steps, best, length, get_num_threads())
+    if direct is None:
+        direct = V.size >= DIRECT_MIN_STATES
+    if not direct and V.dtype.name in ("float32", "float64"):
+        try:
+            return _first_class_pass(V.dtype.name)(*args)
+        except TypeError:  # a step or V that does not fit the signature (the direct form raises a real error again)
+            pass
+    staged_source.staged_pass(*args)

@@ -361,15 +361,33 @@ def _in_poly(x, C, b):
     return True
 
 
+@functools.lru_cache(maxsize=None)
+def _simulate_first_class(d: int, values: str):
+    """The closed-loop step loop for d axes compiled for a first-class ``step`` and values of dtype ``values``
+    (:mod:`dcoc.kernels.point_source`), kept on disk."""
+    from .codecache import specialize
+
+    lines = (_point_specialization(d) + f"simulate_first_class = njit(first_class_arguments({values!r}), "
+             "cache=True)(simulate.py_func)\n")
+    return specialize("point_source.py", lines).simulate_first_class
+
+
 def simulate_greedy(step, x0, t0, U, order, gconst, values, ga, method, C, b, Cv, bv, max_steps, record_every,
                     tie_tol):
     """Closed-loop run of the greedy policy (2.7) with compiled dynamics ``step(x, u, t, out)``; the run ends
-    when C x <= b fails, the interpolant is used where Cv x <= bv (0 elsewhere).
+    when C x <= b fails, the interpolant is used where Cv x <= bv (0 elsewhere). The loop is the one compiled for
+    a first-class ``step`` (once for all models, kept on disk); a ``step`` or values that do not fit its signature
+    run the loop compiled with ``step`` in it.
 
     Returns (tau, exited, recorded states, their times, recorded control indices; -1 for the final state)."""
-    sim = _point_kernels(ga.ndim)[2]
-    return sim(step, np.asarray(x0, np.float64), int(t0), np.ascontiguousarray(U, np.float64),
-               np.asarray(order, np.int64), float(gconst), values, int(method), ga.axes, ga.starts, ga.lens,
-               ga.strides, ga.uniform, ga.spacing, ga.offsets, np.ascontiguousarray(C, np.float64),
-               np.ascontiguousarray(b, np.float64), np.ascontiguousarray(Cv, np.float64),
-               np.ascontiguousarray(bv, np.float64), int(max_steps), int(record_every), float(tie_tol))
+    args = (step, np.ascontiguousarray(x0, np.float64), int(t0), np.ascontiguousarray(U, np.float64),
+            np.ascontiguousarray(order, np.int64), float(gconst), values, int(method), ga.axes, ga.starts, ga.lens,
+            ga.strides, ga.uniform, ga.spacing, ga.offsets, np.ascontiguousarray(C, np.float64),
+            np.ascontiguousarray(b, np.float64), np.ascontiguousarray(Cv, np.float64),
+            np.ascontiguousarray(bv, np.float64), int(max_steps), int(record_every), float(tie_tol))
+    if values.dtype.name in ("float32", "float64"):
+        try:
+            return _simulate_first_class(ga.ndim, values.dtype.name)(*args)
+        except TypeError:  # a step or values that do not fit the signature (the other form raises a real error)
+            pass
+    return _point_kernels(ga.ndim)[2](*args)

@@ -4,18 +4,30 @@ the closed-loop step loop of a greedy policy.
 :func:`dcoc.kernels.cpu._point_kernels` compiles this file's text followed by the lines that specialize it for
 the grid's number of axes: ``D``, ``stencil_value`` (the multilinear stencil unrolled) and ``cubic_sum`` (the cubic
 tensor-product sum as nested loops). It is loaded through :mod:`dcoc.kernels.codecache`, so numba keeps the
-compiled batch kernels on disk (the step loop takes the model's compiled dynamics as an argument, which numba's
-cache cannot key, so it is compiled in each process).
+compiled batch kernels on disk. The step loop ``simulate`` takes the model's compiled dynamics ``step`` as an
+argument, which numba keys by the dispatcher itself (compiled again for every model, never kept on disk);
+``simulate_first_class``, added by :func:`dcoc.kernels.cpu.simulate_greedy`'s specialization, is the same loop
+compiled once for a first-class ``step`` (numba's ``FunctionType``, called through its address) and kept on disk.
 """
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
 
 from dcoc.kernels.cpu import _cubic_weights, _in_poly, _locate, _stencil_value, _value_nearest
 
 D = 1
 stencil_value = _stencil_value
 cubic_sum = None  # set by the specialization (no generic form)
+
+
+def first_class_arguments(values: str):
+    """The argument types of ``simulate`` with ``step(x, u, t, out)`` a first-class function and the values V of
+    dtype ``values``."""
+    vec, mat, ints = types.float64[::1], types.float64[:, ::1], types.int64[::1]
+    step = types.FunctionType(types.void(vec, vec, types.int64, vec))
+    i, f = types.int64, types.float64
+    return (step, vec, i, mat, ints, f, getattr(types, values)[::1], i, vec, ints, ints, ints, types.boolean[::1],
+            vec, ints, mat, vec, mat, vec, i, i, f)
 
 
 @njit(inline="always")

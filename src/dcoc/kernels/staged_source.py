@@ -1,0 +1,87 @@
+"""Source of the matrix-free base-trajectory level pass of :mod:`dcoc.kernels.base_trajectory`, in two compiled
+forms of one function.
+
+- ``staged_pass``: the model's dynamics ``step`` and the membership tests are numba dispatchers, compiled into the
+  pass (called directly, and inlined where LLVM sees fit). numba keys such an argument by the dispatcher itself, so
+  the pass is compiled again for every model instance, in every process (10 to 20 s), and never kept on disk. It is
+  the faster form per successor (about 20 % on rocket-attitude), so the large grids use it.
+- ``staged_pass_first_class`` (the specialization below, one per dtype of the values ``VALUES``): the same function
+  compiled once for first-class function arguments (numba's ``FunctionType``: ``step`` and the tests are called
+  through their addresses). Its signature does not name the model, so it is compiled once for all models and kept
+  on disk by :mod:`dcoc.kernels.codecache`; a new model only compiles its own small ``step``.
+
+Imported as it is, the file gives ``staged_pass``.
+"""
+
+import numpy as np
+from numba import njit, prange, types
+
+from dcoc.kernels.base_trajectory import _linear_at
+
+VALUES = "float64"
+
+
+def first_class_signature(values: str):
+    """The pass's signature with ``step(x, u, t, out)`` and ``inside(x)`` as first-class functions and the values
+    V of dtype ``values``."""
+    vec, mat, ints = types.float64[::1], types.float64[:, ::1], types.int64[::1]
+    step = types.FunctionType(types.void(vec, vec, types.int64, vec))
+    inside = types.FunctionType(types.boolean(vec))
+    return types.void(step, inside, inside, mat, mat, vec, getattr(types, values)[::1], vec, ints, ints, ints,
+                      types.boolean[::1], vec, ints, types.int64, vec, ints, types.int64)
+
+
+def _staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, strides, uni, spacing, offsets,
+                 max_steps, best, length, threads):
+    """Matrix-free base-trajectory pass with compiled dynamics ``step(x, u, t, out)``: for every start X[s],
+    best[s] = max over the base trajectory's states x_k and switching controls u_j of k + 1 + F(f(x_k, u_j))
+    (F = the linear interpolant of V where in_v(y), 0 elsewhere) and the base exit time; length[s] = that exit
+    time (-1 when the trajectory is still in G, in_g, after max_steps). The starts are dealt to ``threads``
+    threads (numba's get_num_threads(), an argument: called in here it would keep the pass off the disk)."""
+    S, n = X.shape
+    M, nu = U_switch.shape
+    size = 256
+    for th in prange(threads):
+        # chunks of starts dealt round-robin to the threads (neighbouring starts have similar trajectories, so
+        # contiguous halves would not balance); scratch once per thread (an allocation costs about as much as a
+        # successor); the controls copied into a local vector instead of row views of U_switch (a view counts
+        # references on the shared array, which the threads would contend for)
+        x = np.empty(n)
+        y = np.empty(n)
+        uj = np.empty(nu)
+        wbuf = np.empty(offsets.shape[0])
+        obuf = np.empty(offsets.shape[0], dtype=np.int64)
+        yprev = np.full(n, np.nan)  # the per-axis cell cache of _linear_at: valid across starts
+        cell = np.zeros(n, dtype=np.int64)
+        frac = np.zeros(n)
+        for s0 in range(th * size, S, threads * size):
+            for s in range(s0, min(S, s0 + size)):
+                for i in range(n):
+                    x[i] = X[s, i]
+                v = 0.0
+                length[s] = -1
+                for k in range(max_steps):
+                    for j in range(M):
+                        for i in range(nu):
+                            uj[i] = U_switch[j, i]
+                        step(x, uj, 0, y)
+                        q = k + 1.0
+                        if in_v(y):
+                            q += _linear_at(V, y, axes, starts, lens, strides, uni, spacing, wbuf, obuf, yprev, cell,
+                                            frac)
+                        if q > v:
+                            v = q
+                    for i in range(nu):
+                        uj[i] = u_base[i]
+                    step(x, uj, 0, y)
+                    for i in range(n):
+                        x[i] = y[i]
+                    if not in_g(x):
+                        if k + 1.0 > v:
+                            v = k + 1.0
+                        length[s] = k + 1
+                        break
+                best[s] = v
+
+
+staged_pass = njit(parallel=True, error_model="numpy")(_staged_pass)
