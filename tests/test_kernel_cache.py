@@ -26,9 +26,9 @@ _CHILD = textwrap.dedent("""
 """)
 
 
-def _child(folder):
+def _child(folder, script=_CHILD):
     env = {**os.environ, codecache.ENV: str(folder)}
-    out = subprocess.run([sys.executable, "-c", _CHILD], env=env, capture_output=True, text=True, timeout=300)
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -43,6 +43,25 @@ def test_a_second_process_loads_the_compiled_kernel_instead_of_compiling_it(tmp_
     assert second["files"] == first["files"] and len(first["files"]) == 1
     assert os.stat(second["file"]).st_mtime_ns == stamp  # never rewritten (numba's cache checks the time stamp)
     assert os.path.dirname(first["file"]) == str(tmp_path)
+
+
+# the per-level base-trajectory pass in its first-class form: compiled in one process, loaded by the next
+_CHILD_FIRST_CLASS = textwrap.dedent("""
+    import json
+    from dcoc.kernels.base_trajectory import _first_class_pass
+    kernel = _first_class_pass("float64")
+    print(json.dumps({"hits": sum(kernel.stats.cache_hits.values()),
+                      "misses": sum(kernel.stats.cache_misses.values())}))
+""")
+
+
+def test_a_second_process_loads_the_model_bound_pass_compiled_for_first_class_dynamics(tmp_path):
+    """The pass that takes a model's dynamics as an argument is cached too: the first process misses, the second
+    hits (a pass typed by the dynamics' own dispatcher would miss in every process)."""
+    first = _child(tmp_path, _CHILD_FIRST_CLASS)
+    second = _child(tmp_path, _CHILD_FIRST_CLASS)
+    assert (first["misses"], first["hits"]) == (1, 0)
+    assert (second["misses"], second["hits"]) == (0, 1)
 
 
 def test_one_module_per_text_and_a_new_file_for_a_new_text(tmp_path, monkeypatch):
