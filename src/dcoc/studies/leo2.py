@@ -13,7 +13,9 @@ for the grids and training sets under the same keys (recorded in the settings) a
 
 Kriging: SMT's KRG with the linear regression term and abs_exp for every training set; DACE's corrlin, the
 dissertation's choice, which no library offers, in :class:`dcoc.approximators.DaceKriging` on the first training
-set beside it (``_dace_corrlin`` keys), to measure what the correlation function changes.
+set beside it (``_dace_corrlin`` keys), to measure what the correlation function changes. The first set's size is
+also run with the Latin hypercube seeds ``adp_seeds`` (``_by_seed`` keys, with how each run ended, through the
+floor, the ceiling or out of fuel, and the fuel left), to measure how much the lifetime owes to the sampled set.
 
 Gains: the DP of Table 2.3 runs with k = 1 and the ADP of Table 2.4 with k = 1.8, as the two captions print them
 (the text names neither; an earlier reading ran both tables with k = 1). Figure 2.8 sweeps k for both.
@@ -27,7 +29,7 @@ import numpy as np
 
 from ..dp import adp_value_iteration, training_set, value_iteration
 from ..approximators import DaceKriging, Kriging
-from ..models.leo import DT2, M2_0, circular_orbit, leo2_box, leo2_grid, leo2_problem
+from ..models.leo import ALT2_MIN, DT2, M2_0, M_DRY, R_E, circular_orbit, leo2_box, leo2_grid, leo2_problem
 from ..operator import build_operator
 from ..simulation import simulate
 from ._base import Study, StudyRun, register
@@ -45,15 +47,24 @@ DP_GAIN, ADP_GAIN = 1.0, 1.8
 
 MODES = {"full": {"q0": list(Q0), "nlhs": list(NLHS), "dp_curve_q0": 50, "dp_gains": [1.0, 1.1, 1.2, 1.3, 1.4, 1.5],
                   "adp_curve_nlhs": 275, "adp_gains": [1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 2.1, 2.2], "optimize": "first",
-                  "dp_max_iter": 500_000, "adp_max_iter": 20_000, "max_days": 45.0, "seed": 0},
+                  "dp_max_iter": 500_000, "adp_max_iter": 20_000, "max_days": 45.0, "seed": 0,
+                  "adp_seeds": [0, 1, 2, 3, 4]},
          "quick": {"q0": [6, 7, 8, 9, 10], "nlhs": [20, 22, 24, 26, 28], "dp_curve_q0": 8, "dp_gains": [1.0, 1.5],
                    "adp_curve_nlhs": 22, "adp_gains": [1.0, 2.1], "optimize": "never", "dp_max_iter": 20_000,
-                   "adp_max_iter": 100, "max_days": 0.05, "seed": 0}}
+                   "adp_max_iter": 100, "max_days": 0.05, "seed": 0, "adp_seeds": [0, 1]}}
+
+
+def _lifetime(problem, policy, max_days) -> tuple[float, str, float]:
+    """The lifetime in days from the 300 km circular orbit, the way it ended ('floor', 'ceiling', 'fuel' or
+    'censored') and the fuel left at the end in grams."""
+    traj = simulate(problem, policy, circular_orbit(300e3, M2_0), int(max_days * DAY / DT2))
+    r, m = traj.states[-1, 0], traj.states[-1, 3]
+    how = ("censored" if traj.censored else "fuel" if m < M_DRY else "floor" if r < R_E + ALT2_MIN else "ceiling")
+    return traj.exit_time * DT2 / DAY, how, max(m - M_DRY, 0.0) * 1e3
 
 
 def _lifetime_days(problem, policy, max_days) -> float:
-    traj = simulate(problem, policy, circular_orbit(300e3, M2_0), int(max_days * DAY / DT2))
-    return traj.exit_time * DT2 / DAY
+    return _lifetime(problem, policy, max_days)[0]
 
 
 def _dp(problem, q0, gain, cfg, op=None, run_options=None):
@@ -64,12 +75,14 @@ def _dp(problem, q0, gain, cfg, op=None, run_options=None):
                            operator=op, hold_k0=False, **(run_options or {})), op
 
 
-def _adp(problem, n_lhs, gain, cfg, correlation="abs_exp"):
-    """Table 2.4's ADP with SMT's KRG, or with DACE's own form where ``correlation="corrlin"`` (as vdp-adp)."""
+def _adp(problem, n_lhs, gain, cfg, correlation="abs_exp", seed=None):
+    """Table 2.4's ADP with SMT's KRG, or with DACE's own form where ``correlation="corrlin"`` (as vdp-adp); the
+    Latin hypercube drawn with ``seed`` (default: the settings' seed)."""
+    seed = cfg["seed"] if seed is None else seed
     a, b = leo2_box()
-    X = training_set(a, b, [3, 3, 3, 3], n_lhs, seed=cfg["seed"])
+    X = training_set(a, b, [3, 3, 3, 3], n_lhs, seed=seed)
     krg = (DaceKriging(correlation="linear", optimize=cfg["optimize"]) if correlation == "corrlin" else
-           Kriging(correlation=correlation, optimize=cfg["optimize"], seed=cfg["seed"]))
+           Kriging(correlation=correlation, optimize=cfg["optimize"], seed=seed))
     return adp_value_iteration(problem, X, krg, gain=gain, eps=EPS, initial=1.0, max_iter=cfg["adp_max_iter"],
                                beyond_training=BEYOND_GRID)
 
@@ -93,7 +106,7 @@ def run(ctx: StudyRun) -> None:
                         kriging="smt.KRG, poly='linear', corr='abs_exp'; beside it on the first training set "
                                 "DACE's form with corrlin (dcoc.approximators.DaceKriging)", theta=cfg["optimize"],
                         x0="circular 300 km, m = 4.04 kg", max_days=cfg["max_days"], gain_dp_table=DP_GAIN,
-                        gain_adp_table=ADP_GAIN)
+                        gain_adp_table=ADP_GAIN, adp_seeds=cfg["adp_seeds"])
     for label, q0 in zip(Q0, cfg["q0"]):
         t0 = time.perf_counter()
         res, op = _dp(problem, q0, DP_GAIN, cfg, run_options=ctx.solve_options(f"values_dp_q{label}"))
@@ -118,6 +131,12 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"tcomp_h_adp_{tag}_dace_corrlin", res.wall_time / 3600.0)
         ctx.metric(f"iterations_adp_{tag}_dace_corrlin", res.nit)
         ctx.metric(f"status_adp_{tag}_dace_corrlin", res.status)
+        # how much the lifetime owes to the sampled set: the first set's size with other Latin hypercube seeds
+        ends = [_lifetime(problem, _adp(problem, cfg["nlhs"][0], ADP_GAIN, cfg, seed=s).policy(), cfg["max_days"])
+                for s in cfg["adp_seeds"]]
+        ctx.metric(f"lifetime_adp_{tag}_days_by_seed", [e[0] for e in ends])
+        ctx.metric(f"end_adp_{tag}_by_seed", [e[1] for e in ends])
+        ctx.metric(f"fuel_left_g_adp_{tag}_by_seed", [e[2] for e in ends])
     dp_it, op = [], None
     for k in cfg["dp_gains"]:
         res, op = _dp(problem, cfg["dp_curve_q0"], k, cfg, op)
