@@ -232,26 +232,30 @@ class DaceKriging(_KrigingBase):
             raise ValueError(f"theta0 must lie in [lower, upper] = [{self.lower}, {self.upper}], got {theta0!r}")
         self._fitted = None
 
-    def _corr(self, theta, D):
+    def _corr(self, theta, A):
+        """The correlation at the absolute differences A (..., d) of normalized inputs."""
         if self.correlation == "linear":
-            return np.prod(np.maximum(0.0, 1.0 - np.abs(D) * theta), axis=-1)
-        return np.exp(-(np.abs(D) @ theta))
+            return np.prod(np.maximum(0.0, 1.0 - A * theta), axis=-1)
+        return np.exp(-(A @ theta))
 
     def _regressors(self, Z):
         return np.hstack([np.ones((Z.shape[0], 1)), Z]) if self.regression == "linear" else np.ones((Z.shape[0], 1))
 
-    def _gls(self, Z, Y, theta):
+    def _gls(self, Z, Y, theta, A=None, F=None):
         """DACE's fit for one theta: (objective sigma^2 det(R)^(1/m), beta, gamma), or (inf, None, None) where R is
-        not positive definite."""
+        not positive definite; A, the absolute differences of the rows of Z, and F, their regressors, may be given
+        (a theta search computes them once)."""
         from scipy.linalg import cholesky, qr, solve_triangular
 
         m = Z.shape[0]
-        R = self._corr(theta, Z[:, None, :] - Z[None, :, :]) + (10 + m) * np.finfo(float).eps * np.eye(m)
+        A = np.abs(Z[:, None, :] - Z[None, :, :]) if A is None else A
+        R = self._corr(theta, A)
+        R[np.diag_indices(m)] += (10 + m) * np.finfo(float).eps
         try:
-            C = cholesky(R, lower=True)
+            C = cholesky(R, lower=True, overwrite_a=True, check_finite=False)
         except np.linalg.LinAlgError:
             return np.inf, None, None
-        Ft = solve_triangular(C, self._regressors(Z), lower=True)
+        Ft = solve_triangular(C, self._regressors(Z) if F is None else F, lower=True, check_finite=False)
         Q, G = qr(Ft, mode="economic")
         if np.min(np.abs(np.diag(G))) < 1e-10 * max(1.0, np.max(np.abs(np.diag(G)))):
             raise ValueError("the training inputs do not determine the regression term (too few distinct points)")
@@ -279,8 +283,9 @@ class DaceKriging(_KrigingBase):
             box = [(np.log(self.lower), np.log(self.upper))] * d
             factors = (1.0,) if self._searched else (1.0, 0.2, 5.0)  # later searches: from the last theta
             starts = [np.clip(start * f, self.lower, self.upper) for f in factors]
-            runs = [minimize(lambda lt: self._gls(Z, Y, np.exp(lt))[0], np.log(t0), method="Nelder-Mead", bounds=box,
-                             options={"maxiter": 400 * d, "xatol": 1e-3, "fatol": 1e-12}) for t0 in starts]
+            A, F = np.abs(Z[:, None, :] - Z[None, :, :]), self._regressors(Z)
+            runs = [minimize(lambda lt: self._gls(Z, Y, np.exp(lt), A, F)[0], np.log(t0), method="Nelder-Mead",
+                             bounds=box, options={"maxiter": 400 * d, "xatol": 1e-3, "fatol": 1e-12}) for t0 in starts]
             start = np.exp(min(runs, key=lambda r: r.fun).x)
             self._searched = True
         _, beta, gamma = self._gls(Z, Y, start)
@@ -299,7 +304,7 @@ class DaceKriging(_KrigingBase):
         out = np.empty(Z.shape[0])
         for s in range(0, Z.shape[0], 2048):
             Zb = Z[s:s + 2048]
-            out[s:s + 2048] = mY + sY * (self._regressors(Zb) @ beta + self._corr(self.theta, Zb[:, None, :] - Zt)
+            out[s:s + 2048] = mY + sY * (self._regressors(Zb) @ beta + self._corr(self.theta, np.abs(Zb[:, None, :] - Zt))
                                           @ gamma)
         return out
 
