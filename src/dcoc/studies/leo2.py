@@ -15,7 +15,8 @@ Kriging: SMT's KRG with the linear regression term and abs_exp for every trainin
 dissertation's choice, which no library offers, in :class:`dcoc.approximators.DaceKriging` on the first training
 set beside it (``_dace_corrlin`` keys), to measure what the correlation function changes. The first set's size is
 also run with the Latin hypercube seeds ``adp_seeds`` (``_by_seed`` keys, with how each run ended, through the
-floor, the ceiling or out of fuel, and the fuel left), to measure how much the lifetime owes to the sampled set.
+floor, the ceiling or out of fuel, and the fuel left), to measure how much the lifetime owes to the sampled set;
+every lifetime is given with its end and fuel left (``end_`` and ``fuel_left_g_`` keys).
 
 Gains: the DP of Table 2.3 runs with k = 1 and the ADP of Table 2.4 with k = 1.8, as the two captions print them
 (the text names neither; an earlier reading ran both tables with k = 1). Figure 2.8 sweeps k for both.
@@ -63,8 +64,13 @@ def _lifetime(problem, policy, max_days) -> tuple[float, str, float]:
     return traj.exit_time * DT2 / DAY, how, max(m - M_DRY, 0.0) * 1e3
 
 
-def _lifetime_days(problem, policy, max_days) -> float:
-    return _lifetime(problem, policy, max_days)[0]
+def _lifetime_metrics(ctx, problem, policy, cfg, what: str, tail: str = "") -> None:
+    """The lifetime of ``policy``, its end and the fuel left, under ``lifetime_WHAT_daysTAIL``, ``end_WHATTAIL``
+    and ``fuel_left_g_WHATTAIL``."""
+    days, how, fuel = _lifetime(problem, policy, cfg["max_days"])
+    ctx.metric(f"lifetime_{what}_days{tail}", days)
+    ctx.metric(f"end_{what}{tail}", how)
+    ctx.metric(f"fuel_left_g_{what}{tail}", fuel)
 
 
 def _dp(problem, q0, gain, cfg, op=None, run_options=None):
@@ -111,7 +117,7 @@ def run(ctx: StudyRun) -> None:
         t0 = time.perf_counter()
         res, op = _dp(problem, q0, DP_GAIN, cfg, run_options=ctx.solve_options(f"values_dp_q{label}"))
         tcomp = time.perf_counter() - t0
-        ctx.metric(f"lifetime_dp_q{label}_days", _lifetime_days(problem, res.policy(), cfg["max_days"]))
+        _lifetime_metrics(ctx, problem, res.policy(), cfg, f"dp_q{label}")
         ctx.metric(f"tcomp_h_dp_q{label}", tcomp / 3600.0)
         ctx.metric(f"iterations_dp_q{label}", res.nit)
         ctx.metric(f"status_dp_q{label}", res.status)
@@ -120,14 +126,14 @@ def run(ctx: StudyRun) -> None:
         del op, res
     for label, n_lhs in zip(NLHS, cfg["nlhs"]):
         res = _adp(problem, n_lhs, ADP_GAIN, cfg)
-        ctx.metric(f"lifetime_adp_nlhs{label}_days", _lifetime_days(problem, res.policy(), cfg["max_days"]))
+        _lifetime_metrics(ctx, problem, res.policy(), cfg, f"adp_nlhs{label}")
         ctx.metric(f"tcomp_h_adp_nlhs{label}", res.wall_time / 3600.0)
         ctx.metric(f"iterations_adp_nlhs{label}", res.nit)
         ctx.metric(f"status_adp_nlhs{label}", res.status)
     if cfg["nlhs"]:  # what the correlation function changes: DACE's own corrlin (the dissertation's) on the first set
         res = _adp(problem, cfg["nlhs"][0], ADP_GAIN, cfg, correlation="corrlin")
         tag = f"nlhs{NLHS[0]}"
-        ctx.metric(f"lifetime_adp_{tag}_days_dace_corrlin", _lifetime_days(problem, res.policy(), cfg["max_days"]))
+        _lifetime_metrics(ctx, problem, res.policy(), cfg, f"adp_{tag}", "_dace_corrlin")
         ctx.metric(f"tcomp_h_adp_{tag}_dace_corrlin", res.wall_time / 3600.0)
         ctx.metric(f"iterations_adp_{tag}_dace_corrlin", res.nit)
         ctx.metric(f"status_adp_{tag}_dace_corrlin", res.status)
