@@ -29,3 +29,11 @@ def test_lifetime_and_its_end_agree_with_a_plain_loop(thrust, end):
     assert fuel_g == pytest.approx(max(x[3] - M_DRY, 0.0) * 1e3, abs=1e-9)
     if thrust == 0.0:
         assert fuel_g == pytest.approx(40.0) and 2 * 2 * np.pi / np.sqrt(3.986e14 / (R_E + 3e5) ** 3) > steps * DT2
+
+
+def test_a_subset_of_the_published_settings_keeps_their_keys_and_stand_ins_take_the_places():
+    from dcoc.studies.leo2 import NLHS, Q0, _labels
+
+    assert _labels([50], Q0) == [50]
+    assert _labels([6, 7, 60], Q0) == [30, 40, 60]
+    assert _labels([20, 22], NLHS) == [250, 275]

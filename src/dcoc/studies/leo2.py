@@ -55,6 +55,12 @@ MODES = {"full": {"q0": list(Q0), "nlhs": list(NLHS), "dp_curve_q0": 50, "dp_gai
                    "adp_max_iter": 100, "max_days": 0.05, "seed": 0, "adp_seeds": [0, 1]}}
 
 
+def _labels(used, published) -> list:
+    """The published setting each used one is keyed by: itself where it is one of them (``--set q0=[50]`` gives
+    the q50 keys), else the one at its place (the quick mode's stand-ins)."""
+    return [u if u in published else p for u, p in zip(used, published)]
+
+
 def _lifetime(problem, policy, max_days) -> tuple[float, str, float]:
     """The lifetime in days from the 300 km circular orbit, the way it ended ('floor', 'ceiling', 'fuel' or
     'censored') and the fuel left at the end in grams."""
@@ -113,7 +119,7 @@ def run(ctx: StudyRun) -> None:
                                 "DACE's form with corrlin (dcoc.approximators.DaceKriging)", theta=cfg["optimize"],
                         x0="circular 300 km, m = 4.04 kg", max_days=cfg["max_days"], gain_dp_table=DP_GAIN,
                         gain_adp_table=ADP_GAIN, adp_seeds=cfg["adp_seeds"])
-    for label, q0 in zip(Q0, cfg["q0"]):
+    for label, q0 in zip(_labels(cfg["q0"], Q0), cfg["q0"]):
         t0 = time.perf_counter()
         res, op = _dp(problem, q0, DP_GAIN, cfg, run_options=ctx.solve_options(f"values_dp_q{label}"))
         tcomp = time.perf_counter() - t0
@@ -124,7 +130,7 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"states_dp_q{label}", res.grid.size)
         ctx.metric(f"operator_mib_dp_q{label}", op.nbytes / 2**20)
         del op, res
-    for label, n_lhs in zip(NLHS, cfg["nlhs"]):
+    for label, n_lhs in zip(_labels(cfg["nlhs"], NLHS), cfg["nlhs"]):
         res = _adp(problem, n_lhs, ADP_GAIN, cfg)
         _lifetime_metrics(ctx, problem, res.policy(), cfg, f"adp_nlhs{label}")
         ctx.metric(f"tcomp_h_adp_nlhs{label}", res.wall_time / 3600.0)
@@ -132,7 +138,7 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"status_adp_nlhs{label}", res.status)
     if cfg["nlhs"]:  # what the correlation function changes: DACE's own corrlin (the dissertation's) on the first set
         res = _adp(problem, cfg["nlhs"][0], ADP_GAIN, cfg, correlation="corrlin")
-        tag = f"nlhs{NLHS[0]}"
+        tag = f"nlhs{_labels(cfg['nlhs'], NLHS)[0]}"
         _lifetime_metrics(ctx, problem, res.policy(), cfg, f"adp_{tag}", "_dace_corrlin")
         ctx.metric(f"tcomp_h_adp_{tag}_dace_corrlin", res.wall_time / 3600.0)
         ctx.metric(f"iterations_adp_{tag}_dace_corrlin", res.nit)
