@@ -110,7 +110,12 @@ def leo_grid(q=(90, 30, 20, 10)) -> Grid:
 
 
 def circular_orbit(altitude_m: float, mass: float = M_0) -> np.ndarray:
-    """Initial state of a circular orbit: v_theta = sqrt(mu / r^3), v_r = 0."""
+    """Initial state of a circular orbit: v_theta = sqrt(mu / r^3), v_r = 0, the x0 of Sections 2.6.1 and 2.6.2.2.
+
+    Circular for the point-mass field only: with the J2 term of (2.65) it is the apoapsis of an eccentric orbit.
+    At 300 km it is 5.72 m/s slower than the circular speed with J2, and the perigee lies about 20 km lower. So
+    coasting from it, leo2 leaves G (280 km) after 4040 steps (2.2 h), and |v_r| reaches 11.6 m/s on the way
+    (measured by stepping the model; ``tests/test_leo2.py``)."""
     r = R_E + altitude_m
     return np.array([r, 0.0, np.sqrt(MU / r**3), mass])
 
