@@ -304,8 +304,8 @@ class DaceKriging(_KrigingBase):
         out = np.empty(Z.shape[0])
         for s in range(0, Z.shape[0], 2048):
             Zb = Z[s:s + 2048]
-            out[s:s + 2048] = mY + sY * (self._regressors(Zb) @ beta + self._corr(self.theta, np.abs(Zb[:, None, :] - Zt))
-                                          @ gamma)
+            r = self._corr(self.theta, np.abs(Zb[:, None, :] - Zt))
+            out[s:s + 2048] = mY + sY * (self._regressors(Zb) @ beta + r @ gamma)
         return out
 
     def record(self) -> dict:

@@ -361,6 +361,15 @@ def _in_poly(x, C, b):
     return True
 
 
+def first_class_step():
+    """numba's type of the compiled dynamics ``step(x, u, t, out)`` (float64 vectors, an int64 time) as a first-class
+    function argument: a kernel compiled for it serves every model."""
+    from numba import types
+
+    vec = types.float64[::1]
+    return types.FunctionType(types.void(vec, vec, types.int64, vec))
+
+
 @functools.lru_cache(maxsize=None)
 def _simulate_first_class(d: int, values: str):
     """The closed-loop step loop for d axes compiled for a first-class ``step`` and values of dtype ``values``

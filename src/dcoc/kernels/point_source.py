@@ -13,7 +13,7 @@ compiled once for a first-class ``step`` (numba's ``FunctionType``, called throu
 import numpy as np
 from numba import njit, prange, types
 
-from dcoc.kernels.cpu import _cubic_weights, _in_poly, _locate, _stencil_value, _value_nearest
+from dcoc.kernels.cpu import _cubic_weights, _in_poly, _locate, _stencil_value, _value_nearest, first_class_step
 
 D = 1
 stencil_value = _stencil_value
@@ -24,10 +24,9 @@ def first_class_arguments(values: str):
     """The argument types of ``simulate`` with ``step(x, u, t, out)`` a first-class function and the values V of
     dtype ``values``."""
     vec, mat, ints = types.float64[::1], types.float64[:, ::1], types.int64[::1]
-    step = types.FunctionType(types.void(vec, vec, types.int64, vec))
     i, f = types.int64, types.float64
-    return (step, vec, i, mat, ints, f, getattr(types, values)[::1], i, vec, ints, ints, ints, types.boolean[::1],
-            vec, ints, mat, vec, mat, vec, i, i, f)
+    return (first_class_step(), vec, i, mat, ints, f, getattr(types, values)[::1], i, vec, ints, ints, ints,
+            types.boolean[::1], vec, ints, mat, vec, mat, vec, i, i, f)
 
 
 @njit(inline="always")

@@ -17,6 +17,7 @@ import numpy as np
 from numba import njit, prange, types
 
 from dcoc.kernels.base_trajectory import _linear_at
+from dcoc.kernels.cpu import first_class_step
 
 VALUES = "float64"
 
@@ -25,10 +26,9 @@ def first_class_signature(values: str):
     """The pass's signature with ``step(x, u, t, out)`` and ``inside(x)`` as first-class functions and the values
     V of dtype ``values``."""
     vec, mat, ints = types.float64[::1], types.float64[:, ::1], types.int64[::1]
-    step = types.FunctionType(types.void(vec, vec, types.int64, vec))
     inside = types.FunctionType(types.boolean(vec))
-    return types.void(step, inside, inside, mat, mat, vec, getattr(types, values)[::1], vec, ints, ints, ints,
-                      types.boolean[::1], vec, ints, types.int64, vec, ints, types.int64)
+    return types.void(first_class_step(), inside, inside, mat, mat, vec, getattr(types, values)[::1], vec, ints, ints,
+                      ints, types.boolean[::1], vec, ints, types.int64, vec, ints, types.int64)
 
 
 def _staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, strides, uni, spacing, offsets,
