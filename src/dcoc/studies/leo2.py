@@ -70,13 +70,14 @@ def _lifetime(problem, policy, max_days) -> tuple[float, str, float]:
     return traj.exit_time * DT2 / DAY, how, max(m - M_DRY, 0.0) * 1e3
 
 
-def _lifetime_metrics(ctx, problem, policy, cfg, what: str, tail: str = "") -> None:
+def _lifetime_metrics(ctx, problem, policy, cfg, what: str, tail: str = "") -> tuple[float, str, float]:
     """The lifetime of ``policy``, its end and the fuel left, under ``lifetime_WHAT_daysTAIL``, ``end_WHATTAIL``
-    and ``fuel_left_g_WHATTAIL``."""
+    and ``fuel_left_g_WHATTAIL``; returned as :func:`_lifetime` gives them."""
     days, how, fuel = _lifetime(problem, policy, cfg["max_days"])
     ctx.metric(f"lifetime_{what}_days{tail}", days)
     ctx.metric(f"end_{what}{tail}", how)
     ctx.metric(f"fuel_left_g_{what}{tail}", fuel)
+    return days, how, fuel
 
 
 def _dp(problem, q0, gain, cfg, op=None, run_options=None):
@@ -130,21 +131,25 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"states_dp_q{label}", res.grid.size)
         ctx.metric(f"operator_mib_dp_q{label}", op.nbytes / 2**20)
         del op, res
-    for label, n_lhs in zip(_labels(cfg["nlhs"], NLHS), cfg["nlhs"]):
+    nlhs_labels, first_end = _labels(cfg["nlhs"], NLHS), None
+    for label, n_lhs in zip(nlhs_labels, cfg["nlhs"]):
         res = _adp(problem, n_lhs, ADP_GAIN, cfg)
-        _lifetime_metrics(ctx, problem, res.policy(), cfg, f"adp_nlhs{label}")
+        end = _lifetime_metrics(ctx, problem, res.policy(), cfg, f"adp_nlhs{label}")
+        first_end = end if first_end is None else first_end
         ctx.metric(f"tcomp_h_adp_nlhs{label}", res.wall_time / 3600.0)
         ctx.metric(f"iterations_adp_nlhs{label}", res.nit)
         ctx.metric(f"status_adp_nlhs{label}", res.status)
     if cfg["nlhs"]:  # what the correlation function changes: DACE's own corrlin (the dissertation's) on the first set
         res = _adp(problem, cfg["nlhs"][0], ADP_GAIN, cfg, correlation="corrlin")
-        tag = f"nlhs{_labels(cfg['nlhs'], NLHS)[0]}"
+        tag = f"nlhs{nlhs_labels[0]}"
         _lifetime_metrics(ctx, problem, res.policy(), cfg, f"adp_{tag}", "_dace_corrlin")
         ctx.metric(f"tcomp_h_adp_{tag}_dace_corrlin", res.wall_time / 3600.0)
         ctx.metric(f"iterations_adp_{tag}_dace_corrlin", res.nit)
         ctx.metric(f"status_adp_{tag}_dace_corrlin", res.status)
-        # how much the lifetime owes to the sampled set: the first set's size with other Latin hypercube seeds
-        ends = [_lifetime(problem, _adp(problem, cfg["nlhs"][0], ADP_GAIN, cfg, seed=s).policy(), cfg["max_days"])
+        # how much the lifetime owes to the sampled set: the first set's size with other Latin hypercube seeds (the
+        # settings' own seed is the table's first run, not run again)
+        ends = [first_end if s == cfg["seed"] else
+                _lifetime(problem, _adp(problem, cfg["nlhs"][0], ADP_GAIN, cfg, seed=s).policy(), cfg["max_days"])
                 for s in cfg["adp_seeds"]]
         ctx.metric(f"lifetime_adp_{tag}_days_by_seed", [e[0] for e in ends])
         ctx.metric(f"end_adp_{tag}_by_seed", [e[1] for e in ends])
