@@ -64,15 +64,20 @@ def test_kriging_reproduces_affine_data_exactly():
     assert np.allclose(k.predict(X), np.sin(X[:, 0]), atol=1e-6)  # and it interpolates
 
 
+@pytest.mark.parametrize("correlation", ["abs_exp", "squar_exp", "matern32", "matern52"])
 @pytest.mark.parametrize("regression", ["constant", "linear"])
-def test_kriging_fast_prediction_equals_smt(regression):
+def test_kriging_fast_prediction_equals_smt(regression, correlation):
     rng = np.random.default_rng(4)
     X = rng.random((60, 3)) * [2.0, 5.0, 0.01]
-    k = Kriging(regression=regression)
+    k = Kriging(regression=regression, correlation=correlation)
     k.fit(X, X @ [1.0, 2.0, 3.0] + np.sin(5 * X[:, 0]))
     Z = rng.random((5000, 3)) * [2.0, 5.0, 0.01]  # more than one block
+    assert k._fast is not None  # the fast form is the one tested
     ref = k._model.predict_values(Z).ravel()
-    assert np.allclose(k.predict(Z), ref, rtol=1e-12, atol=1e-12)
+    # the two sum r(x)' gamma in other orders; the smooth correlations give large, cancelling weights gamma, so the
+    # rounding bound scales with y_std * sum |gamma|
+    ys, gamma = k._fast[4], k._fast[6]
+    assert np.abs(k.predict(Z) - ref).max() <= 1e-12 + 1e-14 * ys * np.abs(gamma).sum()
 
 
 def test_seeded_training_sets_and_fits_repeat_bit_for_bit():

@@ -62,6 +62,21 @@ def _xy(X, y=None, n: int | None = None):
     return X, y
 
 
+def _matern(D, theta, nu_sqrt, poly):
+    L = nu_sqrt * D * theta
+    return np.prod(poly(L), axis=-1) * np.exp(-L.sum(axis=-1))
+
+
+# SMT's correlations r(|d|, theta) at absolute differences D (..., d) of normalized inputs, as its kernels define
+# them (smt.kernels): the fast predictor of Kriging evaluates these; pow_exp (one more parameter) goes through SMT
+_SMT_CORRELATIONS = {
+    "abs_exp": lambda D, theta: np.exp(-D @ theta),
+    "squar_exp": lambda D, theta: np.exp(-(D * D) @ theta),
+    "matern32": lambda D, theta: _matern(D, theta, np.sqrt(3.0), lambda L: 1.0 + L),
+    "matern52": lambda D, theta: _matern(D, theta, np.sqrt(5.0), lambda L: 1.0 + L + L * L / 3.0),
+}
+
+
 class Approximator:
     """The interface (see the module docstring). Subclasses set ``kind`` and implement fit / predict / record /
     state / restore; ``update`` defaults to ``fit``."""
@@ -173,7 +188,7 @@ class Kriging(_KrigingBase):
         self._searched = self._searched or search
         self.X, self.y, self._model = X.copy(), y.copy(), model
         self._fast = None
-        if self.correlation == "abs_exp" and self.regression in ("constant", "linear"):
+        if self.correlation in _SMT_CORRELATIONS and self.regression in ("constant", "linear"):
             par = model.optimal_par
             self._fast = (np.asarray(model.X_offset, float), np.asarray(model.X_scale, float),
                           (X - model.X_offset) / model.X_scale, float(np.ravel(model.y_mean)[0]),
@@ -186,15 +201,16 @@ class Kriging(_KrigingBase):
         if self._fast is None:
             with redirect_stdout(io.StringIO()):
                 return self._model.predict_values(X).reshape(-1)
-        # SMT's predictor y_mean + y_std (f(x)' beta + r(x)' gamma) for abs_exp, r = exp(-sum theta |x - x_i|) in
+        # SMT's predictor y_mean + y_std (f(x)' beta + r(x)' gamma), r the correlation of _SMT_CORRELATIONS in
         # SMT's normalized coordinates, evaluated here in blocks without SMT's per-call overhead (a test checks it
         # against predict_values); it is what makes a 1.3-million-step closed loop take minutes
         off, scale, Xn, ym, ys, beta, gamma = self._fast
+        corr = _SMT_CORRELATIONS[self.correlation]
         Z = (X - off) / scale
         out = np.empty(Z.shape[0])
         for s in range(0, Z.shape[0], 2048):
             Zb = Z[s:s + 2048]
-            r = np.exp(-np.abs(Zb[:, None, :] - Xn[None, :, :]) @ self.theta)
+            r = corr(np.abs(Zb[:, None, :] - Xn[None, :, :]), self.theta)
             trend = beta[0] + (Zb @ beta[1:] if beta.size > 1 else 0.0)
             out[s:s + 2048] = ym + ys * (trend + r @ gamma)
         return out
