@@ -6,6 +6,8 @@ small interface:
   approximator has no incremental form);
 - ``predict(X) -> (N,)``: batched prediction (V = 0 outside G is the caller's rule (2.38), not the approximator's);
 - ``prepare(X)``: called once with the whole training set before the first fit (input scaling); optional;
+- ``weights(X) -> (M, N)``: the linear map from the training values to the predictions, where the approximator is
+  linear in its data (Kriging with theta kept); it gives approximate VI's operator (:mod:`dcoc.dp.analysis`);
 - ``record()``: the settings as plain data; ``state()`` / ``restore(state)``: the fitted parameters as arrays, so
   that a saved policy predicts bit-identically after loading.
 
@@ -94,6 +96,11 @@ class Approximator:
 
     def predict(self, X) -> np.ndarray:
         raise NotImplementedError
+
+    def weights(self, X) -> np.ndarray:
+        """(M, N): the linear map from the training values to the predictions at X, ``predict(X) = W @ y``, for an
+        approximator that is linear in its data (Kriging with theta kept); others raise."""
+        raise NotImplementedError(f"{type(self).__name__} is not linear in its training values")
 
     def record(self) -> dict:
         return {"kind": self.kind}
@@ -214,6 +221,37 @@ class Kriging(_KrigingBase):
             trend = beta[0] + (Zb @ beta[1:] if beta.size > 1 else 0.0)
             out[s:s + 2048] = ym + ys * (trend + r @ gamma)
         return out
+
+    def weights(self, X) -> np.ndarray:
+        """The universal-Kriging weights f(x)' B_beta + r(x)' B_gamma, the linear maps of SMT's fit from the data to
+        beta and gamma (the predictor is linear in y for a kept theta: SMT's normalization of y cancels, as the
+        regression holds the constant). As SMT computes them: R = C C' (its correlation, 1 + nugget on the
+        diagonal), C^-1 F = Q G, B_beta = G^-1 Q' C^-1, B_gamma = C'^-1 (I - Q Q') C^-1, in SMT's normalized
+        coordinates."""
+        from scipy.linalg import cholesky, qr, solve_triangular
+
+        if self._model is None:
+            raise RuntimeError("the Kriging model is not fitted yet")
+        if self._fast is None:
+            raise NotImplementedError(f"weights for regression {self.regression!r} with correlation "
+                                      f"{self.correlation!r}; available with {sorted(_SMT_CORRELATIONS)} and a "
+                                      "constant or linear regression")
+        X = _xy(X, n=self.X.shape[1])
+        off, scale, Xn, *_ = self._fast
+        corr = _SMT_CORRELATIONS[self.correlation]
+
+        def regressors(Z):
+            return np.hstack([np.ones((len(Z), 1)), Z]) if self.regression == "linear" else np.ones((len(Z), 1))
+
+        R = corr(np.abs(Xn[:, None, :] - Xn[None, :, :]), self.theta)
+        np.fill_diagonal(R, 1.0 + self.nugget)
+        C = cholesky(R, lower=True)
+        Cinv = solve_triangular(C, np.eye(len(Xn)), lower=True)
+        Q, G = qr(Cinv @ regressors(Xn), mode="economic")
+        B_beta = solve_triangular(G, Q.T @ Cinv)
+        B_gamma = solve_triangular(C.T, Cinv - Q @ (Q.T @ Cinv), lower=False)
+        Z = (X - off) / scale
+        return regressors(Z) @ B_beta + corr(np.abs(Z[:, None, :] - Xn[None, :, :]), self.theta) @ B_gamma
 
     def record(self) -> dict:
         return {"kind": self.kind, "library": "smt.KRG", "regression": self.regression,
