@@ -18,6 +18,17 @@ also run with the Latin hypercube seeds ``adp_seeds`` (``_by_seed`` keys, with h
 floor, the ceiling or out of fuel, and the fuel left), to measure how much the lifetime owes to the sampled set;
 every lifetime is given with its end and fuel left (``end_`` and ``fuel_left_g_`` keys).
 
+Why the ADP's lifetime is fragile here (:mod:`dcoc.dp.analysis`): Algorithm 2.1 with Kriging is the linear
+iteration V <- V + k (g + P_pi V - V) near its fixed point, P_pi the Kriging weights at the greedy successors. Every
+ADP key has beside it rho(P_pi) (``radius_``) and V~(x0) in steps (``value_x0_steps_``): the fixed point is
+V = (I - P_pi)^-1 1, of size about 1 / (1 - rho), and the stop max |e_n| < eps lands about eps / (1 - rho) short of
+it. On the first set the study also computes that fixed point itself (:func:`dcoc.dp.adp_fixed_point`, policy
+iteration; ``_fixed_point`` keys) and runs SMT's smooth ``squar_exp`` correlation (``_squar_exp`` keys). Measured
+on the first set with seed 0: abs_exp with its fitted theta has rho = 0.99993 (V~(x0) = 1498 steps where the
+iteration stops; the fixed point 4563 steps, 2.5 h, against a lifetime of weeks); squar_exp, matern32, matern52
+and abs_exp with theta fixed at 0.05, 0.01 or 0.001 diverge (rho = 1.02-1.06 at the policy where they did, e.g.
+1.061 for squar_exp at k = 1: no k converges).
+
 Gains: the DP of Table 2.3 runs with k = 1 and the ADP of Table 2.4 with k = 1.8, as the two captions print them
 (the text names neither; an earlier reading ran both tables with k = 1). Figure 2.8 sweeps k for both.
 """
@@ -28,7 +39,7 @@ import time
 
 import numpy as np
 
-from ..dp import adp_value_iteration, training_set, value_iteration
+from ..dp import adp_fixed_point, adp_gain_limit, adp_value_iteration, training_set, value_iteration
 from ..approximators import DaceKriging, Kriging
 from ..models.leo import ALT2_MIN, DT2, M2_0, M_DRY, R_E, circular_orbit, leo2_box, leo2_grid, leo2_problem
 from ..operator import build_operator
@@ -80,6 +91,19 @@ def _lifetime_metrics(ctx, problem, policy, cfg, what: str, tail: str = "") -> t
     return days, how, fuel
 
 
+def _operator(res) -> tuple[float, float]:
+    """rho(P_pi) of an ADP's operator (:func:`dcoc.dp.adp_gain_limit`) and V~(x0) in steps."""
+    return adp_gain_limit(res)[1], float(res.policy().value(circular_orbit(300e3, M2_0)[None])[0])
+
+
+def _operator_metrics(ctx, res, what: str) -> tuple[float, float]:
+    """:func:`_operator` under ``radius_WHAT`` and ``value_x0_steps_WHAT``; returned."""
+    rho, v = _operator(res)
+    ctx.metric(f"radius_{what}", rho)
+    ctx.metric(f"value_x0_steps_{what}", v)
+    return rho, v
+
+
 def _dp(problem, q0, gain, cfg, op=None, run_options=None):
     grid = leo2_grid(q0)
     if op is None:
@@ -98,6 +122,12 @@ def _adp(problem, n_lhs, gain, cfg, correlation="abs_exp", seed=None):
            Kriging(correlation=correlation, optimize=cfg["optimize"], seed=seed))
     return adp_value_iteration(problem, X, krg, gain=gain, eps=EPS, initial=1.0, max_iter=cfg["adp_max_iter"],
                                beyond_training=BEYOND_GRID)
+
+
+def _seed_run(problem, cfg, seed: int) -> tuple[tuple, tuple[float, float]]:
+    """The first set's ADP with another Latin hypercube seed: its lifetime (days, end, fuel) and :func:`_operator`."""
+    res = _adp(problem, cfg["nlhs"][0], ADP_GAIN, cfg, seed=seed)
+    return _lifetime(problem, res.policy(), cfg["max_days"]), _operator(res)
 
 
 def _fails_from(gains, results) -> float | None:
@@ -135,7 +165,9 @@ def run(ctx: StudyRun) -> None:
     for label, n_lhs in zip(nlhs_labels, cfg["nlhs"]):
         res = _adp(problem, n_lhs, ADP_GAIN, cfg)
         end = _lifetime_metrics(ctx, problem, res.policy(), cfg, f"adp_nlhs{label}")
-        first_end = end if first_end is None else first_end
+        op_end = _operator_metrics(ctx, res, f"adp_nlhs{label}")
+        if first_end is None:
+            first_end, first_op, first_res = end, op_end, res
         ctx.metric(f"tcomp_h_adp_nlhs{label}", res.wall_time / 3600.0)
         ctx.metric(f"iterations_adp_nlhs{label}", res.nit)
         ctx.metric(f"status_adp_nlhs{label}", res.status)
@@ -146,14 +178,26 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"tcomp_h_adp_{tag}_dace_corrlin", res.wall_time / 3600.0)
         ctx.metric(f"iterations_adp_{tag}_dace_corrlin", res.nit)
         ctx.metric(f"status_adp_{tag}_dace_corrlin", res.status)
+        # the fixed point of the first set's operator itself (policy iteration), where Algorithm 2.1 stopped about
+        # eps / (1 - rho) short of it, and a smooth correlation in place of abs_exp
+        fixed = adp_fixed_point(first_res)
+        ctx.metric(f"status_adp_{tag}_fixed_point", fixed.status)
+        ctx.metric(f"iterations_adp_{tag}_fixed_point", fixed.nit)
+        if fixed.success:
+            _lifetime_metrics(ctx, problem, fixed.policy(), cfg, f"adp_{tag}", "_fixed_point")
+            _operator_metrics(ctx, fixed, f"adp_{tag}_fixed_point")
+        smooth = _adp(problem, cfg["nlhs"][0], ADP_GAIN, cfg, correlation="squar_exp")
+        ctx.metric(f"status_adp_{tag}_squar_exp", smooth.status)
+        ctx.metric(f"iterations_adp_{tag}_squar_exp", smooth.nit)
+        ctx.metric(f"radius_adp_{tag}_squar_exp", _operator(smooth)[0])
         # how much the lifetime owes to the sampled set: the first set's size with other Latin hypercube seeds (the
         # settings' own seed is the table's first run, not run again)
-        ends = [first_end if s == cfg["seed"] else
-                _lifetime(problem, _adp(problem, cfg["nlhs"][0], ADP_GAIN, cfg, seed=s).policy(), cfg["max_days"])
-                for s in cfg["adp_seeds"]]
-        ctx.metric(f"lifetime_adp_{tag}_days_by_seed", [e[0] for e in ends])
-        ctx.metric(f"end_adp_{tag}_by_seed", [e[1] for e in ends])
-        ctx.metric(f"fuel_left_g_adp_{tag}_by_seed", [e[2] for e in ends])
+        runs = [(first_end, first_op) if s == cfg["seed"] else _seed_run(problem, cfg, s) for s in cfg["adp_seeds"]]
+        ctx.metric(f"lifetime_adp_{tag}_days_by_seed", [e[0] for e, _ in runs])
+        ctx.metric(f"end_adp_{tag}_by_seed", [e[1] for e, _ in runs])
+        ctx.metric(f"fuel_left_g_adp_{tag}_by_seed", [e[2] for e, _ in runs])
+        ctx.metric(f"radius_adp_{tag}_by_seed", [o[0] for _, o in runs])
+        ctx.metric(f"value_x0_steps_adp_{tag}_by_seed", [o[1] for _, o in runs])
     dp_it, op = [], None
     for k in cfg["dp_gains"]:
         res, op = _dp(problem, cfg["dp_curve_q0"], k, cfg, op)
