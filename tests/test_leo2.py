@@ -37,3 +37,33 @@ def test_a_subset_of_the_published_settings_keeps_their_keys_and_stand_ins_take_
     assert _labels([50], Q0) == [50]
     assert _labels([6, 7, 60], Q0) == [30, 40, 60]
     assert _labels([20, 22], NLHS) == [250, 275]
+
+
+@pytest.mark.parametrize("n, bins", [(10, 3), (7, 7), (5, 20), (2161, 1000)])
+def test_figure_2_9_trace_bands_hold_every_altitude_of_their_span(n, bins):
+    """The trace's band per span is the min and max of the altitudes in it, the mass that at its last step, and the
+    spans cover the flight once (checked by a per-step loop)."""
+    from types import SimpleNamespace
+
+    from dcoc.studies.leo2 import _trace
+
+    rng = np.random.default_rng(n)
+    states = np.column_stack([R_E + rng.uniform(280e3, 320e3, n), np.zeros((n, 2)), rng.uniform(4.0, 4.04, n)])
+    tr = _trace(SimpleNamespace(states=states), bins=bins)
+    assert len(tr["t_days"]) == min(n, bins)
+    seen, start = 0, 0
+    for t, lo, hi, m in zip(tr["t_days"], tr["alt_min_km"], tr["alt_max_km"], tr["mass_kg"]):
+        end = int(round(t * DAY / DT2))  # the span's last step
+        alt = [(states[i, 0] - R_E) / 1e3 for i in range(start, end + 1)]
+        assert lo == min(alt) and hi == max(alt) and m == states[end, 3]
+        seen += len(alt)
+        start = end + 1
+    assert seen == n
+
+
+def test_figure_2_9_shows_the_printed_run_else_the_largest():
+    from dcoc.studies.leo2 import _figure_label
+
+    assert _figure_label([30, 70, 50], 70) == 70
+    assert _figure_label([30, 50], 70) == 50
+    assert _figure_label([], 325) is None

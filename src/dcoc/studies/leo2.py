@@ -41,7 +41,7 @@ import numpy as np
 
 from ..dp import adp_fixed_point, adp_gain_limit, adp_value_iteration, training_set, value_iteration
 from ..approximators import DaceKriging, Kriging
-from ..models.leo import ALT2_MIN, DT2, M2_0, M_DRY, R_E, circular_orbit, leo2_box, leo2_grid, leo2_problem
+from ..models.leo import ALT2_MAX, ALT2_MIN, DT2, M2_0, M_DRY, R_E, circular_orbit, leo2_box, leo2_grid, leo2_problem
 from ..operator import build_operator
 from ..simulation import simulate
 from ._base import Study, StudyRun, register
@@ -56,6 +56,7 @@ DAY = 86400.0
 EPS, BEYOND_GRID = 0.5, "zero"
 # the gains of the tables: Table 2.3's caption gives k = 1 for the DP, Table 2.4's k = 1.8 for the ADP
 DP_GAIN, ADP_GAIN = 1.0, 1.8
+FIGURE_Q0, FIGURE_NLHS = 70, 325  # the runs of Figure 2.9
 
 MODES = {"full": {"q0": list(Q0), "nlhs": list(NLHS), "dp_curve_q0": 50, "dp_gains": [1.0, 1.1, 1.2, 1.3, 1.4, 1.5],
                   "adp_curve_nlhs": 275, "adp_gains": [1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 2.1, 2.2], "optimize": "first",
@@ -72,22 +73,45 @@ def _labels(used, published) -> list:
     return [u if u in published else p for u, p in zip(used, published)]
 
 
-def _lifetime(problem, policy, max_days) -> tuple[float, str, float]:
-    """The lifetime in days from the 300 km circular orbit, the way it ended ('floor', 'ceiling', 'fuel' or
-    'censored') and the fuel left at the end in grams."""
-    traj = simulate(problem, policy, circular_orbit(300e3, M2_0), int(max_days * DAY / DT2))
+def _flight(problem, policy, max_days):
+    """The closed loop from the 300 km circular orbit with m_0 = 4.04 kg, at most ``max_days``."""
+    return simulate(problem, policy, circular_orbit(300e3, M2_0), int(max_days * DAY / DT2))
+
+
+def _ends(traj) -> tuple[float, str, float]:
+    """The lifetime in days, the way it ended ('floor', 'ceiling', 'fuel' or 'censored') and the fuel left at the
+    end in grams."""
     r, m = traj.states[-1, 0], traj.states[-1, 3]
     how = ("censored" if traj.censored else "fuel" if m < M_DRY else "floor" if r < R_E + ALT2_MIN else "ceiling")
     return traj.exit_time * DT2 / DAY, how, max(m - M_DRY, 0.0) * 1e3
 
 
-def _lifetime_metrics(ctx, problem, policy, cfg, what: str, tail: str = "") -> tuple[float, str, float]:
+def _lifetime(problem, policy, max_days) -> tuple[float, str, float]:
+    """:func:`_ends` of :func:`_flight`."""
+    return _ends(_flight(problem, policy, max_days))
+
+
+def _trace(traj, bins: int = 1000) -> dict:
+    """Figure 2.9's curves of a flight: the altitude's range (km) and the mass at the end (kg) over ``bins`` equal
+    spans of time (days), so that the orbit's oscillation shows as a band instead of aliasing."""
+    alt, m = (traj.states[:, 0] - R_E) / 1e3, traj.states[:, 3]
+    edges = np.unique(np.linspace(0, len(alt), min(bins, len(alt)) + 1).astype(int))
+    lo, hi = np.minimum.reduceat(alt, edges[:-1]), np.maximum.reduceat(alt, edges[:-1])
+    return {"t_days": (edges[1:] - 1) * DT2 / DAY, "alt_min_km": lo, "alt_max_km": hi, "mass_kg": m[edges[1:] - 1]}
+
+
+def _lifetime_metrics(ctx, problem, policy, cfg, what: str, tail: str = "",
+                      traces: dict | None = None, used=None) -> tuple[float, str, float]:
     """The lifetime of ``policy``, its end and the fuel left, under ``lifetime_WHAT_daysTAIL``, ``end_WHATTAIL``
-    and ``fuel_left_g_WHATTAIL``; returned as :func:`_lifetime` gives them."""
-    days, how, fuel = _lifetime(problem, policy, cfg["max_days"])
+    and ``fuel_left_g_WHATTAIL``; returned as :func:`_lifetime` gives them. ``traces[WHAT]`` receives the flight's
+    :func:`_trace` and the setting ``used`` where ``traces`` is given."""
+    traj = _flight(problem, policy, cfg["max_days"])
+    days, how, fuel = _ends(traj)
     ctx.metric(f"lifetime_{what}_days{tail}", days)
     ctx.metric(f"end_{what}{tail}", how)
     ctx.metric(f"fuel_left_g_{what}{tail}", fuel)
+    if traces is not None:
+        traces[what] = {**_trace(traj), "used": used}
     return days, how, fuel
 
 
@@ -130,6 +154,11 @@ def _seed_run(problem, cfg, seed: int) -> tuple[tuple, tuple[float, float]]:
     return _lifetime(problem, res.policy(), cfg["max_days"]), _operator(res)
 
 
+def _figure_label(labels, printed):
+    """The run Figure 2.9 shows: the printed one where it ran, else the largest that ran (None if none did)."""
+    return printed if printed in labels else max(labels, default=None)
+
+
 def _fails_from(gains, results) -> float | None:
     """The smallest gain of the sweep from which on no gain converges."""
     out = None
@@ -150,11 +179,13 @@ def run(ctx: StudyRun) -> None:
                                 "DACE's form with corrlin (dcoc.approximators.DaceKriging)", theta=cfg["optimize"],
                         x0="circular 300 km, m = 4.04 kg", max_days=cfg["max_days"], gain_dp_table=DP_GAIN,
                         gain_adp_table=ADP_GAIN, adp_seeds=cfg["adp_seeds"])
-    for label, q0 in zip(_labels(cfg["q0"], Q0), cfg["q0"]):
+    q0_labels, traces = _labels(cfg["q0"], Q0), {}
+    for label, q0 in zip(q0_labels, cfg["q0"]):
         t0 = time.perf_counter()
         res, op = _dp(problem, q0, DP_GAIN, cfg, run_options=ctx.solve_options(f"values_dp_q{label}"))
         tcomp = time.perf_counter() - t0
-        _lifetime_metrics(ctx, problem, res.policy(), cfg, f"dp_q{label}")
+        _lifetime_metrics(ctx, problem, res.policy(), cfg, f"dp_q{label}",
+                          traces=traces if label == _figure_label(q0_labels, FIGURE_Q0) else None, used=q0)
         ctx.metric(f"tcomp_h_dp_q{label}", tcomp / 3600.0)
         ctx.metric(f"iterations_dp_q{label}", res.nit)
         ctx.metric(f"status_dp_q{label}", res.status)
@@ -164,7 +195,9 @@ def run(ctx: StudyRun) -> None:
     nlhs_labels, first_end = _labels(cfg["nlhs"], NLHS), None
     for label, n_lhs in zip(nlhs_labels, cfg["nlhs"]):
         res = _adp(problem, n_lhs, ADP_GAIN, cfg)
-        end = _lifetime_metrics(ctx, problem, res.policy(), cfg, f"adp_nlhs{label}")
+        end = _lifetime_metrics(ctx, problem, res.policy(), cfg, f"adp_nlhs{label}",
+                                traces=traces if label == _figure_label(nlhs_labels, FIGURE_NLHS) else None,
+                                used=n_lhs)
         op_end = _operator_metrics(ctx, res, f"adp_nlhs{label}")
         if first_end is None:
             first_end, first_op, first_res = end, op_end, res
@@ -198,6 +231,8 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"fuel_left_g_adp_{tag}_by_seed", [e[2] for e, _ in runs])
         ctx.metric(f"radius_adp_{tag}_by_seed", [o[0] for _, o in runs])
         ctx.metric(f"value_x0_steps_adp_{tag}_by_seed", [o[1] for _, o in runs])
+    ctx.figure("figure_2_9", draw_figure_2_9, alt_min_km=ALT2_MIN / 1e3, alt_max_km=ALT2_MAX / 1e3,
+               m_dry_kg=M_DRY, **traces)
     dp_it, op = [], None
     for k in cfg["dp_gains"]:
         res, op = _dp(problem, cfg["dp_curve_q0"], k, cfg, op)
@@ -227,3 +262,27 @@ def draw_figure_2_8(d):
 
 
 register(Study("leo2", "2.6.2.2", "LEO satellite station keeping 2, DP and ADP", REFERENCE, run, MODES))
+
+
+def draw_figure_2_9(d):
+    """Altitude (top) and mass (bottom) against time for the DP and ADP runs traced, G's limits dashed."""
+    from ._plot import plt
+
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(6, 5), sharex=True)
+    for what, style in (("dp_q", "tab:blue"), ("adp_nlhs", "tab:orange")):
+        for key in (k for k in d if k.startswith(what)):
+            c, name = d[key], ("DP, q0 = " if what == "dp_q" else "ADP, n_lhs = ") + str(d[key]["used"])
+            top.fill_between(c["t_days"], c["alt_min_km"], c["alt_max_km"], color=style, alpha=0.5, lw=0,
+                             label=name)
+            top.plot(c["t_days"], c["alt_min_km"], c["t_days"], c["alt_max_km"], color=style, lw=0.6)
+            bottom.plot(c["t_days"], c["mass_kg"], color=style, label=name)
+    for h in (d["alt_min_km"], d["alt_max_km"]):
+        top.axhline(h, ls="--", color="k", lw=0.8)
+    bottom.axhline(d["m_dry_kg"], ls="--", color="k", lw=0.8)
+    top.set_ylabel("altitude (km)")
+    bottom.set_ylabel("mass m (kg)")
+    bottom.set_xlabel("time (days)")
+    top.set_title("Figure 2.9 (LEO 2), from a 300 km circular orbit")
+    if any(k.startswith(("dp_q", "adp_nlhs")) for k in d):
+        top.legend(loc="best", fontsize=8)
+    return fig
