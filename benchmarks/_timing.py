@@ -18,11 +18,16 @@ def median_time(fn, repeats):
     return statistics.median(ts)
 
 
+def timed(fn):
+    """(wall time, result) of one call."""
+    t = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t, out
+
+
 def once_time(fn):
     """Wall time of one call (for references too slow to repeat)."""
-    t = time.perf_counter()
-    fn()
-    return time.perf_counter() - t
+    return timed(fn)[0]
 
 
 def peak_mb(fn):
