@@ -4,16 +4,17 @@
   linear term and abs_exp, theta fitted once): the batched residual (every successor of every training point and
   control predicted at once, the package's path) beside a plain per-point Python loop that steps the model and calls
   SMT's own ``predict_values`` for one successor at a time; then the refit, which both share;
-- the closed loop with the GP policy from the 300 km circular orbit (m_0 = 4.04 kg): ``dcoc.simulate`` beside a
-  per-step Python loop of the same argmax with ``predict_values``, per step (the reference runs a prefix of the
-  horizon; the study's horizon, about 31 days, is 1.34 million steps of 2 s).
+- the closed loop with the GP policy from the 300 km circular orbit (m_0 = 4.04 kg): ``dcoc.simulate``'s compiled
+  loop (the Kriging predictor compiled with the dynamics) and its NumPy loop (``compiled=False``, the batched
+  predictor called each step) beside a per-step Python loop of the same argmax with ``predict_values``, per step
+  (the slower loops run a prefix of the horizon; the study's horizon, about 31 days, is 1.34 million steps of 2 s).
 
-Both paths must agree: the benchmark prints the largest difference of the residuals and the first step at which
-the two closed loops part (none expected). Peak NumPy memory (tracemalloc) is printed for the fast paths.
+The paths must agree: the benchmark prints the largest difference of the residuals and the first step at which
+each closed loop parts from the reference by more than 1e-9 relative (none expected). Peak NumPy memory (tracemalloc) is printed for the fast paths.
 
     python benchmarks/bench_adp.py [--repeats 5] [--steps 100000] [--ref-steps 2000] [--full]
 
-``--full`` runs the fast closed loop over the whole 31-day horizon once.
+``--full`` runs the compiled closed loop over the whole 31-day horizon once.
 """
 
 from __future__ import annotations
@@ -96,20 +97,22 @@ def main():
           f"{(ref + fit) * 1e3:.1f} ms, ratio {(ref + fit) / (fast + fit):.1f}x")
 
     x0 = circular_orbit(300e3, M2_0)
-    steps = args.steps
-    traj = simulate(problem, policy, x0, args.ref_steps)  # warm-up, and the trajectory to compare
-    loop = median_time(lambda: simulate(problem, policy, x0, steps), max(1, args.repeats // 2))
+    steps, horizon = args.steps, int(31 * DAY / DT2)
     ref_loop, ref_states = timed(lambda: reference_loop(problem, policy, krg, x0, args.ref_steps))
-    n = min(len(ref_states), len(traj.states))
-    diff = np.nonzero(np.any(ref_states[:n] != traj.states[:n], axis=1))[0]
-    per_fast, per_ref = loop / steps, ref_loop / (len(ref_states) - 1)
-    print(f"  closed loop: simulate {per_fast * 1e6:.1f} us a step ({steps} steps in {loop:.2f} s), per-step "
-          f"reference {per_ref * 1e6:.0f} us a step ({len(ref_states) - 1} steps), ratio {per_ref / per_fast:.1f}x; "
-          f"the loops part at step {int(diff[0]) if diff.size else 'none'} of {n - 1}")
-    horizon = int(31 * DAY / DT2)
-    print(f"  31 days ({horizon} steps): simulate about {per_fast * horizon / 60:.1f} min, the reference about "
-          f"{per_ref * horizon / 3600:.1f} h; peak {peak_mb(lambda: simulate(problem, policy, x0, 5000)):.1f} MB "
-          "for 5000 steps")
+    per_ref = ref_loop / (len(ref_states) - 1)
+    print(f"  closed loop, per-step reference: {per_ref * 1e6:.0f} us a step ({len(ref_states) - 1} steps); "
+          f"31 days ({horizon} steps) about {per_ref * horizon / 3600:.1f} h")
+    for label, compiled, n_steps in (("compiled loop", True, steps), ("NumPy loop", False, args.ref_steps * 10)):
+        traj = simulate(problem, policy, x0, args.ref_steps, compiled=compiled)  # warm-up; the states to compare
+        loop = median_time(lambda: simulate(problem, policy, x0, n_steps, compiled=compiled),
+                           max(1, args.repeats // 2))
+        n = min(len(ref_states), len(traj.states))
+        diff = np.nonzero(np.any(np.abs(ref_states[:n] - traj.states[:n]) > 1e-9 * np.abs(ref_states[:n]), 1))[0]
+        per = loop / n_steps
+        peak = peak_mb(lambda: simulate(problem, policy, x0, 5000, compiled=compiled))
+        print(f"  {label}: {per * 1e6:.1f} us a step ({n_steps} steps in {loop:.2f} s), ratio {per_ref / per:.1f}x "
+              f"to the reference; parts from it at step {int(diff[0]) if diff.size else 'none'} of {n - 1}; "
+              f"31 days about {per * horizon / 60:.2f} min; peak {peak:.1f} MB for 5000 steps")
     if args.full:
         t, full = timed(lambda: simulate(problem, policy, x0, horizon))
         print(f"  full horizon: {t / 60:.2f} min, exit after {full.exit_time * DT2 / DAY:.2f} days")

@@ -13,6 +13,7 @@ from dcoc.approximators import DaceKriging, GridInterpolant, Kriging, NeuralNetw
 from dcoc.dp.engine import ModifiedTolerance, Tolerance
 from dcoc.grid import Grid, gd
 from dcoc.io import SolutionFileError
+from dcoc.policy import ApproximatePolicy
 from dcoc.models.pendulum import pendulum_grid, pendulum_problem
 from dcoc.models.vdp import X0, vdp_grid, vdp_problem
 from dcoc.result import Status
@@ -78,6 +79,31 @@ def test_kriging_fast_prediction_equals_smt(regression, correlation):
     # rounding bound scales with y_std * sum |gamma|
     ys, gamma = k._fast[4], k._fast[6]
     assert np.abs(k.predict(Z) - ref).max() <= 1e-12 + 1e-14 * ys * np.abs(gamma).sum()
+
+
+@pytest.mark.parametrize("correlation, regression", [("abs_exp", "linear"), ("squar_exp", "linear"),
+                                                     ("matern32", "constant"), ("matern52", "linear")])
+def test_compiled_kriging_closed_loop_is_the_numpy_loop(correlation, regression):
+    from dcoc.models.leo import M2_0, circular_orbit, leo2_box, leo2_problem
+
+    problem = leo2_problem()
+    a, b = leo2_box()
+    k = Kriging(regression=regression, correlation=correlation, optimize="first")
+    res = adp_value_iteration(problem, training_set(a, b, [2, 2, 2, 2], 40, seed=1), k, gain=1.0, eps=0.5,
+                              initial=1.0, max_iter=30, beyond_training="zero")
+    policy = res.policy()
+    assert policy.compiled
+    x0 = circular_orbit(300e3, M2_0)
+    fast = dcoc.simulate(problem, policy, x0, 3000)
+    slow = dcoc.simulate(problem, policy, x0, 3000, compiled=False)
+    assert fast.exit_time == slow.exit_time and fast.status == slow.status
+    np.testing.assert_array_equal(fast.controls[:-1], slow.controls[:-1])
+    np.testing.assert_allclose(fast.states, slow.states, rtol=1e-12, atol=1e-12)
+    assert len(np.unique(fast.controls[:-1, 0])) == 2  # the policy burns and coasts: the argmax is exercised
+    # pow_exp, which the compiled predictor does not cover, runs the NumPy loop
+    other = Kriging(correlation="pow_exp", optimize="never")
+    other.fit(res.X, res.values)
+    assert not ApproximatePolicy(problem, other).compiled
 
 
 def test_seeded_training_sets_and_fits_repeat_bit_for_bit():

@@ -70,7 +70,8 @@ def _matern(D, theta, nu_sqrt, poly):
 
 
 # SMT's correlations r(|d|, theta) at absolute differences D (..., d) of normalized inputs, as its kernels define
-# them (smt.kernels): the fast predictor of Kriging evaluates these; pow_exp (one more parameter) goes through SMT
+# them (smt.kernels): the fast predictor of Kriging evaluates these; pow_exp (one more parameter) goes through SMT.
+# Their order is the code of the compiled predictor (dcoc.kernels.point_source.kriging_value)
 _SMT_CORRELATIONS = {
     "abs_exp": lambda D, theta: np.exp(-D @ theta),
     "squar_exp": lambda D, theta: np.exp(-(D * D) @ theta),
@@ -221,6 +222,16 @@ class Kriging(_KrigingBase):
             trend = beta[0] + (Zb @ beta[1:] if beta.size > 1 else 0.0)
             out[s:s + 2048] = ym + ys * (trend + r @ gamma)
         return out
+
+    def compiled_form(self):
+        """(gamma, P): the fitted predictor as the compiled closed loop evaluates it
+        (:func:`dcoc.kernels.cpu.simulate_kriging_greedy`), P = (the training inputs in SMT's normalized coordinates,
+        theta, offset, scale, beta, y mean, y std, the correlation's code); None where the fast predictor does not
+        cover the model (see :meth:`predict`)."""
+        if self._model is None or self._fast is None:
+            return None
+        off, scale, Xn, ym, ys, beta, gamma = self._fast
+        return gamma, (Xn, self.theta, off, scale, beta, ym, ys, list(_SMT_CORRELATIONS).index(self.correlation))
 
     def weights(self, X) -> np.ndarray:
         """The universal-Kriging weights f(x)' B_beta + r(x)' B_gamma, the linear maps of SMT's fit from the data to

@@ -326,16 +326,9 @@ def _run_group(P, controller, X, W, runs, max_steps, t0, rec, streams, exit_time
             pb.update(ended.size)
 
 
-def compiled_greedy_run(policy, x0, max_steps: int, t0: int, record_every: int, progress: bool) -> Trajectory:
-    """The compiled closed loop of a greedy policy (2.7) on its own problem (jit_dynamics, Box or Polytope G,
-    constant yield), run in blocks of about a million steps through the policy's kernel backend."""
-    problem = policy.problem
-    vf = policy.value_function
-    C, b = polytope_form(problem.G)
-    Cv, bv = C, b
-    if vf.beyond_grid == "zero":  # the interpolant's domain: G and the grid box
-        eye = np.eye(problem.n)
-        Cv, bv = np.vstack([C, eye, -eye]), np.concatenate([b, vf.grid.upper, -vf.grid.lower])
+def _blocked_run(problem, x0, max_steps: int, record_every: int, progress: bool, kernel) -> Trajectory:
+    """A compiled closed loop run in blocks of about a million steps: ``kernel(x, t_done, n)`` runs at most n
+    steps from x and returns (tau, exited, recorded states, their times, recorded control indices)."""
     t_start = time.perf_counter()
     block = max(record_every, (1 << 20) // record_every * record_every)
     parts_t, parts_x, parts_j = [], [], []
@@ -343,9 +336,7 @@ def compiled_greedy_run(policy, x0, max_steps: int, t0: int, record_every: int, 
     with bar(max_steps, enabled=progress, desc="simulation", unit="step") as pb:
         while True:
             n = min(block, max_steps - done)
-            tau, exited, X, T, J = vf.backend.simulate_greedy(
-                problem.jit_dynamics, x, t0 + done, problem.U.points, policy.order, problem.constant_yield,
-                vf.values, vf.arrays, method_code(vf.method), C, b, Cv, bv, n, record_every, policy.tie_tol)
+            tau, exited, X, T, J = kernel(x, done, n)
             pb.update(int(tau))
             last = exited or done + tau >= max_steps
             keep = len(T) if last else len(T) - 1  # the block's final state opens the next block
@@ -363,6 +354,49 @@ def compiled_greedy_run(policy, x0, max_steps: int, t0: int, record_every: int, 
     return Trajectory(t=T, states=X, controls=U, exit_time=done, status=status, message=_run_message(status, done),
                       total_yield=float(problem.constant_yield * done), wall_time=time.perf_counter() - t_start,
                       nit=done)
+
+
+def _value_domain(problem, box):
+    """(C, b) of G and (Cv, bv) of where the value is used: G, and the box (lower, upper) where one is given."""
+    C, b = polytope_form(problem.G)
+    if box is None:
+        return C, b, C, b
+    eye = np.eye(problem.n)
+    return C, b, np.vstack([C, eye, -eye]), np.concatenate([b, box[1], -box[0]])
+
+
+def compiled_greedy_run(policy, x0, max_steps: int, t0: int, record_every: int, progress: bool) -> Trajectory:
+    """The compiled closed loop of a greedy policy (2.7) on its own problem (jit_dynamics, Box or Polytope G,
+    constant yield), run in blocks of about a million steps through the policy's kernel backend."""
+    problem = policy.problem
+    vf = policy.value_function
+    # the interpolant's domain: G, and the grid box where it is 0 beyond the grid
+    box = (vf.grid.lower, vf.grid.upper) if vf.beyond_grid == "zero" else None
+    C, b, Cv, bv = _value_domain(problem, box)
+
+    def kernel(x, done, n):
+        return vf.backend.simulate_greedy(
+            problem.jit_dynamics, x, t0 + done, problem.U.points, policy.order, problem.constant_yield, vf.values,
+            vf.arrays, method_code(vf.method), C, b, Cv, bv, n, record_every, policy.tie_tol)
+
+    return _blocked_run(problem, x0, max_steps, record_every, progress, kernel)
+
+
+def compiled_kriging_run(policy, x0, max_steps: int, t0: int, record_every: int, progress: bool) -> Trajectory:
+    """The compiled closed loop of the greedy policy (2.40) of a Kriging V~ (:class:`dcoc.ApproximatePolicy` with
+    an approximator that has a ``compiled_form``), V~ = 0 outside G and the policy's box, as the NumPy loop."""
+    from .kernels.cpu import simulate_kriging_greedy
+
+    problem = policy.problem
+    gamma, P = policy.approximator.compiled_form()
+    C, b, Cv, bv = _value_domain(problem, policy.box)
+
+    def kernel(x, done, n):
+        return simulate_kriging_greedy(problem.jit_dynamics, x, t0 + done, problem.U.points, policy.order,
+                                       problem.constant_yield, gamma, P, C, b, Cv, bv, n, record_every,
+                                       policy.tie_tol)
+
+    return _blocked_run(problem, x0, max_steps, record_every, progress, kernel)
 
 
 def _run_message(status, tau) -> str:

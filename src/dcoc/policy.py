@@ -302,7 +302,17 @@ class ApproximatePolicy(_SavedApproximation, GreedyPolicy):
 
     @property
     def compiled(self) -> bool:
-        return False
+        """Whether the compiled closed loop runs this policy: compiled dynamics, a Box or Polytope G, a constant
+        yield (as for the grid policies) and an approximator with a ``compiled_form`` (Kriging)."""
+        form = getattr(self.approximator, "compiled_form", None)
+        return super().compiled and form is not None and form() is not None
+
+    def fast_loop(self, problem, x0, max_steps: int, t0: int, record_every: int, progress: bool):
+        if not self.compiled or problem is not self.problem:
+            return None
+        from .closed_loop import compiled_kriging_run
+
+        return compiled_kriging_run(self, x0, max_steps, t0, record_every, progress)
 
 
 class StochasticApproximatePolicy(_SavedApproximation, StochasticGreedyPolicy):

@@ -400,3 +400,36 @@ def simulate_greedy(step, x0, t0, U, order, gconst, values, ga, method, C, b, Cv
         except TypeError:  # a step or values that do not fit the signature (the other form raises a real error)
             pass
     return _point_kernels(ga.ndim)[2](*args)
+
+
+@functools.lru_cache(maxsize=None)
+def _kriging_loops(d: int):
+    """The closed-loop step loop with SMT's Kriging predictor for d inputs (:mod:`dcoc.kernels.point_source`'s
+    ``greedy_loop`` with ``kriging_value``): compiled for a first-class ``step`` (kept on disk), and the loop that
+    takes ``step`` as it is."""
+    from .codecache import specialize
+
+    lines = (f"D = {int(d)}\nscratch = kriging_scratch\nloop_value = kriging_value\n"
+             "simulate_first_class = njit(kriging_arguments(), cache=True)(greedy_loop.py_func)\n")
+    module = specialize("point_source.py", lines)
+    return module.simulate_first_class, module.greedy_loop
+
+
+def simulate_kriging_greedy(step, x0, t0, U, order, gconst, gamma, P, C, b, Cv, bv, max_steps, record_every,
+                            tie_tol):
+    """:func:`simulate_greedy` with V~ the Kriging predictor (gamma, P) of
+    :meth:`dcoc.approximators.Kriging.compiled_form` in place of a grid interpolant; the same returns."""
+    Xn, theta, off, scale, beta, ym, ys, corr = P
+    P = (np.ascontiguousarray(Xn, np.float64), np.ascontiguousarray(theta, np.float64),
+         np.ascontiguousarray(off, np.float64), np.ascontiguousarray(scale, np.float64),
+         np.ascontiguousarray(beta, np.float64), float(ym), float(ys), int(corr))
+    args = (step, np.ascontiguousarray(x0, np.float64), int(t0), np.ascontiguousarray(U, np.float64),
+            np.ascontiguousarray(order, np.int64), float(gconst), np.ascontiguousarray(gamma, np.float64), P,
+            np.ascontiguousarray(C, np.float64), np.ascontiguousarray(b, np.float64),
+            np.ascontiguousarray(Cv, np.float64), np.ascontiguousarray(bv, np.float64), int(max_steps),
+            int(record_every), float(tie_tol))
+    first_class, loop = _kriging_loops(P[0].shape[1])
+    try:
+        return first_class(*args)
+    except TypeError:  # a step that does not fit the first-class signature
+        return loop(*args)

@@ -1,5 +1,7 @@
 """Source of the point-evaluation kernels of :mod:`dcoc.kernels.cpu`: an interpolant at points, in batches, and
-the closed-loop step loop of a greedy policy.
+the closed-loop step loop of a greedy policy (``greedy_loop``), whose value at a successor is ``loop_value``: the
+grid interpolant, or SMT's Kriging predictor where a specialization rebinds ``loop_value`` and ``scratch`` to
+``kriging_value`` and ``kriging_scratch`` (:func:`dcoc.kernels.cpu.simulate_kriging_greedy`).
 
 :func:`dcoc.kernels.cpu._point_kernels` compiles this file's text followed by the lines that specialize it for
 the grid's number of axes: ``D``, ``stencil_value`` (the multilinear stencil unrolled) and ``cubic_sum`` (the cubic
@@ -27,6 +29,14 @@ def first_class_arguments(values: str):
     i, f = types.int64, types.float64
     return (first_class_step(), vec, i, mat, ints, f, getattr(types, values)[::1], i, vec, ints, ints, ints,
             types.boolean[::1], vec, ints, mat, vec, mat, vec, i, i, f)
+
+
+def kriging_arguments():
+    """The argument types of ``greedy_loop`` with a first-class ``step`` and the Kriging predictor's P."""
+    vec, mat, ints = types.float64[::1], types.float64[:, ::1], types.int64[::1]
+    i, f = types.int64, types.float64
+    P = types.Tuple((mat, vec, vec, vec, vec, f, f, i))
+    return (first_class_step(), vec, i, mat, ints, f, vec, P, mat, vec, mat, vec, i, i, f)
 
 
 @njit(inline="always")
@@ -70,15 +80,63 @@ def interpolate_serial(V, X, method, axes, starts, lens, strides, uni, spacing, 
     interpolate_range(V, X, 0, X.shape[0], method, axes, starts, lens, strides, uni, spacing, offsets, out)
 
 
+@njit(inline="always")
+def scratch():
+    """The work arrays of ``loop_value``."""
+    return (np.empty(D), np.empty((D, 4), dtype=np.int64), np.empty((D, 4)), np.empty(D, dtype=np.int64), np.empty(4))
+
+
+@njit(inline="always")
+def loop_value(V, y, P, S):
+    """The value the closed loop maximizes at a successor y: the grid interpolant, P its grid arrays."""
+    method, axes, starts, lens, strides, uni, spacing, offsets = P
+    fr, idx, wts, cnt, w = S
+    return value_at(V, y, method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx, wts, cnt, w)
+
+
+@njit(inline="always")
+def kriging_scratch():
+    """The work array of ``kriging_value``: the normalized successor."""
+    return (np.empty(D),)
+
+
+@njit(inline="always")
+def kriging_value(V, y, P, S):
+    """SMT's universal-Kriging predictor at y (see :meth:`dcoc.approximators.Kriging.compiled_form`): V = gamma,
+    P = (training inputs normalized, theta, offset, scale, beta, y mean, y std, correlation code: 0 abs_exp,
+    1 squar_exp, 2 matern32, 3 matern52)."""
+    Xn, theta, off, scale, beta, ym, ys, corr = P
+    z = S[0]
+    trend = beta[0]
+    for i in range(D):
+        z[i] = (y[i] - off[i]) / scale[i]
+        if beta.shape[0] > 1:
+            trend += z[i] * beta[i + 1]
+    total = 0.0
+    for k in range(Xn.shape[0]):
+        a = 0.0
+        poly = 1.0
+        for i in range(D):
+            d = abs(z[i] - Xn[k, i])
+            if corr == 0:
+                a += theta[i] * d
+            elif corr == 1:
+                a += theta[i] * d * d
+            else:
+                L = (1.7320508075688772 if corr == 2 else 2.23606797749979) * d * theta[i]
+                a += L
+                poly *= 1.0 + L if corr == 2 else 1.0 + L + L * L / 3.0
+        total += poly * np.exp(-a) * V[k]
+    return ym + ys * (trend + total)
+
+
 @njit
-def simulate(step, x0, t0, U, order, gconst, V, method, axes, starts, lens, strides, uni, spacing, offsets,
-             C, b, Cv, bv, max_steps, record_every, tie_tol):
+def greedy_loop(step, x0, t0, U, order, gconst, V, P, C, b, Cv, bv, max_steps, record_every, tie_tol):
+    """The closed loop of the greedy policy (2.7): the run ends when C x <= b fails; ``loop_value(V, y, P, S)`` is
+    used where Cv y <= bv (0 elsewhere). Returns (tau, exited, recorded states, their times, recorded control
+    indices; -1 for the final state)."""
     n = x0.shape[0]
-    fr = np.empty(D)
-    idx = np.empty((D, 4), dtype=np.int64)
-    wts = np.empty((D, 4))
-    cnt = np.empty(D, dtype=np.int64)
-    w = np.empty(4)
+    S = scratch()
     x = x0.copy()
     y = np.empty(n)
     ybest = np.empty(n)
@@ -100,8 +158,7 @@ def simulate(step, x0, t0, U, order, gconst, V, method, axes, starts, lens, stri
             step(x, U[j], t0 + t, y)
             q = gconst
             if _in_poly(y, Cv, bv):
-                q += value_at(V, y, method, axes, starts, lens, strides, uni, spacing, offsets, fr, idx, wts,
-                              cnt, w)
+                q += loop_value(V, y, P, S)
             if q > best + tie_tol:
                 best = q
                 jbest = j
@@ -120,3 +177,11 @@ def simulate(step, x0, t0, U, order, gconst, V, method, axes, starts, lens, stri
     J[rec] = -1
     rec += 1
     return t, exited, X[:rec], T[:rec], J[:rec]
+
+
+@njit
+def simulate(step, x0, t0, U, order, gconst, V, method, axes, starts, lens, strides, uni, spacing, offsets,
+             C, b, Cv, bv, max_steps, record_every, tie_tol):
+    """:func:`greedy_loop` with the grid interpolant of V."""
+    return greedy_loop(step, x0, t0, U, order, gconst, V, (method, axes, starts, lens, strides, uni, spacing, offsets),
+                       C, b, Cv, bv, max_steps, record_every, tie_tol)
