@@ -211,7 +211,7 @@ class Kriging(_KrigingBase):
                 return self._model.predict_values(X).reshape(-1)
         # SMT's predictor y_mean + y_std (f(x)' beta + r(x)' gamma), r the correlation of _SMT_CORRELATIONS in
         # SMT's normalized coordinates, evaluated here in blocks without SMT's per-call overhead (a test checks it
-        # against predict_values); it is what makes a 1.3-million-step closed loop take minutes
+        # against predict_values); the compiled closed loop evaluates the same form per point (compiled_form)
         off, scale, Xn, ym, ys, beta, gamma = self._fast
         corr = _SMT_CORRELATIONS[self.correlation]
         Z = (X - off) / scale
