@@ -233,31 +233,37 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"value_x0_steps_adp_{tag}_by_seed", [o[1] for _, o in runs])
     ctx.figure("figure_2_9", draw_figure_2_9, alt_min_km=ALT2_MIN / 1e3, alt_max_km=ALT2_MAX / 1e3,
                m_dry_kg=M_DRY, **traces)
-    dp_it, op = [], None
-    for k in cfg["dp_gains"]:
+    dp_runs, op = [], None
+    for k in cfg["dp_gains"]:  # one operator for the sweep; its build is not in the solve times
         res, op = _dp(problem, cfg["dp_curve_q0"], k, cfg, op)
-        dp_it.append(res.nit if res.success else None)
+        dp_runs.append(res)
     del op
-    adp_it = [(lambda r: r.nit if r.success else None)(_adp(problem, cfg["adp_curve_nlhs"], k, cfg))
-              for k in cfg["adp_gains"]]
-    ctx.metric("iterations_vs_gain_dp", dp_it)
-    ctx.metric("iterations_vs_gain_adp", adp_it)
-    ctx.metric("dp_fails_from_k", _fails_from(cfg["dp_gains"], [n is not None for n in dp_it]))
-    ctx.metric("adp_fails_from_k", _fails_from(cfg["adp_gains"], [n is not None for n in adp_it]))
-    ctx.figure("figure_2_8", draw_figure_2_8, dp_gains=cfg["dp_gains"], dp=dp_it, adp_gains=cfg["adp_gains"],
-               adp=adp_it)
+    adp_runs = [_adp(problem, cfg["adp_curve_nlhs"], k, cfg) for k in cfg["adp_gains"]]
+    curves = {}
+    for what, gains, runs in (("dp", cfg["dp_gains"], dp_runs), ("adp", cfg["adp_gains"], adp_runs)):
+        it = [r.nit if r.success else None for r in runs]
+        curves[what], curves[f"{what}_s"] = it, [r.wall_time if r.success else None for r in runs]
+        ctx.metric(f"iterations_vs_gain_{what}", it)
+        ctx.metric(f"tcomp_s_vs_gain_{what}", curves[f"{what}_s"])
+        ctx.metric(f"status_vs_gain_{what}", [r.status.value for r in runs])
+        ctx.metric(f"{what}_fails_from_k", _fails_from(gains, [n is not None for n in it]))
+    ctx.figure("figure_2_8", draw_figure_2_8, dp_gains=cfg["dp_gains"], adp_gains=cfg["adp_gains"], **curves)
 
 
 def draw_figure_2_8(d):
+    """Iterations (top) and computation time (bottom) until convergence against k (gaps where a gain failed)."""
     from ._plot import plt
 
-    fig, ax = plt.subplots(figsize=(5, 3.5))
-    ax.plot(d["dp_gains"], np.asarray(d["dp"], dtype=float), "o-", label="DP")
-    ax.plot(d["adp_gains"], np.asarray(d["adp"], dtype=float), "s-", label="ADP-Kriging")
-    ax.set_xlabel("gain k")
-    ax.set_ylabel("iterations to max|e| <= 0.5")
-    ax.set_title("Figure 2.8 (LEO 2)")
-    ax.legend()
+    fig, ax = plt.subplots(2, 1, figsize=(5, 5.5), sharex=True)
+    for what, style, label in (("dp", "o-", "DP"), ("adp", "s-", "ADP-Kriging")):
+        ax[0].plot(d[f"{what}_gains"], np.asarray(d[what], dtype=float), style, label=label)
+        ax[1].plot(d[f"{what}_gains"], np.asarray(d[f"{what}_s"], dtype=float), style, label=label)
+    ax[0].set_ylabel("iterations to max|e| <= 0.5")
+    ax[1].set_ylabel("computation time [s]")
+    ax[1].set_yscale("log")
+    ax[1].set_xlabel("gain k")
+    ax[0].set_title("Figure 2.8 (LEO 2)")
+    ax[0].legend()
     return fig
 
 
