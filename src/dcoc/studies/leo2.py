@@ -278,17 +278,17 @@ def draw_figure_2_9(d):
     for what, style in (("dp_q", "tab:blue"), ("adp_nlhs", "tab:orange")):
         for key in (k for k in d if k.startswith(what)):
             c, name = d[key], ("DP, q0 = " if what == "dp_q" else "ADP, n_lhs = ") + str(d[key]["used"])
-            top.fill_between(c["t_days"], c["alt_min_km"], c["alt_max_km"], color=style, alpha=0.5, lw=0,
-                             label=name)
-            top.plot(c["t_days"], c["alt_min_km"], c["t_days"], c["alt_max_km"], color=style, lw=0.6)
-            bottom.plot(c["t_days"], c["mass_kg"], color=style, label=name)
-    for h in (d["alt_min_km"], d["alt_max_km"]):
-        top.axhline(h, ls="--", color="k", lw=0.8)
-    bottom.axhline(d["m_dry_kg"], ls="--", color="k", lw=0.8)
+            top.fill_between(c["t_days"], c["alt_min_km"], c["alt_max_km"], color=style, alpha=0.5, lw=0)
+            top.plot(c["t_days"], c["alt_min_km"], color=style, lw=0.6, label=name)
+            top.plot(c["t_days"], c["alt_max_km"], color=style, lw=0.6)
+            bottom.plot(c["t_days"], c["mass_kg"], color=style, lw=0.6, label=name)
+    limits = dict(ls="--", color="k", lw=0.8)
+    top.axhline(d["alt_min_km"], label="limits of G", **limits)
+    top.axhline(d["alt_max_km"], **limits)
+    bottom.axhline(d["m_dry_kg"], **limits)
     top.set_ylabel("altitude (km)")
     bottom.set_ylabel("mass m (kg)")
     bottom.set_xlabel("time (days)")
     top.set_title("Figure 2.9 (LEO 2), from a 300 km circular orbit")
-    if any(k.startswith(("dp_q", "adp_nlhs")) for k in d):
-        top.legend(loc="best", fontsize=8)
+    top.legend(loc="best", fontsize=8)
     return fig
