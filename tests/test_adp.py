@@ -83,7 +83,7 @@ def test_kriging_fast_prediction_equals_smt(regression, correlation):
 
 @pytest.mark.parametrize("correlation, regression", [("abs_exp", "linear"), ("squar_exp", "linear"),
                                                      ("matern32", "constant"), ("matern52", "linear")])
-def test_compiled_kriging_closed_loop_is_the_numpy_loop(correlation, regression):
+def test_compiled_kriging_closed_loop_is_the_numpy_loop(correlation, regression, tmp_path):
     from dcoc.models.leo import M2_0, circular_orbit, leo2_box, leo2_problem
 
     problem = leo2_problem()
@@ -100,6 +100,10 @@ def test_compiled_kriging_closed_loop_is_the_numpy_loop(correlation, regression)
     np.testing.assert_array_equal(fast.controls[:-1], slow.controls[:-1])
     np.testing.assert_allclose(fast.states, slow.states, rtol=1e-12, atol=1e-12)
     assert len(np.unique(fast.controls[:-1, 0])) == 2  # the policy burns and coasts: the argmax is exercised
+    res.save(tmp_path / "leo2-adp.npz")  # a loaded policy (its Kriging refitted with theta kept) runs the same loop
+    loaded = dcoc.load_solution(tmp_path / "leo2-adp.npz", problem)
+    assert loaded.compiled
+    np.testing.assert_array_equal(dcoc.simulate(problem, loaded, x0, 3000).states, fast.states)
     # pow_exp, which the compiled predictor does not cover, runs the NumPy loop
     other = Kriging(correlation="pow_exp", optimize="never")
     other.fit(res.X, res.values)
