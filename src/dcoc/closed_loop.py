@@ -383,7 +383,7 @@ def compiled_greedy_run(policy, x0, max_steps: int, t0: int, record_every: int, 
 
 
 def compiled_kriging_run(policy, x0, max_steps: int, t0: int, record_every: int, progress: bool) -> Trajectory:
-    """The compiled closed loop of the greedy policy (2.40) of a Kriging V~ (:class:`dcoc.ApproximatePolicy` with
+    """The compiled closed loop of the greedy policy (2.40) of a Kriging V~ (:class:`dcoc.policy.ApproximatePolicy` with
     an approximator that has a ``compiled_form``), V~ = 0 outside G and the policy's box, as the NumPy loop."""
     from .kernels.cpu import simulate_kriging_greedy
 
