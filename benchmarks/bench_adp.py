@@ -10,7 +10,8 @@
   (the slower loops run a prefix of the horizon; the study's horizon, about 31 days, is 1.34 million steps of 2 s).
 
 The paths must agree: the benchmark prints the largest difference of the residuals and the first step at which
-each closed loop parts from the reference by more than 1e-9 relative (none expected). Peak NumPy memory (tracemalloc) is printed for the fast paths.
+each closed loop parts from the reference by more than 1e-9 relative (none expected). Peak NumPy memory
+(tracemalloc) is printed for each path.
 
     python benchmarks/bench_adp.py [--repeats 5] [--steps 100000] [--ref-steps 2000] [--full]
 
