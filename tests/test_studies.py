@@ -93,6 +93,11 @@ def test_figures_are_redrawn_from_results_json(tmp_path, capsys):
     assert png.read_bytes() == first  # the same drawing, from the file alone
     assert main(["plot", str(tmp_path / "nowhere")]) == 2
     assert "run the study first" in capsys.readouterr().err
+    saved = json.loads((tmp_path / "results.json").read_text())
+    saved["figure_data"]["figure_1_1"]["data"].pop("exit_time")  # figure data that lack what the drawing needs
+    (tmp_path / "results.json").write_text(json.dumps(saved))
+    assert main(["plot", str(tmp_path)]) == 2
+    assert "figure_1_1 have no 'exit_time'" in capsys.readouterr().err
 
 
 def test_interrupted_run_leaves_no_results(tmp_path):

@@ -186,7 +186,15 @@ def redraw(out: str | os.PathLike, log: Callable[[str], None] = print, fmt: str 
     results = json.loads(path.read_text())
     drawn = []
     for name, rec in results.get("figure_data", {}).items():
-        drawn.append(save_figure(_resolve_draw(rec["draw"])(rec["data"]), out, name, fmt))
+        try:
+            fig = _resolve_draw(rec["draw"])(rec["data"])
+        except KeyError as e:  # data of another version of the study than the draw function's
+            version = results.get("dcoc_version")
+            origin = (f"the file is from dcoc {version}, this is {__version__}" if version != __version__ else
+                      "the file was written by another revision of the study")
+            raise ValueError(f"{path}: the data of {name} have no {e.args[0]!r}, which this version's drawing "
+                             f"needs ({origin}); run the study again to draw it") from None
+        drawn.append(save_figure(fig, out, name, fmt))
     log(f"redrew {len(drawn)} figure(s) of {results.get('study')} in {out}")
     return drawn
 
