@@ -34,9 +34,9 @@ Gains: the DP of Table 2.3 runs with k = 1 and the ADP of Table 2.4 with k = 1.8
 
 Measured in the full run (three jobs on two cores, one thread each): the DP of q0 = 70 lasts 32.8 days (through
 the floor with 0.2 g left; 5757 iterations, 1.37 h, a 916 MiB operator). Figure 2.8: the DP of q0 = 50 converges
-at k = 1.0 and 1.2 (4242 and 3535 iterations, 1.2 times faster at 1.2, as printed), and diverges at k = 1.5, 1.6
-and 1.8 (max |e_n| past eps / machine epsilon), as printed; k = 1.4 had not converged after 8000 iterations (max |e_n|
-bouncing, 150-2400 at iterations 1500-2250). The ADP of n_lhs = 275 converges for k = 1.0 ... 2.0 (1691 ... 846
+at k = 1.0, 1.1, 1.2, 1.3 and 1.4 (4242, 3857, 3535, 3351 and 20,899 iterations: 1.2 times faster at 1.2, as
+printed, and fastest at 1.3, not 1.2), and diverges at k = 1.5, 1.6 and 1.8 (max |e_n| past eps / machine
+epsilon): it fails from 1.5, as printed. The ADP of n_lhs = 275 converges for k = 1.0 ... 2.0 (1691 ... 846
 iterations, twice as fast at k = 2, as printed) and not at 2.1 and 2.2 (20,000 iterations), as printed. Table 2.4's
 lifetimes are 0.06-11 days here against 30.9-31.6 (see above: the sample decides them).
 """
@@ -66,12 +66,13 @@ EPS, BEYOND_GRID = 0.5, "zero"
 DP_GAIN, ADP_GAIN = 1.0, 1.8
 FIGURE_Q0, FIGURE_NLHS = 70, 325  # the runs of Figure 2.9
 
-# dp_curve_max_iter: a gain of Figure 2.8's DP sweep that has not converged by then counts as failing (k = 1 needs
-# 4242 iterations at q0 = 50; the uncapped limit of the tables, dp_max_iter, would let a bouncing gain run a day)
+# dp_curve_max_iter: a gain of Figure 2.8's DP sweep that has not converged by then counts as failing. At q0 = 50,
+# k = 1 needs 4242 iterations and k = 1.4, whose max |e_n| bounces between 1 and 6 for thousands of iterations,
+# 20,899 (measured); the tables' limit, dp_max_iter, would let a gain that never settles run for a day
 MODES = {"full": {"q0": list(Q0), "nlhs": list(NLHS), "dp_curve_q0": 50,
                   "dp_gains": [1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.6, 1.8], "adp_curve_nlhs": 275,
                   "adp_gains": [1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 2.1, 2.2], "optimize": "first", "dp_max_iter": 500_000,
-                  "dp_curve_max_iter": 20_000, "adp_max_iter": 20_000, "max_days": 45.0, "seed": 0,
+                  "dp_curve_max_iter": 50_000, "adp_max_iter": 20_000, "max_days": 45.0, "seed": 0,
                   "adp_seeds": [0, 1, 2, 3, 4]},
          "quick": {"q0": [6, 7, 8, 9, 10], "nlhs": [20, 22, 24, 26, 28], "dp_curve_q0": 8, "dp_gains": [1.0, 1.5],
                    "adp_curve_nlhs": 22, "adp_gains": [1.0, 2.1], "optimize": "never", "dp_max_iter": 20_000,
