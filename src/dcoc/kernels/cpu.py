@@ -381,6 +381,16 @@ def _simulate_first_class(d: int, values: str):
     return specialize("point_source.py", lines).simulate_first_class
 
 
+def _loop_arguments(step, x0, t0, U, order, gconst, value_args, C, b, Cv, bv, max_steps, record_every, tie_tol):
+    """The closed-loop kernels' arguments in their types, ``value_args`` (a tuple: the value function's part)
+    between the run's own."""
+    f64 = np.float64
+    return (step, np.ascontiguousarray(x0, f64), int(t0), np.ascontiguousarray(U, f64),
+            np.ascontiguousarray(order, np.int64), float(gconst), *value_args, np.ascontiguousarray(C, f64),
+            np.ascontiguousarray(b, f64), np.ascontiguousarray(Cv, f64), np.ascontiguousarray(bv, f64),
+            int(max_steps), int(record_every), float(tie_tol))
+
+
 def simulate_greedy(step, x0, t0, U, order, gconst, values, ga, method, C, b, Cv, bv, max_steps, record_every,
                     tie_tol):
     """Closed-loop run of the greedy policy (2.7) with compiled dynamics ``step(x, u, t, out)``; the run ends
@@ -389,11 +399,8 @@ def simulate_greedy(step, x0, t0, U, order, gconst, values, ga, method, C, b, Cv
     run the loop compiled with ``step`` in it.
 
     Returns (tau, exited, recorded states, their times, recorded control indices; -1 for the final state)."""
-    args = (step, np.ascontiguousarray(x0, np.float64), int(t0), np.ascontiguousarray(U, np.float64),
-            np.ascontiguousarray(order, np.int64), float(gconst), values, int(method), ga.axes, ga.starts, ga.lens,
-            ga.strides, ga.uniform, ga.spacing, ga.offsets, np.ascontiguousarray(C, np.float64),
-            np.ascontiguousarray(b, np.float64), np.ascontiguousarray(Cv, np.float64),
-            np.ascontiguousarray(bv, np.float64), int(max_steps), int(record_every), float(tie_tol))
+    grid = (values, int(method), ga.axes, ga.starts, ga.lens, ga.strides, ga.uniform, ga.spacing, ga.offsets)
+    args = _loop_arguments(step, x0, t0, U, order, gconst, grid, C, b, Cv, bv, max_steps, record_every, tie_tol)
     if values.dtype.name in ("float32", "float64"):
         try:
             return _simulate_first_class(ga.ndim, values.dtype.name)(*args)
@@ -419,15 +426,10 @@ def simulate_kriging_greedy(step, x0, t0, U, order, gconst, gamma, P, C, b, Cv, 
                             tie_tol):
     """:func:`simulate_greedy` with V~ the Kriging predictor (gamma, P) of
     :meth:`dcoc.approximators.Kriging.compiled_form` in place of a grid interpolant; the same returns."""
-    Xn, theta, off, scale, beta, ym, ys, corr = P
-    P = (np.ascontiguousarray(Xn, np.float64), np.ascontiguousarray(theta, np.float64),
-         np.ascontiguousarray(off, np.float64), np.ascontiguousarray(scale, np.float64),
-         np.ascontiguousarray(beta, np.float64), float(ym), float(ys), int(corr))
-    args = (step, np.ascontiguousarray(x0, np.float64), int(t0), np.ascontiguousarray(U, np.float64),
-            np.ascontiguousarray(order, np.int64), float(gconst), np.ascontiguousarray(gamma, np.float64), P,
-            np.ascontiguousarray(C, np.float64), np.ascontiguousarray(b, np.float64),
-            np.ascontiguousarray(Cv, np.float64), np.ascontiguousarray(bv, np.float64), int(max_steps),
-            int(record_every), float(tie_tol))
+    *arrays, ym, ys, corr = P
+    P = (*(np.ascontiguousarray(a, np.float64) for a in arrays), float(ym), float(ys), int(corr))
+    kriging = (np.ascontiguousarray(gamma, np.float64), P)
+    args = _loop_arguments(step, x0, t0, U, order, gconst, kriging, C, b, Cv, bv, max_steps, record_every, tie_tol)
     first_class, loop = _kriging_loops(P[0].shape[1])
     try:
         return first_class(*args)

@@ -141,11 +141,14 @@ def _operator_metrics(ctx, res, what: str) -> tuple[float, float]:
     return rho, v
 
 
-def _dp(problem, q0, gain, cfg, op=None, run_options=None, max_iter_key="dp_max_iter"):
+def _dp(problem, q0, gain, cfg, op=None, run_options=None, max_iter=None):
+    """Table 2.3's DP on GD(a, b, [q0, q0, 0, q0, q0]) with gain k (at most ``max_iter`` iterations, default the
+    settings' dp_max_iter), on the operator ``op`` where one is given; returns (result, operator)."""
     grid = leo2_grid(q0)
     if op is None:
         op, _ = build_operator(problem, grid, beyond_grid=BEYOND_GRID)
-    return value_iteration(problem, grid, initial=1.0, eps=EPS, gain=gain, max_iter=cfg[max_iter_key],
+    max_iter = cfg["dp_max_iter"] if max_iter is None else max_iter
+    return value_iteration(problem, grid, initial=1.0, eps=EPS, gain=gain, max_iter=max_iter,
                            operator=op, hold_k0=False, **(run_options or {})), op
 
 
@@ -248,7 +251,7 @@ def run(ctx: StudyRun) -> None:
                m_dry_kg=M_DRY, **traces)
     dp_runs, op = [], None
     for k in cfg["dp_gains"]:  # one operator for the sweep; its build is not in the solve times
-        res, op = _dp(problem, cfg["dp_curve_q0"], k, cfg, op, max_iter_key="dp_curve_max_iter")
+        res, op = _dp(problem, cfg["dp_curve_q0"], k, cfg, op, max_iter=cfg["dp_curve_max_iter"])
         dp_runs.append(res)
     del op
     adp_runs = [_adp(problem, cfg["adp_curve_nlhs"], k, cfg) for k in cfg["adp_gains"]]
