@@ -36,10 +36,12 @@ REFERENCE = {"nlp_exit_steps": 415, "mpc_dt_exit_steps": 415, "mpc_ct_exit_days"
 QUADRATIC = {"horizon": 48, "q_position": "1 / r_max^2", "r_thrust": "1 / F_th^2", "soft_penalty": 1e4}
 MPC = {"alpha_lp": 30, "N_ub": 600, "N_recover": 5, "tau_lb0": 300, "weight": 0.005}
 ODE = {"method": "DOP853", "rtol": 1e-9, "atol": 1e-9}
+# the study's parts, each a set of keys; ``dcoc run geo-mpc --set 'parts=["one_year"]'`` runs some of them alone
+PARTS = ("continuous", "onoff_x0_zero", "one_year", "window_0.05deg", "quadratic")
 MODES = {"full": {"short_max_steps": 3000, "long_max_days": 450.0, "one_year_fuel_ms": 51.7,
-                  "quadratic_fuel_ms": 500.0},
+                  "quadratic_fuel_ms": 500.0, "parts": list(PARTS)},
          "quick": {"short_max_steps": 6, "long_max_days": 0.05, "one_year_fuel_ms": 51.7,
-                   "quadratic_fuel_ms": 500.0}}
+                   "quadratic_fuel_ms": 500.0, "parts": list(PARTS)}}
 
 
 def station_plant(station, model, hold, horizon_s):
@@ -84,11 +86,50 @@ def _quadratic_year(ctx, station, steps):
 
 def run(ctx: StudyRun) -> None:
     cfg = ctx.config
+    parts = list(cfg["parts"])
+    unknown = sorted(set(parts) - set(PARTS))
+    if unknown:
+        raise ValueError(f"setting 'parts' of study geo-mpc: unknown part(s) {unknown}; the parts: {list(PARTS)}")
     ctx.settings.update(dt_s=500.0, mass_kg=4000.0, thrust_N=0.1, mpc=MPC, ode=ODE, x0="(3.38)",
                         dv_max_ms=1.0, G="(3.28)", G_tight="(3.29)", nlp_solver="IPOPT (CasADi)",
                         lp_solver="HiGHS", epoch_utc=GeoStation().epoch, quadratic_mpc=QUADRATIC)
     station = GeoStation(dv_max=1.0)
     steps = cfg["short_max_steps"]
+    long_steps = int(np.ceil(cfg["long_max_days"] * DAY / station.dt))
+    year_steps = min(long_steps, int(round(365 * DAY / station.dt)))
+    if "continuous" in parts:
+        _continuous(ctx, station, steps)
+    if "onoff_x0_zero" in parts:
+        zero, zero_days, _ = _closed_loop(ctx, GeoStation(dv_max=10.0), np.zeros(7), "pulse", long_steps)
+        ctx.metric("onoff_x0_zero_10ms_exit_days", zero_days)
+        ctx.metric("onoff_x0_zero_10ms_censored", bool(zero.censored))
+        ctx.metric("onoff_step_mean_s", float(np.mean(zero.step_times)))
+        ctx.metric("onoff_step_worst_s", float(np.max(zero.step_times)))
+    if "one_year" in parts:
+        year, year_days, _ = _closed_loop(ctx, GeoStation(dv_max=cfg["one_year_fuel_ms"]), np.zeros(7), "pulse",
+                                          year_steps)
+        ctx.metric("one_year_dv_ms", float(year.states[-1][6]))
+        ctx.metric("one_year_days_simulated", year_days)
+    if "window_0.05deg" in parts:
+        wide, wide_days, _ = _closed_loop(ctx, GeoStation(dv_max=51.7, r_max=5 * R_MAX), np.zeros(7), "pulse",
+                                          long_steps)
+        ctx.metric("window_0.05deg_exit_days", wide_days)
+        ctx.metric("window_0.05deg_censored", bool(wide.censored))
+        ctx.metric("window_0.05deg_dv_ms", float(wide.states[-1][6]))
+    if "quadratic" in parts:
+        quad = _quadratic_year(ctx, GeoStation(dv_max=cfg["quadratic_fuel_ms"]), year_steps)
+        ctx.metric("quadratic_mpc_one_year_dv_ms", float(quad.states[-1][6]))
+        ctx.metric("quadratic_mpc_days_simulated", quad.exit_time * station.dt / DAY)
+        ctx.metric("quadratic_mpc_censored", bool(quad.censored))
+        ctx.metric("quadratic_mpc_step_mean_s", float(np.mean(quad.step_times)))
+    if ctx.quick:
+        ctx.note(f"quick mode: the MPC runs stop after {steps} steps and the long on/off runs after "
+                 f"{long_steps} steps, so their exit times and Delta v are of those short runs")
+
+
+def _continuous(ctx, station, steps):
+    """The continuous-thrust part from x0 (3.38): NLP, MPC on the discrete and the continuous-time plant, and the
+    on/off plant from the same x0; Figure 3.4."""
     model, linear = geo_station_models(station, steps + MPC["N_ub"] + MPC["alpha_lp"] + 2)
     t = time.perf_counter()
     nlp = nlp_iter(model, X0_CONTINUOUS, linear, MPC["alpha_lp"], lp_weight=MPC["weight"])
@@ -103,31 +144,8 @@ def run(ctx: StudyRun) -> None:
     times = np.concatenate([dt_run.step_times, ct_run.step_times])
     ctx.metric("mpc_step_mean_s", float(np.mean(times)))
     ctx.metric("mpc_step_worst_s", float(np.max(times)))
-    onoff, onoff_days, _ = _closed_loop(ctx, station, X0_CONTINUOUS, "pulse", steps)
+    _, onoff_days, _ = _closed_loop(ctx, station, X0_CONTINUOUS, "pulse", steps)
     ctx.metric("onoff_ct_exit_days", onoff_days)
-    long_steps = int(np.ceil(cfg["long_max_days"] * DAY / station.dt))
-    zero, zero_days, _ = _closed_loop(ctx, GeoStation(dv_max=10.0), np.zeros(7), "pulse", long_steps)
-    ctx.metric("onoff_x0_zero_10ms_exit_days", zero_days)
-    ctx.metric("onoff_x0_zero_10ms_censored", bool(zero.censored))
-    ctx.metric("onoff_step_mean_s", float(np.mean(zero.step_times)))
-    ctx.metric("onoff_step_worst_s", float(np.max(zero.step_times)))
-    year_steps = min(long_steps, int(round(365 * DAY / station.dt)))
-    year, year_days, _ = _closed_loop(ctx, GeoStation(dv_max=cfg["one_year_fuel_ms"]), np.zeros(7), "pulse",
-                                      year_steps)
-    ctx.metric("one_year_dv_ms", float(year.states[-1][6]))
-    ctx.metric("one_year_days_simulated", year_days)
-    wide, wide_days, _ = _closed_loop(ctx, GeoStation(dv_max=51.7, r_max=5 * R_MAX), np.zeros(7), "pulse",
-                                      long_steps)
-    ctx.metric("window_0.05deg_exit_days", wide_days)
-    ctx.metric("window_0.05deg_censored", bool(wide.censored))
-    quad = _quadratic_year(ctx, GeoStation(dv_max=cfg["quadratic_fuel_ms"]), year_steps)
-    ctx.metric("quadratic_mpc_one_year_dv_ms", float(quad.states[-1][6]))
-    ctx.metric("quadratic_mpc_days_simulated", quad.exit_time * station.dt / DAY)
-    ctx.metric("quadratic_mpc_censored", bool(quad.censored))
-    ctx.metric("quadratic_mpc_step_mean_s", float(np.mean(quad.step_times)))
-    if ctx.quick:
-        ctx.note(f"quick mode: the MPC runs stop after {steps} steps and the long on/off runs after "
-                 f"{long_steps} steps, so their exit times and Delta v are of those short runs")
     ctx.figure("figure_3_4", draw_figure_3_4, dt=station.dt, r_max=R_MAX, nlp_states=model.trajectory(
         X0_CONTINUOUS, nlp.controls[:nlp.exit_time]), nlp_controls=nlp.controls[:nlp.exit_time],
         dt_states=dt_run.states, dt_controls=dt_run.controls[:-1], ct_states=ct_run.states, ct_exit_days=ct_days,
