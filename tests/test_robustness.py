@@ -290,3 +290,16 @@ def test_progress_without_a_terminal_prints_lines_per_phase(capsys):
     b.close()
     assert "[dcoc] x: done" in capsys.readouterr().err
     assert bar(5, enabled=False).disable       # asked for nothing: silent
+
+
+def test_closed_loop_progress_counts_steps_of_one_run_and_runs_of_a_batch(capsys):
+    from dcoc.closed_loop import run_closed_loop
+
+    p = Problem(lambda x, u: x + 1.0 - u, Box([0.0], [10.0]), FiniteControls([[0.0]]))
+    policy = lambda x, t: np.zeros((len(x), 1))  # noqa: E731
+    run_closed_loop(p, policy, [[4.0]], max_steps=20, progress=True)  # leaves G after 7 steps
+    err = capsys.readouterr().err
+    assert "[dcoc] closed loop: started (20 step at most)" in err and "done, 7/20 step" in err
+    run_closed_loop(p, policy, [[4.0], [8.0], [0.0]], max_steps=20, progress=True)
+    err = capsys.readouterr().err
+    assert "closed loop (runs ended): started (3 it at most)" in err and "done, 3/3 it" in err

@@ -255,7 +255,9 @@ def run_closed_loop(plant, controller, X0, W0=None, *, max_steps: int, t0: int =
     vectorized = getattr(controller, "vectorized", True)
     groups = [np.arange(N)] if vectorized else [np.array([i]) for i in range(N)]
     t_start = time.perf_counter()
-    pb = bar(N, enabled=progress, desc=f"{desc} (runs ended)")
+    # one run (an MPC over a year) counts its steps; a batch counts the runs that ended
+    pb = (bar(max_steps, enabled=progress, desc=desc, unit="step") if N == 1
+          else bar(N, enabled=progress, desc=f"{desc} (runs ended)"))
     try:
         for runs in groups:
             reset = getattr(controller, "reset", None)
@@ -322,7 +324,9 @@ def _run_group(P, controller, X, W, runs, max_steps, t0, rec, streams, exit_time
         exit_times[ended] = t + 1
         censored[ended] = False
         alive = alive[~out]
-        if ended.size:
+        if X.shape[0] == 1:
+            pb.update(1)
+        elif ended.size:
             pb.update(ended.size)
 
 
