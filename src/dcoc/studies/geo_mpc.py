@@ -2,7 +2,8 @@
 on the 7-state nonlinear model (NLP-Discrete-Time), the LP-based MPC (Algorithm 3.3) on the discrete-time model
 (MPC-Discrete-Time), on the continuous-time model with a zero-order hold (MPC-Continuous-Time) and with on/off
 thrusters by impulse equivalence (3.39)-(3.40); the long on/off runs (85 days from x0 = 0 with 10 m/s, one year,
-the +-0.05 deg window), and a quadratic-cost MPC (do-mpc) for the Delta v of one year beside ours; Figure 3.4.
+the +-0.05 deg window), and a quadratic-cost MPC (do-mpc) for the Delta v of one year beside ours; Figures 3.4
+and 3.5.
 
 Settings as printed: dt = 500 s, m = 4000 kg, F_th = 0.1 N, G (3.28), G~ (3.29), U (3.30)/(3.31), x0 (3.38),
 Delta v_max = 1 m/s, N_ub = 600, alpha_LP = 30, N_recover = 5, tau_lb,0 = 300, w = 0.005. The NLP takes N and
@@ -105,6 +106,8 @@ def run(ctx: StudyRun) -> None:
         ctx.metric("onoff_x0_zero_10ms_censored", bool(zero.censored))
         ctx.metric("onoff_step_mean_s", float(np.mean(zero.step_times)))
         ctx.metric("onoff_step_worst_s", float(np.max(zero.step_times)))
+        ctx.figure("figure_3_5", draw_figure_3_5, dt=station.dt, r_max=R_MAX, dv_max=10.0, states=zero.states,
+                   controls=zero.controls[:len(zero.states) - 1], exit_days=zero_days)
     if "one_year" in parts:
         year, year_days, _ = _closed_loop(ctx, GeoStation(dv_max=cfg["one_year_fuel_ms"]), np.zeros(7), "pulse",
                                           year_steps)
@@ -151,6 +154,33 @@ def _continuous(ctx, station, steps):
         dt_states=dt_run.states, dt_controls=dt_run.controls[:-1], ct_states=ct_run.states, ct_exit_days=ct_days,
         labels=[f"NLP-Discrete-Time ({nlp.exit_time} steps)", f"MPC-Discrete-Time ({dt_run.exit_time} steps)",
                 f"MPC-Continuous-Time ({ct_days:.2f} days)"])
+
+
+def draw_figure_3_5(d):
+    """The on/off run from x0 = 0 with 10 m/s: position, the impulse-equivalent thrust of each period (3.39) and
+    the accumulated Delta v against time."""
+    from ._plot import mark_bounds, plt
+
+    X = np.asarray(d["states"], dtype=float).reshape(-1, 7)
+    U = np.asarray(d["controls"], dtype=float).reshape(-1, 3)
+    tm = np.arange(len(X)) * float(d["dt"]) / DAY
+    tm[-1] = min(tm[-1], float(d["exit_days"]))  # the run ends on the boundary, at its exit event
+    fig, ax = plt.subplots(7, 1, figsize=(6.5, 13), sharex=True)
+    for i in range(3):
+        ax[i].plot(tm, X[:, i] / 1e3, "b", lw=0.6, label=f"MPC-Continuous-Time, on/off ({d['exit_days']:.4g} days)"
+                   if i == 0 else None)
+        mark_bounds(ax[i], (-d["r_max"] / 1e3, d["r_max"] / 1e3), label="bounds of G" if i == 0 else "_nolegend_",
+                    color="0.6", ls="--")
+        ax[i].set_ylabel(f"r{i + 1} [km]")
+        ax[3 + i].step(tm[:len(U)], U[:, i], "r", where="post", lw=0.6)
+        ax[3 + i].set_ylabel(f"F{i + 1} [N]")
+    ax[6].plot(tm, X[:, 6], "b", lw=0.6)
+    mark_bounds(ax[6], (float(d["dv_max"]),), label="_nolegend_", color="0.6", ls="--")
+    ax[6].set_ylabel("dv_acc [m/s]")
+    ax[0].legend(fontsize=7)
+    ax[-1].set_xlabel("time [days]")
+    ax[0].set_title("Figure 3.5 (GEO, on/off thrust from x0 = 0, 10 m/s; F: mean force of each period)")
+    return fig
 
 
 def draw_figure_3_4(d):
