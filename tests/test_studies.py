@@ -152,6 +152,59 @@ def test_an_interrupted_study_run_resumes_from_its_checkpoints(tmp_path, capsys)
         REGISTRY.pop("_resumable")
 
 
+def test_an_interrupted_run_keeps_its_finished_parts(tmp_path, capsys):
+    """A study of parts interrupted in its second part: with --checkpoint the first part's metrics, settings, notes
+    and figure are kept, and --resume runs only the second part, giving the results of one uninterrupted run; a
+    part's checkpoint of other settings is refused with a message naming it."""
+    from dcoc.studies.intro import draw_figure_1_1
+
+    calls = {"a": 0, "b": 0, "cut": False}
+
+    def part_a(ctx):
+        calls["a"] += 1
+        ctx.metric("a", 3 * ctx.config["k"])
+        ctx.settings["a_grid"] = [1, 2]
+        ctx.note("part a ran")
+        ctx.figure("fig_a", draw_figure_1_1, bang_states=[[0.0, 0.0], [1.0, 0.5]], dp_states=[[0.0, 0.0]],
+                   exit_time=ctx.config["k"])
+
+    def part_b(ctx):
+        calls["b"] += 1
+        if calls["cut"]:
+            raise KeyboardInterrupt
+        ctx.metric("b", ctx.metrics["a"] + 1)
+
+    def study(ctx):
+        ctx.part("a", part_a, ctx)
+        ctx.part("b", part_b, ctx)
+
+    modes = {"full": {"k": 2}, "quick": {"k": 1}}
+    register(Study("_parts", "0", "test", {"a": None, "b": None}, study, modes))
+    try:
+        whole = run_study("_parts", out=tmp_path / "whole", progress=False, log=lambda s: None)
+        out = tmp_path / "run"
+        args = ["run", "_parts", "--no-progress", "--out", str(out)]
+        calls.update(a=0, b=0, cut=True)
+        assert main(args + ["--checkpoint"]) == 130
+        assert not (out / "results.json").exists() and (out / "checkpoints" / "part-a.json").exists()
+        assert not (out / "checkpoints" / "part-b.json").exists()
+        calls.update(a=0, b=0, cut=False)
+        assert main(args + ["--resume"]) == 0
+        res = json.loads((out / "results.json").read_text())
+        assert calls == {"a": 0, "b": 1, "cut": False}  # only the unfinished part ran again
+        assert res["metrics"] == whole["metrics"] == {"a": 6, "b": 7}
+        assert res["settings"]["a_grid"] == [1, 2] and res["figure_data"] == whole["figure_data"]
+        assert "part a ran" in res["notes"] and any("taken from its checkpoint" in n for n in res["notes"])
+        assert (out / "fig_a.png").exists() and not (out / "checkpoints").exists()
+        calls["cut"] = True  # a part kept under other settings is not taken for this run's
+        assert main(args + ["--checkpoint"]) == 130
+        capsys.readouterr()
+        assert main(args + ["--resume", "--set", "k=5"]) == 2
+        assert "part-a.json was written by another revision or other settings" in capsys.readouterr().err
+    finally:
+        REGISTRY.pop("_parts")
+
+
 def test_cli_lists_and_rejects(capsys):
     assert main(["studies"]) == 0
     out = capsys.readouterr().out

@@ -176,6 +176,8 @@ def _run_command(args, REGISTRY, run_study) -> int:
     except ValueError as exc:
         print(f"dcoc: {exc}", file=sys.stderr)
         return 2
+    from .io import SolutionFileError
+
     try:
         run_study(args.study, quick=args.quick, out=args.out, progress=not args.no_progress, overrides=overrides,
                   figure_format=args.format, checkpoints=args.checkpoint, resume=args.resume)
@@ -184,7 +186,7 @@ def _run_command(args, REGISTRY, run_study) -> int:
                  if args.checkpoint or args.resume else "")
         print(f"dcoc: interrupted; no results file was written{again}", file=sys.stderr)
         return 130
-    except NotADirectoryError as exc:
+    except (NotADirectoryError, SolutionFileError) as exc:  # a bad --out, a checkpoint that cannot be resumed
         print(f"dcoc: {exc}", file=sys.stderr)
         return 2
     return 0

@@ -50,6 +50,53 @@ class StudyRun:
             self.note(f"the solve {name} was resumed from its checkpoint: its time counts the resumed part only")
         return {"progress": self.progress, "checkpoint": path, "resume": self.resume}
 
+    def part(self, name: str, fn: Callable, *args, **kwargs) -> None:
+        """Run ``fn(*args, **kwargs)``, the part ``name`` of the study. With ``dcoc run --checkpoint`` what the part
+        recorded (metrics, settings, notes, figures) is written to CHECKPOINTS/part-NAME.json once it has finished,
+        and ``--resume`` takes it from there instead of running the part again (its figures are redrawn from their
+        data), so an interrupted run of many hours loses only the part it was in."""
+        path = None if self.checkpoints is None else self.checkpoints / f"part-{name}.json"
+        stamp = {"version": __version__, "config": _plain(dict(self.config)), "quick": self.quick}
+        if path is not None and self.resume and path.exists():
+            from ..io import SolutionFileError
+
+            try:
+                rec = json.loads(path.read_text())
+                rec["metrics"], rec["settings"], rec["notes"], rec["figure_data"]
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                raise SolutionFileError(f"checkpoint {path} cannot be read as a part of a study run: {exc}; "
+                                        f"remove it to run the part again") from None
+            if {k: rec.get(k) for k in stamp} != json.loads(json.dumps(stamp)):
+                raise SolutionFileError(f"checkpoint {path} was written by another revision or other settings (dcoc "
+                                        f"{rec.get('version')}, config {rec.get('config')}): run with the same "
+                                        f"--set, or remove it")
+            self.metrics.update(rec["metrics"])
+            self.settings.update(rec["settings"])
+            self.notes.extend(rec["notes"])
+            for fig_name, fig in rec["figure_data"].items():
+                self.figure_data[fig_name] = fig
+                self.figures.append(save_figure(_resolve_draw(fig["draw"])(fig["data"]), self.out, fig_name,
+                                                self.figure_format))
+            self.note(f"the part {name} was taken from its checkpoint (computed by the interrupted run; the wall "
+                      f"time counts the resumed run only)")
+            return
+        metrics, settings = dict(self.metrics), json.dumps(_plain(self.settings), sort_keys=True)
+        notes, figures = len(self.notes), set(self.figure_data)
+        fn(*args, **kwargs)
+        if path is None:
+            return
+        before = json.loads(settings)
+        now = _plain(self.settings)
+        rec = {**stamp, "part": name,
+               "metrics": {k: v for k, v in self.metrics.items() if k not in metrics or metrics[k] != v},
+               "settings": {k: v for k, v in now.items() if k not in before or before[k] != v},
+               "notes": self.notes[notes:],
+               "figure_data": {k: v for k, v in self.figure_data.items() if k not in figures}}
+        self.checkpoints.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(rec, allow_nan=False))
+        os.replace(tmp, path)
+
     def metric(self, key: str, value) -> None:
         self.metrics[key] = _plain(value)
 

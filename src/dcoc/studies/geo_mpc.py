@@ -98,36 +98,54 @@ def run(ctx: StudyRun) -> None:
     steps = cfg["short_max_steps"]
     long_steps = int(np.ceil(cfg["long_max_days"] * DAY / station.dt))
     year_steps = min(long_steps, int(round(365 * DAY / station.dt)))
-    if "continuous" in parts:
-        _continuous(ctx, station, steps)
-    if "onoff_x0_zero" in parts:
-        zero, zero_days, _ = _closed_loop(ctx, GeoStation(dv_max=10.0), np.zeros(7), "pulse", long_steps)
-        ctx.metric("onoff_x0_zero_10ms_exit_days", zero_days)
-        ctx.metric("onoff_x0_zero_10ms_censored", bool(zero.censored))
-        ctx.metric("onoff_step_mean_s", float(np.mean(zero.step_times)))
-        ctx.metric("onoff_step_worst_s", float(np.max(zero.step_times)))
-        ctx.figure("figure_3_5", draw_figure_3_5, dt=station.dt, r_max=R_MAX, dv_max=10.0, states=zero.states,
-                   controls=zero.controls[:len(zero.states) - 1], exit_days=zero_days)
-    if "one_year" in parts:
-        year, year_days, _ = _closed_loop(ctx, GeoStation(dv_max=cfg["one_year_fuel_ms"]), np.zeros(7), "pulse",
-                                          year_steps)
-        ctx.metric("one_year_dv_ms", float(year.states[-1][6]))
-        ctx.metric("one_year_days_simulated", year_days)
-    if "window_0.05deg" in parts:
-        wide, wide_days, _ = _closed_loop(ctx, GeoStation(dv_max=51.7, r_max=5 * R_MAX), np.zeros(7), "pulse",
-                                          long_steps)
-        ctx.metric("window_0.05deg_exit_days", wide_days)
-        ctx.metric("window_0.05deg_censored", bool(wide.censored))
-        ctx.metric("window_0.05deg_dv_ms", float(wide.states[-1][6]))
-    if "quadratic" in parts:
-        quad = _quadratic_year(ctx, GeoStation(dv_max=cfg["quadratic_fuel_ms"]), year_steps)
-        ctx.metric("quadratic_mpc_one_year_dv_ms", float(quad.states[-1][6]))
-        ctx.metric("quadratic_mpc_days_simulated", quad.exit_time * station.dt / DAY)
-        ctx.metric("quadratic_mpc_censored", bool(quad.censored))
-        ctx.metric("quadratic_mpc_step_mean_s", float(np.mean(quad.step_times)))
+    run_parts = {"continuous": lambda: _continuous(ctx, station, steps),
+                 "onoff_x0_zero": lambda: _onoff_x0_zero(ctx, long_steps),
+                 "one_year": lambda: _one_year(ctx, cfg["one_year_fuel_ms"], year_steps),
+                 "window_0.05deg": lambda: _wide_window(ctx, long_steps),
+                 "quadratic": lambda: _quadratic_part(ctx, cfg["quadratic_fuel_ms"], year_steps)}
+    for name in PARTS:  # each part kept by --checkpoint once it has finished, taken from there by --resume
+        if name in parts:
+            ctx.part(name, run_parts[name])
     if ctx.quick:
         ctx.note(f"quick mode: the MPC runs stop after {steps} steps and the long on/off runs after "
                  f"{long_steps} steps, so their exit times and Delta v are of those short runs")
+
+
+def _onoff_x0_zero(ctx, long_steps):
+    """On/off thrust from x0 = 0 with Delta v_max = 10 m/s (85 days printed); Figure 3.5."""
+    station = GeoStation(dv_max=10.0)
+    zero, zero_days, _ = _closed_loop(ctx, station, np.zeros(7), "pulse", long_steps)
+    ctx.metric("onoff_x0_zero_10ms_exit_days", zero_days)
+    ctx.metric("onoff_x0_zero_10ms_censored", bool(zero.censored))
+    ctx.metric("onoff_step_mean_s", float(np.mean(zero.step_times)))
+    ctx.metric("onoff_step_worst_s", float(np.max(zero.step_times)))
+    ctx.figure("figure_3_5", draw_figure_3_5, dt=station.dt, r_max=R_MAX, dv_max=10.0, states=zero.states,
+               controls=zero.controls[:len(zero.states) - 1], exit_days=zero_days)
+
+
+def _one_year(ctx, fuel_ms, year_steps):
+    """The year inside +-0.01 deg from x0 = 0 with the printed budget (one_year_dv_ms: the Delta v used)."""
+    year, year_days, _ = _closed_loop(ctx, GeoStation(dv_max=fuel_ms), np.zeros(7), "pulse", year_steps)
+    ctx.metric("one_year_dv_ms", float(year.states[-1][6]))
+    ctx.metric("one_year_days_simulated", year_days)
+
+
+def _wide_window(ctx, long_steps):
+    """The +-0.05 deg window with 51.7 m/s from x0 = 0 (420 days printed)."""
+    wide, wide_days, _ = _closed_loop(ctx, GeoStation(dv_max=51.7, r_max=5 * R_MAX), np.zeros(7), "pulse",
+                                      long_steps)
+    ctx.metric("window_0.05deg_exit_days", wide_days)
+    ctx.metric("window_0.05deg_censored", bool(wide.censored))
+    ctx.metric("window_0.05deg_dv_ms", float(wide.states[-1][6]))
+
+
+def _quadratic_part(ctx, fuel_ms, year_steps):
+    """The quadratic-cost MPC's year (do-mpc) and the Delta v it used."""
+    quad = _quadratic_year(ctx, GeoStation(dv_max=fuel_ms), year_steps)
+    ctx.metric("quadratic_mpc_one_year_dv_ms", float(quad.states[-1][6]))
+    ctx.metric("quadratic_mpc_days_simulated", quad.exit_time * GeoStation().dt / DAY)
+    ctx.metric("quadratic_mpc_censored", bool(quad.censored))
+    ctx.metric("quadratic_mpc_step_mean_s", float(np.mean(quad.step_times)))
 
 
 def _continuous(ctx, station, steps):
