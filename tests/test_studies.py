@@ -203,6 +203,25 @@ def test_an_interrupted_run_keeps_its_finished_parts(tmp_path, capsys):
         assert "part-a.json was written by another revision or other settings" in capsys.readouterr().err
     finally:
         REGISTRY.pop("_parts")
+    # declared parts: --set parts=[...] runs those alone; an unknown one is refused before any work
+    register(Study("_parts", "0", "test", {"a": None, "b": None}, study, modes, parts=("a", "b")))
+    try:
+        calls.update(a=0, b=0, cut=False)
+        only = run_study("_parts", out=tmp_path / "only", progress=False, log=lambda s: None,
+                         overrides={"parts": ["a"]})
+        assert calls["a"] == 1 and calls["b"] == 0 and only["metrics"] == {"a": 6, "b": None}
+        assert run_study("_parts", quick=True, out=tmp_path / "all", progress=False,
+                         log=lambda s: None)["settings"]["config"]["parts"] == ["a", "b"]
+        with pytest.raises(ValueError, match=r"unknown part\(s\) \['c'\]"):
+            run_study("_parts", out=tmp_path / "bad", progress=False, log=lambda s: None, overrides={"parts": ["c"]})
+    finally:
+        REGISTRY.pop("_parts")
+    register(Study("_parts", "0", "test", {"a": None, "b": None}, study, modes, parts=("a",)))
+    try:  # a part the code runs but the study does not declare is an error, not a part silently left out
+        with pytest.raises(ValueError, match="does not declare"):
+            run_study("_parts", out=tmp_path / "undeclared", progress=False, log=lambda s: None)
+    finally:
+        REGISTRY.pop("_parts")
 
 
 def test_cli_lists_and_rejects(capsys):

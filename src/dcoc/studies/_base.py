@@ -38,6 +38,7 @@ class StudyRun:
     figure_format: str = "png"
     checkpoints: Path | None = None  # the folder of the long solves' checkpoints (dcoc run --checkpoint)
     resume: bool = False  # continue those solves from their checkpoints (dcoc run --resume)
+    parts: tuple = ()  # the study's declared parts (Study.parts)
 
     def solve_options(self, name: str) -> dict:
         """The run keywords of the long solve ``name``: this run's progress setting and, with ``dcoc run
@@ -54,7 +55,12 @@ class StudyRun:
         """Run ``fn(*args, **kwargs)``, the part ``name`` of the study. With ``dcoc run --checkpoint`` what the part
         recorded (metrics, settings, notes, figures) is written to CHECKPOINTS/part-NAME.json once it has finished,
         and ``--resume`` takes it from there instead of running the part again (its figures are redrawn from their
-        data), so an interrupted run of many hours loses only the part it was in."""
+        data), so an interrupted run of many hours loses only the part it was in. A part left out of the setting
+        "parts" (``--set 'parts=[...]'``) is not run."""
+        if self.parts and name not in self.parts:
+            raise ValueError(f"the study runs a part {name!r} it does not declare; its parts: {list(self.parts)}")
+        if self.parts and name not in self.config["parts"]:
+            return
         path = None if self.checkpoints is None else self.checkpoints / f"part-{name}.json"
         stamp = {"version": __version__, "config": _plain(dict(self.config)), "quick": self.quick}
         if path is not None and self.resume and path.exists():
@@ -138,6 +144,9 @@ class Study:
     run: Callable[[StudyRun], None]
     modes: dict = field(default_factory=lambda: {"full": {}, "quick": {}})
     requires: tuple = ()  # (extra, module, ...): modules beyond dcoc[studies], and the extra that installs them
+    # the names of the study's parts (``StudyRun.part``): each mode then has the setting "parts" (all of them), and
+    # ``dcoc run STUDY --set 'parts=[...]'`` runs some of them alone
+    parts: tuple = ()
 
     def missing(self) -> str | None:
         """Why this study cannot run here (a module of ``requires`` is not installed), or None."""
@@ -155,6 +164,8 @@ class Study:
         missing = set(self.modes["full"]) ^ set(self.modes["quick"])
         if missing:
             raise ValueError(f"study {self.id}: the modes declare different settings {sorted(missing)}")
+        if self.parts:
+            self.modes = {mode: {**cfg, "parts": list(self.parts)} for mode, cfg in self.modes.items()}
 
     def config(self, quick: bool, overrides: Mapping | None = None) -> Mapping:
         """The mode's settings, with ``overrides`` (a subset of its keys, each of the default's kind) applied."""
@@ -167,6 +178,10 @@ class Study:
                 raise ValueError(f"setting {key!r} of study {self.id} expects a {_kind(default)} like "
                                  f"{json.dumps(default)}, got {json.dumps(value)}")
             cfg[key] = float(value) if isinstance(default, float) and _kind(value) == "number" else value
+        unknown = [p for p in cfg.get("parts", ()) if p not in self.parts] if self.parts else []
+        if unknown:
+            raise ValueError(f"setting 'parts' of study {self.id}: unknown part(s) {unknown}; its parts: "
+                             f"{json.dumps(list(self.parts))}")
         return MappingProxyType(cfg)
 
 
@@ -359,7 +374,8 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
         raise NotADirectoryError(f"--out {out} is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
     run = StudyRun(quick=quick, out=out, progress=progress, log=log, config=config, figure_format=figure_format,
-                   checkpoints=out / "checkpoints" if checkpoints or resume else None, resume=resume)
+                   checkpoints=out / "checkpoints" if checkpoints or resume else None, resume=resume,
+                   parts=tuple(study.parts))
     run.settings["config"] = dict(run.config)
     if overrides:
         run.settings["overrides"] = dict(overrides)

@@ -39,26 +39,44 @@ def run(ctx: StudyRun) -> None:
                         + ("; no presolve (the lane-state form)" if ctl.form == "lane-state" else ""))
     ctx.note("the plant is the SUMO-calibrated hybrid model (not the dissertation's simulator); the SMPC's model "
              "keeps only theta = 1 (the closest cars stay the closest cars)")
+    ctx.part("smpc_model", _smpc_model, ctx, problem, ctl, x0, w0)
+    ctx.part("smpc_sumo", _smpc_sumo, ctx, problem, ctl)
+    ctx.part("dp", _dp_beside, ctx, problem, x0, w0)
+    if ctx.quick:
+        ctx.note(f"quick: {cfg['runs']} runs of at most {cfg['max_steps']} steps, DP stopped after "
+                 f"{cfg['dp_max_iter']} sweeps")
+
+
+def _smpc_model(ctx, problem, ctl, x0, w0):
+    """Algorithm 5.3's Monte Carlo on the calibrated model, its step times, Figure 5.6."""
+    cfg = ctx.config
     mc = model_metrics(ctx, problem, ctl, x0, w0, runs=cfg["runs"], seed=1, max_steps=cfg["max_steps"],
                        progress=ctx.progress)
     step_metrics(ctx, ctl)
     ctx.metric("lp_fallbacks", ctl.timing()["lp_fallbacks"])
     sample_figure(ctx, max(mc.trajectories, key=lambda t: t.exit_time), "Figure 5.6 (SMPC, Algorithm 5.3, the "
                   "longest run)", "figure_5_6")
+
+
+def _smpc_sumo(ctx, problem, ctl):
+    """Algorithm 5.3 inside SUMO (beyond the dissertation)."""
+    cfg = ctx.config
     sumo_metrics(ctx, problem, ctl, episodes=cfg["sumo_episodes"], max_steps=cfg["sumo_max_steps"],
                  progress=ctx.progress)
     ctx.settings.update(sumo_episodes=cfg["sumo_episodes"], sumo_max_steps=cfg["sumo_max_steps"])
-    # beside it: conventional DP without the lane-change limit (the dissertation quotes its ADP, "similar for DP")
+
+
+def _dp_beside(ctx, problem, x0, w0):
+    """Beside it: conventional DP without the lane-change limit (the dissertation quotes its ADP, "similar for
+    DP")."""
+    cfg = ctx.config
     sol = dp_policy(problem, cfg["dp_grid"], cfg["dp_max_iter"], progress=ctx.progress)
     ctx.metric("dp_iterations_no_lane_limit", sol.iterations if sol.success else None)
     ctx.metric("dp_status_no_lane_limit", sol.status)
     model_metrics(ctx, problem, sol.policy(), x0, w0, runs=cfg["dp_runs"], seed=1, max_steps=cfg["max_steps"],
                   prefix="dp_", suffix="_no_lane_limit", progress=ctx.progress)
     ctx.settings.update(dp_grid=f"{cfg['dp_grid']}^2 x 4 (s_c, s_o, v_m) x 25 w", dp_runs=cfg["dp_runs"])
-    if ctx.quick:
-        ctx.note(f"quick: {cfg['runs']} runs of at most {cfg['max_steps']} steps, DP stopped after "
-                 f"{cfg['dp_max_iter']} sweeps")
 
 
 register(Study("driving-smpc", "5.5.3.2", "autonomous driving by tree-based SMPC (Algorithm 5.3)", REFERENCE, run,
-               MODES))
+               MODES, parts=("smpc_model", "smpc_sumo", "dp")))

@@ -40,9 +40,9 @@ ODE = {"method": "DOP853", "rtol": 1e-9, "atol": 1e-9}
 # the study's parts, each a set of keys; ``dcoc run geo-mpc --set 'parts=["one_year"]'`` runs some of them alone
 PARTS = ("continuous", "onoff_x0_zero", "one_year", "window_0.05deg", "quadratic")
 MODES = {"full": {"short_max_steps": 3000, "long_max_days": 450.0, "one_year_fuel_ms": 51.7,
-                  "quadratic_fuel_ms": 500.0, "parts": list(PARTS)},
+                  "quadratic_fuel_ms": 500.0},
          "quick": {"short_max_steps": 6, "long_max_days": 0.05, "one_year_fuel_ms": 51.7,
-                   "quadratic_fuel_ms": 500.0, "parts": list(PARTS)}}
+                   "quadratic_fuel_ms": 500.0}}
 
 
 def station_plant(station, model, hold, horizon_s):
@@ -87,10 +87,6 @@ def _quadratic_year(ctx, station, steps):
 
 def run(ctx: StudyRun) -> None:
     cfg = ctx.config
-    parts = list(cfg["parts"])
-    unknown = sorted(set(parts) - set(PARTS))
-    if unknown:
-        raise ValueError(f"setting 'parts' of study geo-mpc: unknown part(s) {unknown}; the parts: {list(PARTS)}")
     ctx.settings.update(dt_s=500.0, mass_kg=4000.0, thrust_N=0.1, mpc=MPC, ode=ODE, x0="(3.38)",
                         dv_max_ms=1.0, G="(3.28)", G_tight="(3.29)", nlp_solver="IPOPT (CasADi)",
                         lp_solver="HiGHS", epoch_utc=GeoStation().epoch, quadratic_mpc=QUADRATIC)
@@ -104,8 +100,7 @@ def run(ctx: StudyRun) -> None:
                  "window_0.05deg": lambda: _wide_window(ctx, long_steps),
                  "quadratic": lambda: _quadratic_part(ctx, cfg["quadratic_fuel_ms"], year_steps)}
     for name in PARTS:  # each part kept by --checkpoint once it has finished, taken from there by --resume
-        if name in parts:
-            ctx.part(name, run_parts[name])
+        ctx.part(name, run_parts[name])
     if ctx.quick:
         ctx.note(f"quick mode: the MPC runs stop after {steps} steps and the long on/off runs after "
                  f"{long_steps} steps, so their exit times and Delta v are of those short runs")
@@ -234,4 +229,4 @@ def draw_figure_3_4(d):
 
 
 register(Study("geo-mpc", "3.4.2.1", "GEO station keeping, nonlinear: NLP, LP-MPC, continuous and on/off thrust",
-               REFERENCE, run, MODES))
+               REFERENCE, run, MODES, parts=PARTS))
