@@ -18,6 +18,7 @@ from ._driving import dp_policy, model_metrics, policy_row, sample_figure, step_
 
 REFERENCE = {"mean_exit_s": 1104.9, "step_mean_ms": 17, "step_worst_ms": 145, "lane_change_period_s": 60.3,
              "sumo_mean_exit_s": None}
+HYBRID_ROW = "hybrid SMPC (Algorithm 5.4)"
 MODES = {
     "full": {"N": 35, "runs": 1000, "max_steps": 20_000, "sumo_episodes": 100, "sumo_max_steps": 3000,
              "v_cruise": [21.0, 22.0, 23.0, 24.0, 25.0, 26.0, 27.2], "sweep_runs": 200,
@@ -46,7 +47,15 @@ def run(ctx: StudyRun) -> None:
                         solver="HiGHS (highspy); the one-lane MILPs without presolve; MIP start at zero controls")
     ctx.note("the plant is the SUMO-calibrated hybrid model (not the dissertation's simulator); the SMPC's model "
              "keeps only theta = 1")
-    ctl = controller()
+    ctx.part("hybrid", _hybrid, ctx, problem, x0, w0, controller())
+    ctx.part("cruise_sweep", _cruise_sweep, ctx, problem, x0, w0, controller, v_min)
+    ctx.part("policy_table", policy_table, ctx, cfg, problem, x0, w0)
+
+
+def _hybrid(ctx, problem, x0, w0, ctl) -> None:
+    """The main runs with v_cruise = v_min on the model and in SUMO, Figure 5.7, and the hybrid SMPC's row of the
+    policy table."""
+    cfg = ctx.config
     mc = model_metrics(ctx, problem, ctl, x0, w0, runs=cfg["runs"], seed=1, max_steps=cfg["max_steps"],
                        progress=ctx.progress)
     step_metrics(ctx, ctl)
@@ -55,25 +64,30 @@ def run(ctx: StudyRun) -> None:
     ep = sumo_metrics(ctx, problem, ctl, episodes=cfg["sumo_episodes"], max_steps=cfg["sumo_max_steps"],
                       progress=ctx.progress)
     ctx.settings.update(sumo_episodes=cfg["sumo_episodes"], sumo_max_steps=cfg["sumo_max_steps"])
-    # Figure 5.8: tau-bar against v_cruise (v_min from the main runs)
-    speeds, taus = [round(v_min, 3)], [round(float(mc.exit_times.mean()) * problem.dt, 2)]
+    ctx.metric("policy_table", {HYBRID_ROW: policy_row(mc, ep, ctl.timing()["mean_ms"])})
+
+
+def _cruise_sweep(ctx, problem, x0, w0, controller, v_min) -> None:
+    """Figure 5.8: tau-bar against v_cruise (v_min's from the main runs), and Figure 5.9 (23 m/s)."""
+    cfg = ctx.config
+    tau_min = ctx.metrics.get("mean_exit_s")  # None where the part "hybrid" was left out
+    speeds, taus = ([round(v_min, 3)], [tau_min]) if tau_min is not None else ([], [])
     for v in cfg["v_cruise"]:
-        c = controller(v)
-        m = model_metrics(ctx, problem, c, x0, w0, runs=cfg["sweep_runs"], seed=2, max_steps=cfg["max_steps"],
-                          suffix=f"_vcruise_{v:g}", progress=ctx.progress)
+        m = model_metrics(ctx, problem, controller(v), x0, w0, runs=cfg["sweep_runs"], seed=2,
+                          max_steps=cfg["max_steps"], suffix=f"_vcruise_{v:g}", progress=ctx.progress)
         speeds.append(v)
         taus.append(round(float(m.exit_times.mean()) * problem.dt, 2))
         if abs(v - 23.0) < 1e-9:
             sample_figure(ctx, max(m.trajectories, key=lambda t: t.exit_time),
                           "Figure 5.9 (hybrid SMPC, v_cruise = 23 m/s, the longest run)", "figure_5_9")
-    ctx.figure("figure_5_8", draw_cruise_curve, speeds=speeds, taus=taus, published_v_min=REFERENCE["mean_exit_s"])
+    ctx.figure("figure_5_8", draw_cruise_curve, speeds=speeds, taus=taus, published_v_min=REFERENCE["mean_exit_s"],
+               v_min=round(v_min, 3))
     ctx.settings.update(sweep_runs=cfg["sweep_runs"], sweep_seed=2)
-    policy_table(ctx, cfg, problem, x0, w0, hybrid=(mc, ep, ctl))
 
 
-def policy_table(ctx, cfg, problem, x0, w0, hybrid) -> None:
+def policy_table(ctx, cfg, problem, x0, w0) -> None:
     """DP, ADP, SMPC and hybrid SMPC without the lane-change limit, each on the model (``table_runs`` runs, seed
-    3; the hybrid SMPC's row from the main runs) and in SUMO (``table_sumo_episodes``)."""
+    3) and in SUMO (``table_sumo_episodes``); the hybrid SMPC's row is the main runs' (part "hybrid")."""
     from ..traffic import sumo_closed_loop
     from ..montecarlo import monte_carlo
     from .driving_adp import adp_policies
@@ -94,8 +108,7 @@ def policy_table(ctx, cfg, problem, x0, w0, hybrid) -> None:
     (res, _), = adp_policies(problem, adp_cfg, (18, 12, 6), sets=1, lane_limit=False, progress=ctx.progress)
     add("ADP (18-12-6-1L)", res.policy())
     add("SMPC (Algorithm 5.3)", LaneChangeSMPC(N=50, t_max=1.0, beta_a=0.01))
-    mc, ep, ctl = hybrid
-    rows["hybrid SMPC (Algorithm 5.4)"] = policy_row(mc, ep, ctl.timing()["mean_ms"])
+    rows[HYBRID_ROW] = (ctx.metrics.get("policy_table") or {}).get(HYBRID_ROW)  # None where "hybrid" was left out
     ctx.metric("policy_table", rows)
     ctx.settings.update(table_runs=runs, table_seed=3, table_sumo_episodes=eps, table_dp_grid=cfg["dp_grid"],
                         table_adp=adp_cfg)
@@ -110,7 +123,7 @@ def draw_cruise_curve(d):
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(d["speeds"], d["taus"], "o-", label="ours")
     if d.get("published_v_min") is not None:  # the dissertation's figure at v_cruise = v_min (Section 5.5.3.3)
-        ax.plot([d["speeds"][0]], [d["published_v_min"]], "rs", label="dissertation, v_cruise = v_min")
+        ax.plot([d.get("v_min", d["speeds"][0])], [d["published_v_min"]], "rs", label="dissertation, v_cruise = v_min")
     ax.legend(fontsize=8)
     ax.set_xlabel("v_cruise [m/s]")
     ax.set_ylabel("mean first exit time [s]")
@@ -119,4 +132,4 @@ def draw_cruise_curve(d):
 
 
 register(Study("driving-hybrid-smpc", "5.5.3.3", "autonomous driving by the hybrid SMPC (Algorithm 5.4)", REFERENCE,
-               run, MODES))
+               run, MODES, parts=("hybrid", "cruise_sweep", "policy_table")))
