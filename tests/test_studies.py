@@ -176,7 +176,7 @@ def test_an_interrupted_run_keeps_its_finished_parts(tmp_path, capsys):
 
     def study(ctx):
         ctx.part("a", part_a, ctx)
-        ctx.part("b", part_b, ctx)
+        ctx.part("b:item 1", part_b, ctx)  # a part of one item: kept per item, selected by "b"
 
     modes = {"full": {"k": 2}, "quick": {"k": 1}}
     register(Study("_parts", "0", "test", {"a": None, "b": None}, study, modes))
@@ -187,7 +187,7 @@ def test_an_interrupted_run_keeps_its_finished_parts(tmp_path, capsys):
         calls.update(a=0, b=0, cut=True)
         assert main(args + ["--checkpoint"]) == 130
         assert not (out / "results.json").exists() and (out / "checkpoints" / "part-a.json").exists()
-        assert not (out / "checkpoints" / "part-b.json").exists()
+        assert not (out / "checkpoints" / "part-b--item_1.json").exists()
         calls.update(a=0, b=0, cut=False)
         assert main(args + ["--resume"]) == 0
         res = json.loads((out / "results.json").read_text())

@@ -56,12 +56,15 @@ class StudyRun:
         recorded (metrics, settings, notes, figures) is written to CHECKPOINTS/part-NAME.json once it has finished,
         and ``--resume`` takes it from there instead of running the part again (its figures are redrawn from their
         data), so an interrupted run of many hours loses only the part it was in. A part left out of the setting
-        "parts" (``--set 'parts=[...]'``) is not run."""
-        if self.parts and name not in self.parts:
-            raise ValueError(f"the study runs a part {name!r} it does not declare; its parts: {list(self.parts)}")
-        if self.parts and name not in self.config["parts"]:
+        "parts" (``--set 'parts=[...]'``) is not run. A name "PART:ITEM" (a part of one item each, such as a
+        chain or a grid of the settings) is kept apart per item and selected by PART."""
+        declared = name.split(":", 1)[0]
+        if self.parts and declared not in self.parts:
+            raise ValueError(f"the study runs a part {declared!r} it does not declare; its parts: {list(self.parts)}")
+        if self.parts and declared not in self.config["parts"]:
             return
-        path = None if self.checkpoints is None else self.checkpoints / f"part-{name}.json"
+        file = re.sub(r"[^A-Za-z0-9_.-]", "_", name.replace(":", "--"))
+        path = None if self.checkpoints is None else self.checkpoints / f"part-{file}.json"
         stamp = {"version": __version__, "config": _plain(dict(self.config)), "quick": self.quick}
         if path is not None and self.resume and path.exists():
             from ..io import SolutionFileError

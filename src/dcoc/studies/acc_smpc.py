@@ -73,6 +73,22 @@ def run(ctx: StudyRun) -> None:
                         dp_runs=cfg["dp_runs"], seed=6, t_max_s=10.0, normalized_leaf_probabilities=True,
                         x0=x0.tolist(), w0=float(acc.LEAD_SPEEDS[W0]), lead_speed_chain=acc.CHAIN_FILE,
                         other_chains=list(cfg["chains"]))
+    ctx.part("reconstructed", _reconstructed, ctx, cfg, plant, x0)
+    ratios = {}
+    for chain in cfg["chains"]:  # each chain kept by --checkpoint once done
+        ctx.part(f"other_chains:{chain}", _other_chain, ctx, cfg, x0, chain)
+        key = f"smpc_over_dp_{chain.replace('-', '_')}"
+        if key in ctx.metrics:  # not where the part was left out
+            ratios[chain] = ctx.metrics[key]
+    if ratios:
+        over = [c for c, r in ratios.items() if r is not None and r > 1]
+        ctx.note("SMPC (N = 100) against DP on each lead-speed chain: " + ", ".join(
+            f"{c} {r:.2f}" if r is not None else f"{c} -" for c, r in ratios.items())
+            + ("; the SMPC lives longer than DP on " + ", ".join(over) if over else "; DP lives longer on every chain"))
+
+
+def _reconstructed(ctx, cfg, plant, x0):
+    """DP and the beta sweep of Table 5.1 on the reconstructed chain; Figure 5.5."""
     _dp_mean(ctx, cfg, plant, x0, "dp_mean_exit")
     depth = _tree_depth("reconstructed")
     ctx.metric(f"tree_depth_N{N}", depth)
@@ -85,26 +101,19 @@ def run(ctx: StudyRun) -> None:
         samples[beta], _ = _smpc_mean(ctx, cfg, plant, x0, "reconstructed", beta, key, tag)
     ctx.note(f"SMPC means over {cfg['smpc_runs']} runs per beta (the dissertation: 1000), to fit the MILP solves "
              "into a run here; the lead-vehicle chain is reconstructed, so the numbers are not comparable one for one")
-    _other_chains(ctx, cfg, x0)
     acc_sample_figure(ctx, samples[0.01], "Figure 5.5 (SMPC, beta_a = 0.01)", "figure_5_5")
 
 
-def _other_chains(ctx, cfg, x0):
-    """Issue of the unprinted chain: DP and SMPC (N = 100, beta = 0) on the plant with each other lead-speed chain
+def _other_chain(ctx, cfg, x0, chain):
+    """Issue of the unprinted chain: DP and SMPC (N = 100, beta = 0) on the plant with another lead-speed chain
     (the SUMO counts; the reconstruction made persistent, (1 - B) P + B I), the SMPC's tree from the same chain."""
-    ratios = {}
-    for chain in cfg["chains"]:
-        plant = acc.acc_problem(chain=chain)
-        tag = chain.replace("-", "_")
-        dp = _dp_mean(ctx, cfg, plant, x0, f"dp_mean_exit_{tag}")
-        _, smpc = _smpc_mean(ctx, cfg, plant, x0, chain, 0.0, f"smpc_mean_exit_s_N{N}_{tag}", f"N{N}_{tag}")
-        ctx.metric(f"tree_depth_N{N}_{tag}", _tree_depth(chain))
-        ratios[chain] = smpc / dp if dp > 0 else None
-        ctx.metric(f"smpc_over_dp_{tag}", None if ratios[chain] is None else round(ratios[chain], 3))
-    over = [c for c, r in ratios.items() if r is not None and r > 1]
-    ctx.note("SMPC (N = 100) against DP on each lead-speed chain: " + ", ".join(
-        f"{c} {r:.2f}" if r is not None else f"{c} -" for c, r in ratios.items())
-        + ("; the SMPC lives longer than DP on " + ", ".join(over) if over else "; DP lives longer on every chain"))
+    plant = acc.acc_problem(chain=chain)
+    tag = chain.replace("-", "_")
+    dp = _dp_mean(ctx, cfg, plant, x0, f"dp_mean_exit_{tag}")
+    _, smpc = _smpc_mean(ctx, cfg, plant, x0, chain, 0.0, f"smpc_mean_exit_s_N{N}_{tag}", f"N{N}_{tag}")
+    ctx.metric(f"tree_depth_N{N}_{tag}", _tree_depth(chain))
+    ctx.metric(f"smpc_over_dp_{tag}", None if dp <= 0 else round(smpc / dp, 3))
 
 
-register(Study("acc-smpc", "5.5.2", "adaptive cruise control by tree-based SMPC", REFERENCE, run, MODES))
+register(Study("acc-smpc", "5.5.2", "adaptive cruise control by tree-based SMPC", REFERENCE, run, MODES,
+               parts=("reconstructed", "other_chains")))
