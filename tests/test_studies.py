@@ -167,6 +167,7 @@ def test_an_interrupted_run_keeps_its_finished_parts(tmp_path, capsys):
         ctx.note("part a ran")
         ctx.figure("fig_a", draw_figure_1_1, bang_states=[[0.0, 0.0], [1.0, 0.5]], dp_states=[[0.0, 0.0]],
                    exit_time=ctx.config["k"])
+        return {"row": (ctx.config["k"], 0.5)}  # returned to the study, kept with the part
 
     def part_b(ctx):
         calls["b"] += 1
@@ -175,8 +176,10 @@ def test_an_interrupted_run_keeps_its_finished_parts(tmp_path, capsys):
         ctx.metric("b", ctx.metrics["a"] + 1)
 
     def study(ctx):
-        ctx.part("a", part_a, ctx)
+        a = ctx.part("a", part_a, ctx)
         ctx.part("b:item 1", part_b, ctx)  # a part of one item: kept per item, selected by "b"
+        if a is not None:
+            ctx.metric("c", a["row"])
 
     modes = {"full": {"k": 2}, "quick": {"k": 1}}
     register(Study("_parts", "0", "test", {"a": None, "b": None}, study, modes))
@@ -192,7 +195,7 @@ def test_an_interrupted_run_keeps_its_finished_parts(tmp_path, capsys):
         assert main(args + ["--resume"]) == 0
         res = json.loads((out / "results.json").read_text())
         assert calls == {"a": 0, "b": 1, "cut": False}  # only the unfinished part ran again
-        assert res["metrics"] == whole["metrics"] == {"a": 6, "b": 7}
+        assert res["metrics"] == whole["metrics"] == {"a": 6, "b": 7, "c": [2, 0.5]}
         assert res["settings"]["a_grid"] == [1, 2] and res["figure_data"] == whole["figure_data"]
         assert "part a ran" in res["notes"] and any("taken from its checkpoint" in n for n in res["notes"])
         assert (out / "fig_a.png").exists() and not (out / "checkpoints").exists()
@@ -209,7 +212,17 @@ def test_an_interrupted_run_keeps_its_finished_parts(tmp_path, capsys):
         calls.update(a=0, b=0, cut=False)
         only = run_study("_parts", out=tmp_path / "only", progress=False, log=lambda s: None,
                          overrides={"parts": ["a"]})
-        assert calls["a"] == 1 and calls["b"] == 0 and only["metrics"] == {"a": 6, "b": None}
+        assert calls["a"] == 1 and calls["b"] == 0 and only["metrics"] == {"a": 6, "b": None, "c": [2, 0.5]}
+        # a part run alone keeps its checkpoint for a later --resume of the whole, which takes it from there
+        calls.update(a=0, b=0)
+        alone = run_study("_parts", out=tmp_path / "split", progress=False, log=lambda s: None,
+                          overrides={"parts": ["a"]}, checkpoints=True)
+        assert (tmp_path / "split" / "checkpoints" / "part-a.json").exists()
+        assert any("checkpoints" in n and "kept" in n for n in alone["notes"]) and calls["a"] == 1
+        calls.update(a=0, b=0)
+        rest = run_study("_parts", out=tmp_path / "split", progress=False, log=lambda s: None, resume=True)
+        assert calls == {"a": 0, "b": 1, "cut": False} and rest["metrics"] == {"a": 6, "b": 7, "c": [2, 0.5]}
+        assert not (tmp_path / "split" / "checkpoints").exists()
         assert run_study("_parts", quick=True, out=tmp_path / "all", progress=False,
                          log=lambda s: None)["settings"]["config"]["parts"] == ["a", "b"]
         with pytest.raises(ValueError, match=r"unknown part\(s\) \['c'\]"):

@@ -51,21 +51,26 @@ class StudyRun:
             self.note(f"the solve {name} was resumed from its checkpoint: its time counts the resumed part only")
         return {"progress": self.progress, "checkpoint": path, "resume": self.resume}
 
-    def part(self, name: str, fn: Callable, *args, **kwargs) -> None:
-        """Run ``fn(*args, **kwargs)``, the part ``name`` of the study. With ``dcoc run --checkpoint`` what the part
-        recorded (metrics, settings, notes, figures) is written to CHECKPOINTS/part-NAME.json once it has finished,
-        and ``--resume`` takes it from there instead of running the part again (its figures are redrawn from their
-        data), so an interrupted run of many hours loses only the part it was in. A part left out of the setting
+    def part(self, name: str, fn: Callable, *args, **kwargs):
+        """Run ``fn(*args, **kwargs)``, the part ``name`` of the study, and return what it returns (plain JSON data
+        that the study combines with other parts' after them, such as a row of a table; None where the part is not
+        run). With ``dcoc run --checkpoint`` what the part recorded (metrics, settings, notes, figures) and returned
+        is written to CHECKPOINTS/part-NAME.json once it has finished, and ``--resume`` takes it from there instead
+        of running the part again (its figures are redrawn from their data), so an interrupted run of many hours
+        loses only the part it was in. A part reads only its own results: what depends on several parts is made
+        by the study from their returns. A part left out of the setting
         "parts" (``--set 'parts=[...]'``) is not run. A name "PART:ITEM" (a part of one item each, such as a
         chain or a grid of the settings) is kept apart per item and selected by PART."""
         declared = name.split(":", 1)[0]
         if self.parts and declared not in self.parts:
             raise ValueError(f"the study runs a part {declared!r} it does not declare; its parts: {list(self.parts)}")
         if self.parts and declared not in self.config["parts"]:
-            return
+            return None
         file = re.sub(r"[^A-Za-z0-9_.-]", "_", name.replace(":", "--"))
         path = None if self.checkpoints is None else self.checkpoints / f"part-{file}.json"
-        stamp = {"version": __version__, "config": _plain(dict(self.config)), "quick": self.quick}
+        # what the part's numbers depend on: not on which other parts run
+        stamp = {"version": __version__, "config": _plain({k: v for k, v in self.config.items() if k != "parts"}),
+                 "quick": self.quick}
         if path is not None and self.resume and path.exists():
             from ..io import SolutionFileError
 
@@ -88,15 +93,15 @@ class StudyRun:
                                                 self.figure_format))
             self.note(f"the part {name} was taken from its checkpoint (computed by the interrupted run; the wall "
                       f"time counts the resumed run only)")
-            return
+            return rec.get("value")
         metrics, settings = dict(self.metrics), json.dumps(_plain(self.settings), sort_keys=True)
         notes, figures = len(self.notes), set(self.figure_data)
-        fn(*args, **kwargs)
+        value = json.loads(json.dumps(_plain(fn(*args, **kwargs)), allow_nan=False))
         if path is None:
-            return
+            return value
         before = json.loads(settings)
         now = _plain(self.settings)
-        rec = {**stamp, "part": name,
+        rec = {**stamp, "part": name, "value": value,
                "metrics": {k: v for k, v in self.metrics.items() if k not in metrics or metrics[k] != v},
                "settings": {k: v for k, v in now.items() if k not in before or before[k] != v},
                "notes": self.notes[notes:],
@@ -105,6 +110,7 @@ class StudyRun:
         tmp = path.with_suffix(".tmp")
         tmp.write_text(json.dumps(rec, allow_nan=False))
         os.replace(tmp, path)
+        return value
 
     def metric(self, key: str, value) -> None:
         self.metrics[key] = _plain(value)
@@ -402,6 +408,11 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
     if missing:
         run.notes.append(f"not computed (null): {', '.join(missing)}" + (" (left out by the overridden settings)"
                                                                          if overrides else ""))
+    left_out = [p for p in study.parts if p not in config.get("parts", study.parts)]
+    if run.checkpoints is not None and left_out:  # kept: a later run of the other parts with --resume takes these
+        run.notes.append(f"the checkpoints in {run.checkpoints} are kept, since parts were left out "
+                         f"({', '.join(left_out)}): the same --out with --resume runs the others and takes these "
+                         "from there")
     results = {
         "study": study.id,
         "mode": "quick" if quick else "full",
@@ -418,8 +429,8 @@ def run_study(study_id: str, quick: bool = False, out: str | os.PathLike | None 
     tmp = out / ".results.json.tmp"
     tmp.write_text(json.dumps(results, indent=2, allow_nan=False))
     os.replace(tmp, out / "results.json")
-    if run.checkpoints is not None and run.checkpoints.exists():  # the run is complete: nothing left to resume
-        shutil.rmtree(run.checkpoints)
+    if run.checkpoints is not None and run.checkpoints.exists() and not left_out:
+        shutil.rmtree(run.checkpoints)  # the run is complete: nothing left to resume
     log(format_table(study, run.metrics, quick))
     for n in run.notes:
         log(f"  note: {n}")

@@ -47,14 +47,20 @@ def run(ctx: StudyRun) -> None:
                         solver="HiGHS (highspy); the one-lane MILPs without presolve; MIP start at zero controls")
     ctx.note("the plant is the SUMO-calibrated hybrid model (not the dissertation's simulator); the SMPC's model "
              "keeps only theta = 1")
-    ctx.part("hybrid", _hybrid, ctx, problem, x0, w0, controller())
-    ctx.part("cruise_sweep", _cruise_sweep, ctx, problem, x0, w0, controller, v_min)
-    ctx.part("policy_table", policy_table, ctx, cfg, problem, x0, w0)
+    hybrid = ctx.part("hybrid", _hybrid, ctx, problem, x0, w0, controller())
+    sweep = ctx.part("cruise_sweep", _cruise_sweep, ctx, problem, x0, w0, controller)
+    rows = ctx.part("policy_table", policy_table, ctx, cfg, problem, x0, w0)
+    if sweep is not None:  # Figure 5.8: tau-bar against v_cruise, v_min's from the main runs
+        first = ([round(v_min, 3)], [hybrid["tau"]]) if hybrid is not None else ([], [])
+        ctx.figure("figure_5_8", draw_cruise_curve, speeds=first[0] + sweep["speeds"], taus=first[1] + sweep["taus"],
+                   published_v_min=REFERENCE["mean_exit_s"], v_min=round(v_min, 3))
+    if rows is not None:  # the hybrid SMPC's row is the main runs'
+        ctx.metric("policy_table", {**rows, HYBRID_ROW: None if hybrid is None else hybrid["row"]})
 
 
-def _hybrid(ctx, problem, x0, w0, ctl) -> None:
-    """The main runs with v_cruise = v_min on the model and in SUMO, Figure 5.7, and the hybrid SMPC's row of the
-    policy table."""
+def _hybrid(ctx, problem, x0, w0, ctl) -> dict:
+    """The main runs with v_cruise = v_min on the model and in SUMO, Figure 5.7; returns tau-bar [s] and the hybrid
+    SMPC's row of the policy table."""
     cfg = ctx.config
     mc = model_metrics(ctx, problem, ctl, x0, w0, runs=cfg["runs"], seed=1, max_steps=cfg["max_steps"],
                        progress=ctx.progress)
@@ -64,14 +70,15 @@ def _hybrid(ctx, problem, x0, w0, ctl) -> None:
     ep = sumo_metrics(ctx, problem, ctl, episodes=cfg["sumo_episodes"], max_steps=cfg["sumo_max_steps"],
                       progress=ctx.progress)
     ctx.settings.update(sumo_episodes=cfg["sumo_episodes"], sumo_max_steps=cfg["sumo_max_steps"])
-    ctx.metric("policy_table", {HYBRID_ROW: policy_row(mc, ep, ctl.timing()["mean_ms"])})
+    return {"tau": round(float(mc.exit_times.mean()) * problem.dt, 2),
+            "row": policy_row(mc, ep, ctl.timing()["mean_ms"])}
 
 
-def _cruise_sweep(ctx, problem, x0, w0, controller, v_min) -> None:
-    """Figure 5.8: tau-bar against v_cruise (v_min's from the main runs), and Figure 5.9 (23 m/s)."""
+def _cruise_sweep(ctx, problem, x0, w0, controller) -> dict:
+    """The runs of Figure 5.8 at each v_cruise of the settings, and Figure 5.9 (23 m/s); returns the speeds and
+    their tau-bar [s]."""
     cfg = ctx.config
-    tau_min = ctx.metrics.get("mean_exit_s")  # None where the part "hybrid" was left out
-    speeds, taus = ([round(v_min, 3)], [tau_min]) if tau_min is not None else ([], [])
+    speeds, taus = [], []
     for v in cfg["v_cruise"]:
         m = model_metrics(ctx, problem, controller(v), x0, w0, runs=cfg["sweep_runs"], seed=2,
                           max_steps=cfg["max_steps"], suffix=f"_vcruise_{v:g}", progress=ctx.progress)
@@ -80,14 +87,13 @@ def _cruise_sweep(ctx, problem, x0, w0, controller, v_min) -> None:
         if abs(v - 23.0) < 1e-9:
             sample_figure(ctx, max(m.trajectories, key=lambda t: t.exit_time),
                           "Figure 5.9 (hybrid SMPC, v_cruise = 23 m/s, the longest run)", "figure_5_9")
-    ctx.figure("figure_5_8", draw_cruise_curve, speeds=speeds, taus=taus, published_v_min=REFERENCE["mean_exit_s"],
-               v_min=round(v_min, 3))
     ctx.settings.update(sweep_runs=cfg["sweep_runs"], sweep_seed=2)
+    return {"speeds": speeds, "taus": taus}
 
 
-def policy_table(ctx, cfg, problem, x0, w0) -> None:
-    """DP, ADP, SMPC and hybrid SMPC without the lane-change limit, each on the model (``table_runs`` runs, seed
-    3) and in SUMO (``table_sumo_episodes``); the hybrid SMPC's row is the main runs' (part "hybrid")."""
+def policy_table(ctx, cfg, problem, x0, w0) -> dict:
+    """DP, ADP and SMPC without the lane-change limit, each on the model (``table_runs`` runs, seed 3) and in SUMO
+    (``table_sumo_episodes``); returns their rows of the table (the hybrid SMPC's comes from the part "hybrid")."""
     from ..traffic import sumo_closed_loop
     from ..montecarlo import monte_carlo
     from .driving_adp import adp_policies
@@ -108,13 +114,12 @@ def policy_table(ctx, cfg, problem, x0, w0) -> None:
     (res, _), = adp_policies(problem, adp_cfg, (18, 12, 6), sets=1, lane_limit=False, progress=ctx.progress)
     add("ADP (18-12-6-1L)", res.policy())
     add("SMPC (Algorithm 5.3)", LaneChangeSMPC(N=50, t_max=1.0, beta_a=0.01))
-    rows[HYBRID_ROW] = (ctx.metrics.get("policy_table") or {}).get(HYBRID_ROW)  # None where "hybrid" was left out
-    ctx.metric("policy_table", rows)
     ctx.settings.update(table_runs=runs, table_seed=3, table_sumo_episodes=eps, table_dp_grid=cfg["dp_grid"],
                         table_adp=adp_cfg)
     ctx.note("policy_table: the hybrid SMPC's row is from the main runs (its step time over all of them); the others "
              f"from {runs} model runs (seed 3) and {eps} SUMO episodes, their step time the mean controller call in "
              "SUMO; no lane-change limit for any")
+    return rows
 
 
 def draw_cruise_curve(d):
