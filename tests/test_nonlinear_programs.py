@@ -276,3 +276,34 @@ def test_geo_casadi_model_equals_numpy_and_the_linear_model_is_3_36_3_37(geo):
         d = np.zeros(7)
         d[3:6] = dt * np.array(station.perturbation(np.zeros(3), model.parameters(t)))
         np.testing.assert_allclose(linear._d(t), d, rtol=1e-9, atol=1e-12)
+
+
+def test_quadratic_mpc_is_the_finite_horizon_lqr_and_keeps_no_history():
+    """do-mpc's quadratic-cost MPC on a linear model with G and U too wide to bind: its first control is the
+    finite-horizon LQR feedback of the backward Riccati recursion (terminal weight Q), at every step of a closed
+    loop; do-mpc's per-step history is not kept (it grows by whole-array copies)."""
+    pytest.importorskip("do_mpc")
+    from dcoc.mpc.quadratic import QuadraticMPCController
+
+    A = np.array([[1.0, 0.1], [0.0, 1.0]])
+    B = np.array([[0.005], [0.1]])
+
+    def f(x, u, theta, ops):
+        return ops.vector([x[0] + 0.1 * x[1] + 0.005 * u[0], x[1] + 0.1 * u[0]])
+
+    model = NonlinearDCOC(f, 2, 1, Box([-1e3, -1e3], [1e3, 1e3]), Box([-1e3], [1e3]), name="double integrator")
+    Q, R, H = np.diag([1.0, 0.5]), np.array([[0.2]]), 12
+    P = Q.copy()
+    for _ in range(H):  # P_k = Q + A'P A - A'P B (R + B'P B)^-1 B'P A, K = (R + B'P B)^-1 B'P A after H steps
+        K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+        P = Q + A.T @ P @ A - A.T @ P @ B @ K
+    ctl = QuadraticMPCController(model, Q, R, H, dt=0.1, ipopt_options={"ipopt.tol": 1e-12})
+    x = np.array([0.8, -0.3])
+    for t in range(6):
+        u = ctl.control(x, t)
+        np.testing.assert_allclose(u, -K @ x, rtol=1e-6, atol=1e-9)
+        assert ctl._mpc.data._u.shape[0] == 0  # no history
+        x = A @ x + B @ u
+    assert ctl.solve_failures == 0
+    with pytest.raises(ValueError, match=r"Q must be \(2, 2\)"):
+        QuadraticMPCController(model, np.eye(3), R, H)

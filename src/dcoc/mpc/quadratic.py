@@ -72,6 +72,7 @@ class QuadraticMPCController(StatefulController):
         mpc.settings.n_horizon = self.horizon
         mpc.settings.t_step = self.dt
         mpc.settings.store_full_solution = False
+        mpc.settings.store_lagr_multiplier = False
         mpc.settings.nlpsol_opts = self.ipopt_options
         e = x - ca.DM(self.x_ref)
         cost = ca.mtimes([e.T, ca.DM(self.Q), e])
@@ -111,6 +112,9 @@ class QuadraticMPCController(StatefulController):
             u = np.asarray(self._mpc.make_step(np.asarray(x, dtype=float).reshape(-1, 1)), dtype=float).reshape(-1)
         if not self._mpc.solver_stats.get("success", True):
             self.solve_failures += 1
+        # do-mpc's history appends a row per step to whole arrays (np.append: a year of 63,072 steps copies them
+        # quadratically often, about 16 TB); the closed loop records the run, so it is emptied after each step
+        self._mpc.data.init_storage()
         lo, hi = self.model.control_box(t)
         return np.clip(u, lo, hi)
 
