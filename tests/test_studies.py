@@ -242,6 +242,7 @@ def test_cli_lists_and_rejects(capsys):
     out = capsys.readouterr().out
     for sid in REGISTRY:
         assert sid in out
+    assert "[parts: continuous, onoff_x0_zero, one_year, window_0.05deg, quadratic]" in out  # geo-mpc's
     assert main(["run", "no-such-study"]) == 2
     assert "unknown study" in capsys.readouterr().err
 

@@ -121,7 +121,8 @@ def main(argv=None) -> int:
     if args.command == "studies":
         width = max(len(s) for s in REGISTRY)
         for sid, st in REGISTRY.items():
-            print(f"{sid:<{width}}  Section {st.section:<8}  {st.title}")
+            parts = f" [parts: {', '.join(st.parts)}]" if st.parts else ""
+            print(f"{sid:<{width}}  Section {st.section:<8}  {st.title}{parts}")
         return 0
     if args.scheduler is None:
         return _run_command(args, REGISTRY, run_study)
