@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import time
 
-
 from ..dp.stochastic import stochastic_value_iteration
 from ..models import driving
 from ..montecarlo import monte_carlo
@@ -43,29 +42,34 @@ def run(ctx: StudyRun) -> None:
     if ctx.quick:
         ctx.note(f"quick: VI stops after {cfg['max_iter']} sweeps (not converged); the exit times are those of "
                  "that policy")
-    policy = None
-    for n in cfg["grids"]:
-        grid = driving.driving_grid(n)
-        t0 = time.perf_counter()
-        op = StochasticOperator(problem, grid)
-        sol = stochastic_value_iteration(problem, grid, operator=op, gain=1.0, eps=0.01, initial=0.0,
-                                         sweep="jacobi", max_iter=cfg["max_iter"], progress=ctx.progress)
-        tcomp = time.perf_counter() - t0
-        ctx.metric(f"iterations_n{n}", sol.iterations if sol.success else None)
-        ctx.metric(f"sweeps_n{n}", sol.nit)
-        ctx.metric(f"status_n{n}", sol.status)
-        ctx.metric(f"tcomp_s_n{n}", round(tcomp, 2))
-        ctx.metric(f"max_value_s_n{n}", round(float(sol.values.max()) * problem.dt, 1))
-        policy = sol.policy()
-        last = n == max(cfg["grids"])
-        mc = monte_carlo(problem, policy, x0, w0, runs=cfg["mc_runs"], seed=1, max_steps=cfg["mc_max_steps"],
-                         record=min(100, cfg["mc_runs"]) if last else 1, progress=ctx.progress)
-        mc_metrics(ctx, mc, "mean_exit", dt=problem.dt, unit=f"_s_n{n}")
-        tr = mc.trajectories[0]
-        if last:
-            ctx.metric(f"lane_change_period_s_n{n}", lane_change_period(mc.trajectories, problem.dt))
-            sample_figure(ctx, tr, f"Figure 4.4 (conventional DP, n = {n}, sample run)", "figure_4_4")
-    n = max(cfg["grids"])
+    last = max(cfg["grids"]) if cfg["grids"] else None
+    for n in cfg["grids"]:  # each grid kept by --checkpoint once done (its VI resumable within)
+        ctx.part(f"grids:{n}", _grid, ctx, problem, x0, w0, n, n == last)
+
+
+def _grid(ctx, problem, x0, w0, n: int, last: bool) -> None:
+    """Table 4.3's row of grid n: conventional VI and the Monte Carlo of its policy; for the finest grid also
+    Figure 4.4, the lane-change period and the policy in SUMO."""
+    cfg = ctx.config
+    grid = driving.driving_grid(n)
+    t0 = time.perf_counter()
+    op = StochasticOperator(problem, grid)
+    sol = stochastic_value_iteration(problem, grid, operator=op, gain=1.0, eps=0.01, initial=0.0, sweep="jacobi",
+                                     max_iter=cfg["max_iter"], **ctx.solve_options(f"values_n{n}"))
+    tcomp = time.perf_counter() - t0
+    ctx.metric(f"iterations_n{n}", sol.iterations if sol.success else None)
+    ctx.metric(f"sweeps_n{n}", sol.nit)
+    ctx.metric(f"status_n{n}", sol.status)
+    ctx.metric(f"tcomp_s_n{n}", round(tcomp, 2))
+    ctx.metric(f"max_value_s_n{n}", round(float(sol.values.max()) * problem.dt, 1))
+    policy = sol.policy()
+    mc = monte_carlo(problem, policy, x0, w0, runs=cfg["mc_runs"], seed=1, max_steps=cfg["mc_max_steps"],
+                     record=min(100, cfg["mc_runs"]) if last else 1, progress=ctx.progress)
+    mc_metrics(ctx, mc, "mean_exit", dt=problem.dt, unit=f"_s_n{n}")
+    if not last:
+        return
+    ctx.metric(f"lane_change_period_s_n{n}", lane_change_period(mc.trajectories, problem.dt))
+    sample_figure(ctx, mc.trajectories[0], f"Figure 4.4 (conventional DP, n = {n}, sample run)", "figure_4_4")
     ep = sumo_metrics(ctx, problem, policy, episodes=cfg["sumo_episodes"], max_steps=cfg["sumo_max_steps"],
                       suffix=f"_n{n}", progress=ctx.progress)
     ctx.metric("sumo_step_mean_ms", round(1e3 * float(ep.step_times.mean()), 3) if ep.step_times.size else None)
@@ -73,4 +77,4 @@ def run(ctx: StudyRun) -> None:
 
 
 register(Study("driving-dp", "4.5.4", "autonomous driving, stochastic hybrid DP on a SUMO-calibrated model",
-               REFERENCE, run, MODES))
+               REFERENCE, run, MODES, parts=("grids",)))
