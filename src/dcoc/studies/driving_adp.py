@@ -108,16 +108,47 @@ def run(ctx: StudyRun) -> None:
              "model is calibrated in SUMO traffic, not the dissertation's simulator")
     if ctx.quick:
         ctx.note(f"quick: {cfg['n_train']} training points, at most {cfg['max_iter']} iterations (not converged)")
-    best = None
-    for hidden in NETWORKS:
-        solved = adp_policies(problem, cfg, hidden, progress=ctx.progress)
-        times, trajs = evaluate(problem, solved, cfg, x0, w0, record=1 if hidden == BEST else 0,
-                                progress=ctx.progress)
-        _summary(ctx, _name(hidden), solved, times, cfg)
-        if hidden == BEST:
-            best = solved
-            sample_figure(ctx, trajs[0], "Figure 4.3 (ADP, 18-12-6-1L, sample run)", "figure_4_3")
-    # Table 4.2 / Figure 4.2: k against lambda
+    best = {}
+    for hidden in NETWORKS:  # each kept by --checkpoint once done
+        best = ctx.part(f"networks:{_name(hidden)}", _network, ctx, problem, x0, w0, hidden) or best
+    ctx.part("k_sweep", _k_sweep, ctx, problem)
+    ctx.part("vmin", _vmin_sweep, ctx, x0, w0)
+    lmax = ctx.part("lmax", _lmax_sweep, ctx, w0)
+    if lmax is not None and "tau_lmax" in best:  # Figure 4.5, the default L_max from the 18-12-6-1L runs
+        taus = {**lmax, f"{driving.L_MAX:g}": best["tau_lmax"]}
+        ctx.figure("figure_4_5", draw_curves, x=cfg["L_max"], curves={"ADP 18-12-6-1L": [
+                   taus.get(f"{L:g}") for L in cfg["L_max"]]}, xlabel="L_max", ylabel="mean first exit time [s]",
+                   title="Figure 4.5 (ADP)")
+    ctx.part("no_lane_limit", _no_lane_limit, ctx, w0)
+
+
+def _network(ctx, problem, x0, w0, hidden) -> dict:
+    """Table 4.1's row of one network; for 18-12-6-1L also Figure 4.3, its runs at the default v_min (Table 4.4)
+    and L_max (Figure 4.5), and its first policy in SUMO (what needs its trained policies stays in this part).
+    Returns that network's tau-bar at the default L_max (18-12-6-1L only)."""
+    cfg = ctx.config
+    solved = adp_policies(problem, cfg, hidden, progress=ctx.progress)
+    times, trajs = evaluate(problem, solved, cfg, x0, w0, record=1 if hidden == BEST else 0, progress=ctx.progress)
+    _summary(ctx, _name(hidden), solved, times, cfg)
+    if hidden != BEST:
+        return {}
+    sample_figure(ctx, trajs[0], "Figure 4.3 (ADP, 18-12-6-1L, sample run)", "figure_4_3")
+    if any(abs(kmh / 3.6 - driving.V_MIN) < 1e-9 for kmh in cfg["vmins_kmh"]):
+        _vmin_metrics(ctx, problem, solved, x0, w0, driving.V_MIN)
+    tau = None
+    if driving.L_MAX in cfg["L_max"]:
+        times, _ = evaluate(problem, solved, cfg, driving.driving_x0(L_max=driving.L_MAX), w0)
+        tau = round(float(times.mean()), 2)
+        ctx.metric(f"mean_exit_s_Lmax_{driving.L_MAX:g}", tau)
+    sumo_metrics(ctx, problem, solved[0][0].policy(), episodes=cfg["sumo_episodes"], max_steps=cfg["sumo_max_steps"],
+                 suffix="_nn_18_12_6", progress=ctx.progress)
+    ctx.settings.update(sumo_episodes=cfg["sumo_episodes"], sumo_max_steps=cfg["sumo_max_steps"])
+    return {"tau_lmax": tau}
+
+
+def _k_sweep(ctx, problem) -> None:
+    """Table 4.2 / Figure 4.2: iterations against k for each lambda."""
+    cfg = ctx.config
     curves = {}
     for lr in cfg["sweep_lr"]:
         its = []
@@ -130,39 +161,52 @@ def run(ctx: StudyRun) -> None:
         curves[f"lambda = {lr:g}"] = its
     ctx.figure("figure_4_2", draw_curves, x=cfg["sweep_k"], curves=curves, xlabel="k",
                ylabel="iterations until convergence", title="Figure 4.2 (ADP, L_max = 10)")
-    # Table 4.4: v_min
+
+
+def _vmin_metrics(ctx, problem, solved, x0, w0, v_min) -> None:
+    x = x0.copy()
+    x[2] = max(x[2], v_min)
+    cfg = ctx.config
+    times, _ = evaluate(problem, solved, cfg, x, w0, max_steps=cfg["vmin_max_steps"])
+    key = f"vmin_{v_min:.1f}"
+    ctx.metric(f"mean_exit_s_{key}", round(float(times.mean()), 2))
+    ctx.metric(f"mean_exit_ci95_s_{key}", _interval(times))
+    ctx.metric(f"censored_{key}", int((times >= cfg["vmin_max_steps"] * problem.dt).sum()))
+
+
+def _vmin_sweep(ctx, x0, w0) -> None:
+    """Table 4.4: tau-bar against v_min (the default v_min's runs are in the 18-12-6-1L part)."""
+    cfg = ctx.config
     for kmh in cfg["vmins_kmh"]:
         v_min = kmh / 3.6
+        if abs(v_min - driving.V_MIN) < 1e-9:
+            continue
         pr = driving.driving_problem(v_min=v_min)
-        x = x0.copy()
-        x[2] = max(x[2], v_min)
-        solved = best if abs(v_min - driving.V_MIN) < 1e-9 else adp_policies(pr, cfg, BEST, v_min=v_min)
-        times, _ = evaluate(pr, solved, cfg, x, w0, max_steps=cfg["vmin_max_steps"])
-        key = f"vmin_{v_min:.1f}"
-        ctx.metric(f"mean_exit_s_{key}", round(float(times.mean()), 2))
-        ctx.metric(f"mean_exit_ci95_s_{key}", _interval(times))
-        ctx.metric(f"censored_{key}", int((times >= cfg["vmin_max_steps"] * pr.dt).sum()))
-    # Figure 4.5: L_max
-    taus = []
+        _vmin_metrics(ctx, pr, adp_policies(pr, cfg, BEST, v_min=v_min), x0, w0, v_min)
+
+
+def _lmax_sweep(ctx, w0) -> dict:
+    """Figure 4.5's runs at each L_max but the default (in the 18-12-6-1L part); returns {L: tau-bar}."""
+    cfg = ctx.config
+    taus = {}
     for L in cfg["L_max"]:
+        if L == driving.L_MAX:
+            continue
         pr = driving.driving_problem(L_max=L)
-        x = driving.driving_x0(L_max=L)
-        solved = best if L == driving.L_MAX else adp_policies(pr, cfg, BEST, L_max=L)
-        times, _ = evaluate(pr, solved, cfg, x, w0)
-        taus.append(round(float(times.mean()), 2))
-        ctx.metric(f"mean_exit_s_Lmax_{L:g}", taus[-1])
-    ctx.figure("figure_4_5", draw_curves, x=cfg["L_max"], curves={"ADP 18-12-6-1L": taus}, xlabel="L_max",
-               ylabel="mean first exit time [s]", title="Figure 4.5 (ADP)")
-    # no lane-change limit
+        times, _ = evaluate(pr, adp_policies(pr, cfg, BEST, L_max=L), cfg, driving.driving_x0(L_max=L), w0)
+        taus[f"{L:g}"] = round(float(times.mean()), 2)
+        ctx.metric(f"mean_exit_s_Lmax_{L:g}", taus[f"{L:g}"])
+    return taus
+
+
+def _no_lane_limit(ctx, w0) -> None:
+    """The 18-12-6-1L network without the lane-change limit."""
+    cfg = ctx.config
     pr = driving.driving_problem(lane_limit=False)
     solved = adp_policies(pr, cfg, BEST, lane_limit=False)
     times, trajs = evaluate(pr, solved, cfg, driving.driving_x0(lane_limit=False), w0, record=cfg["runs"])
     _summary(ctx, "no_lane_limit", solved, times, cfg)
     ctx.metric("lane_change_period_s_no_lane_limit", lane_change_period(trajs, pr.dt))
-    # SUMO closed loop of the first 18-12-6-1L policy
-    sumo_metrics(ctx, problem, best[0][0].policy(), episodes=cfg["sumo_episodes"], max_steps=cfg["sumo_max_steps"],
-                 suffix="_nn_18_12_6", progress=ctx.progress)
-    ctx.settings.update(sumo_episodes=cfg["sumo_episodes"], sumo_max_steps=cfg["sumo_max_steps"])
 
 
 def draw_curves(d):
@@ -180,4 +224,4 @@ def draw_curves(d):
 
 
 register(Study("driving-adp", "4.5.4", "autonomous driving, neural-network ADP (Algorithm 4.1) on a SUMO-calibrated "
-               "model", REFERENCE, run, MODES))
+               "model", REFERENCE, run, MODES, parts=("networks", "k_sweep", "vmin", "lmax", "no_lane_limit")))
