@@ -200,3 +200,30 @@ def test_mpc_recovers_and_reports_where_highs_fails_on_lp_3_19(monkeypatch):
     u = ctl.control(np.array([0.0, 0.0]), 3)
     assert ctl.failures == [(3, "HiGHS: model status Unknown")] and ctl.recoveries == 1
     assert model.check_control(u, 3)
+
+
+def test_a_time_limit_holds_for_each_solve_of_a_kept_model():
+    """HiGHS counts its time limit over all runs of one model; a kept model solved again and again (the LP-MPC's
+    reuse) must get the whole limit on every solve, not hit it once the runs add up to it."""
+    from types import SimpleNamespace
+
+    import scipy.sparse as sp
+
+    from dcoc.mathprog.solver import HighsSolver
+
+    rng = np.random.default_rng(0)
+    n, m = 300, 200
+    A = sp.random(m, n, density=0.1, random_state=1, format="csr")
+    prog = SimpleNamespace(c=-np.ones(n), A=A, row_lower=np.full(m, -np.inf), row_upper=np.full(m, 5.0),
+                           col_lower=np.zeros(n), col_upper=np.full(n, 10.0), integrality=np.zeros(n, dtype=bool),
+                           n_vars=n)  # what HighsSolver reads of a Program
+    limit = 0.25
+    sol = HighsSolver(time_limit=limit)
+    assert sol.solve(prog).status == "optimal"
+    for _ in range(400):
+        sol.change_col_costs(np.arange(n), -rng.random(n))
+        out = sol.resolve()
+        assert out.status == "optimal", out.message
+        if sol.h.getRunTime() > 3 * limit:  # the runs add up to well past the limit
+            break
+    assert sol.h.getRunTime() > 3 * limit

@@ -150,6 +150,9 @@ class HighsSolver:
 
     def _run(self, t0) -> SolveOutcome:
         h = self.h
+        if self.time_limit is not None:  # HiGHS (< 2.0) holds its time limit against the run time of all the runs of
+            # one model, so a model solved again and again would hit it at once: the limit is made this run's
+            h.setOptionValue("time_limit", h.getRunTime() + float(self.time_limit))
         h.run()
         ms = h.getModelStatus()
         status = _STATUS.get(ms, "error")

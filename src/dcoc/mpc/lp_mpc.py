@@ -80,8 +80,8 @@ class _ReusedLP:
         if p.mono_start >= 0:
             sol.change_row_bounds(p.mono_start + np.arange(self.cap - 1), -INF, np.where(t[1:] <= N, 0.0, INF))
         out = sol.resolve()
-        if not out.has_solution:
-            return out, None, None
+        if not out.has_solution or out.status != Status.OPTIMAL:  # a time limit's feasible point included: solve
+            return out, None, None                                  # afresh (the caller's fallback)
         e = out.x[self.e0:self.e0 + self.cap][:N]
         return out, p.controls(out.x)[:N], (step4_tau(e, tau_lb), e[N - 1])
 

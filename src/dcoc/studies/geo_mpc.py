@@ -35,7 +35,10 @@ REFERENCE = {"nlp_exit_steps": 415, "mpc_dt_exit_steps": 415, "mpc_ct_exit_days"
 # the quadratic-cost baseline (do-mpc): Q on the position scaled by the window, R on the thrust scaled by F_th, equal
 # weight at the edge of the window and at full thrust; 48 steps (6.7 h) of horizon; G soft
 QUADRATIC = {"horizon": 48, "q_position": "1 / r_max^2", "r_thrust": "1 / F_th^2", "soft_penalty": 1e4}
-MPC = {"alpha_lp": 30, "N_ub": 600, "N_recover": 5, "tau_lb0": 300, "weight": 0.005}
+# lp_time_limit_s: HiGHS's limit on each LP (not printed): the kept model of LP (3.19) stalled for more than 20
+# minutes at step 45 of MPC-Continuous-Time (highspy 1.16.1; the same LP solves in seconds on a fresh model, which
+# the controller then builds); the LPs of a normal step take under 10 s, the sampling period is 500 s
+MPC = {"alpha_lp": 30, "N_ub": 600, "N_recover": 5, "tau_lb0": 300, "weight": 0.005, "lp_time_limit_s": 60.0}
 ODE = {"method": "DOP853", "rtol": 1e-9, "atol": 1e-9}
 # the study's parts, each a set of keys; ``dcoc run geo-mpc --set 'parts=["one_year"]'`` runs some of them alone
 PARTS = ("continuous", "onoff_x0_zero", "one_year", "window_0.05deg", "quadratic")
@@ -56,7 +59,14 @@ def station_plant(station, model, hold, horizon_s):
 def _mpc(station, linear, x0, plant, max_steps, progress=False):
     return lp_mpc(linear, x0, MPC["alpha_lp"], G_tight=station.G(tightened=True), N_recover=MPC["N_recover"],
                   N_ub=MPC["N_ub"], tau_lb0=MPC["tau_lb0"], weight=MPC["weight"], plant=plant.step,
-                  plant_in_G=plant.in_G, max_steps=max_steps, progress=progress)
+                  plant_in_G=plant.in_G, max_steps=max_steps, progress=progress, time_limit=MPC["lp_time_limit_s"])
+
+
+def _lp_counts(ctx, prefix, run) -> None:
+    """How often the kept HiGHS model of LP (3.19) failed (solved again on a fresh model) and how often the fresh
+    one failed too (the recovery LP (3.20) gave the control) in one MPC run."""
+    ctx.metric(f"{prefix}_lp_fallbacks", int(run.reuse_fallbacks))
+    ctx.metric(f"{prefix}_lp_failures", len(run.lp_failures))
 
 
 def _closed_loop(ctx, station, x0, hold, max_steps):
@@ -114,6 +124,7 @@ def _onoff_x0_zero(ctx, long_steps):
     ctx.metric("onoff_x0_zero_10ms_censored", bool(zero.censored))
     ctx.metric("onoff_step_mean_s", float(np.mean(zero.step_times)))
     ctx.metric("onoff_step_worst_s", float(np.max(zero.step_times)))
+    _lp_counts(ctx, "onoff_x0_zero", zero)
     ctx.figure("figure_3_5", draw_figure_3_5, dt=station.dt, r_max=R_MAX, dv_max=10.0, states=zero.states,
                controls=zero.controls[:len(zero.states) - 1], exit_days=zero_days)
 
@@ -123,6 +134,7 @@ def _one_year(ctx, fuel_ms, year_steps):
     year, year_days, _ = _closed_loop(ctx, GeoStation(dv_max=fuel_ms), np.zeros(7), "pulse", year_steps)
     ctx.metric("one_year_dv_ms", float(year.states[-1][6]))
     ctx.metric("one_year_days_simulated", year_days)
+    _lp_counts(ctx, "one_year", year)
 
 
 def _wide_window(ctx, long_steps):
@@ -132,6 +144,7 @@ def _wide_window(ctx, long_steps):
     ctx.metric("window_0.05deg_exit_days", wide_days)
     ctx.metric("window_0.05deg_censored", bool(wide.censored))
     ctx.metric("window_0.05deg_dv_ms", float(wide.states[-1][6]))
+    _lp_counts(ctx, "window_0.05deg", wide)
 
 
 def _quadratic_part(ctx, fuel_ms, year_steps):
@@ -155,13 +168,16 @@ def _continuous(ctx, station, steps):
     ctx.metric("lp_iter_exit_steps_linear_model", nlp.lp.exit_time)
     dt_run = _mpc(station, linear, X0_CONTINUOUS, model, steps)
     ctx.metric("mpc_dt_exit_steps", dt_run.exit_time)
+    _lp_counts(ctx, "mpc_dt", dt_run)
     ct_run, ct_days, _ = _closed_loop(ctx, station, X0_CONTINUOUS, "zero", steps)
     ctx.metric("mpc_ct_exit_days", ct_days)
+    _lp_counts(ctx, "mpc_ct", ct_run)
     times = np.concatenate([dt_run.step_times, ct_run.step_times])
     ctx.metric("mpc_step_mean_s", float(np.mean(times)))
     ctx.metric("mpc_step_worst_s", float(np.max(times)))
-    _, onoff_days, _ = _closed_loop(ctx, station, X0_CONTINUOUS, "pulse", steps)
+    onoff, onoff_days, _ = _closed_loop(ctx, station, X0_CONTINUOUS, "pulse", steps)
     ctx.metric("onoff_ct_exit_days", onoff_days)
+    _lp_counts(ctx, "onoff_ct", onoff)
     ctx.figure("figure_3_4", draw_figure_3_4, dt=station.dt, r_max=R_MAX, nlp_states=model.trajectory(
         X0_CONTINUOUS, nlp.controls[:nlp.exit_time]), nlp_controls=nlp.controls[:nlp.exit_time],
         dt_states=dt_run.states, dt_controls=dt_run.controls[:-1], ct_states=ct_run.states, ct_exit_days=ct_days,
