@@ -37,8 +37,10 @@ REFERENCE = {"nlp_exit_steps": 415, "mpc_dt_exit_steps": 415, "mpc_ct_exit_days"
 QUADRATIC = {"horizon": 48, "q_position": "1 / r_max^2", "r_thrust": "1 / F_th^2", "soft_penalty": 1e4}
 # lp_time_limit_s: HiGHS's limit on each LP (not printed): the kept model of LP (3.19) stalled for more than 20
 # minutes at step 45 of MPC-Continuous-Time (highspy 1.16.1; the same LP solves in seconds on a fresh model, which
-# the controller then builds); the LPs of a normal step take under 10 s, the sampling period is 500 s
-MPC = {"alpha_lp": 30, "N_ub": 600, "N_recover": 5, "tau_lb0": 300, "weight": 0.005, "lp_time_limit_s": 60.0}
+# the controller then builds). An LP takes seconds, the first step's ten up to 191 s together with five jobs on two
+# cores; the limit is wall-clock time, so it stays far above that, and an LP past 300 s could not serve the 500-s
+# sampling period anyway
+MPC = {"alpha_lp": 30, "N_ub": 600, "N_recover": 5, "tau_lb0": 300, "weight": 0.005, "lp_time_limit_s": 300.0}
 ODE = {"method": "DOP853", "rtol": 1e-9, "atol": 1e-9}
 # the study's parts, each a set of keys; ``dcoc run geo-mpc --set 'parts=["one_year"]'`` runs some of them alone
 PARTS = ("continuous", "onoff_x0_zero", "one_year", "window_0.05deg", "quadratic")
