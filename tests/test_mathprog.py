@@ -227,3 +227,29 @@ def test_a_time_limit_holds_for_each_solve_of_a_kept_model():
         if sol.h.getRunTime() > 3 * limit:  # the runs add up to well past the limit
             break
     assert sol.h.getRunTime() > 3 * limit
+
+
+def test_a_stalled_kept_lp_is_solved_afresh_under_its_own_limit(monkeypatch):
+    """The kept model of LP (3.19) runs under reuse_time_limit, fresh ones under time_limit; a kept solve that ends
+    at its limit (a stall) is replaced by a fresh solve, which gives the control a controller without reuse gives."""
+    from dcoc.mathprog.solver import SolveOutcome
+    from dcoc.mpc import LPMPCController
+    import importlib
+
+    lp_mpc_module = importlib.import_module("dcoc.mpc.lp_mpc")  # the module (dcoc.mpc.lp_mpc is also a function)
+
+    model = LinearDCOC(np.eye(2), [[1.0], [0.0]], Box([-1.0, 0.0], [1.0, 1.0]), Box([-0.5], [0.5]),
+                       d=[0.1, 0.0], B_abs=[[0.0], [1.0]])
+    x = np.array([0.2, 0.1])
+    plain = LPMPCController(model, 5, tau_lb0=5, weight=0.01, reuse=False)
+    plain.reset(x)
+    ctl = LPMPCController(model, 5, tau_lb0=5, weight=0.01, time_limit=50.0, reuse_time_limit=2.0)
+    ctl.reset(x)
+    ctl.control(x, 0)  # builds the kept model
+    assert ctl.reused.solver.time_limit == 2.0 and ctl.solver.time_limit == 50.0
+    stalled = SolveOutcome(status="time_limit", message="Time limit reached (no feasible point found)",
+                           wall_time=2.0)
+    monkeypatch.setattr(lp_mpc_module._ReusedLP, "solve", lambda self, *a: (stalled, None, None))
+    ctl.tau_lb0 = plain.tau_lb0 = 5
+    np.testing.assert_allclose(ctl.control(x, 1), plain.control(x, 1), atol=1e-9)
+    assert ctl.fallbacks >= 1 and not ctl.failures

@@ -104,17 +104,23 @@ class LPMPCController(StatefulController):
     G_tight : the tightened set G~ of (3.18) (Box, Polytope or (C, b)); default G (no tightening).
     weight : w of (3.35a)/(3.50) (auxiliary variables zeta >= |u|); the recovery LP uses it as in (3.35b).
     reuse : keep one HiGHS model between steps (see the module docstring).
+    time_limit : HiGHS's limit in seconds on each LP built afresh (None: none); past it the step takes the recovery
+        LP (3.20), counted in ``failures``.
+    reuse_time_limit : the limit on each solve of the kept model (default ``time_limit``): a warm-started solve
+        takes a fraction of a fresh one, so a kept model that runs past a short limit has stalled and is replaced
+        by a fresh one (counted in ``fallbacks``).
     """
 
 
     def __init__(self, model: LinearDCOC, alpha_lp: int, *, G_tight=None, N_recover: int = 10,
                  N_ub: float = np.inf, tau_lb0: int | None = None, weight: float = 0.0, reuse: bool = True,
-                 time_limit: float | None = None):
+                 time_limit: float | None = None, reuse_time_limit: float | None = None):
         alpha_lp = check_int(alpha_lp, "alpha_lp", 1)
         N_recover = check_int(N_recover, "N_recover", 1)
         self.model, self.alpha, self.N_recover, self.N_ub = model, int(alpha_lp), int(N_recover), N_ub
         self.ctrl = model if G_tight is None else model.with_G(G_tight)
         self.weight, self.time_limit, self.first_tau_lb0 = weight, time_limit, tau_lb0
+        self.reuse_time_limit = time_limit if reuse_time_limit is None else reuse_time_limit
         self.reuse = bool(reuse) and self.ctrl.constant_structure
         self.solver = HighsSolver(time_limit=time_limit)
         self.reset()
@@ -179,7 +185,7 @@ class LPMPCController(StatefulController):
         if not self.reuse:
             return _rebuilt_lp(self.ctrl, x, t, N, tau_lb, self.weight, self.solver)
         if self.reused is None or N > self.reused.cap:
-            self.reused = _ReusedLP(self.ctrl, x, t, N + 2 * self.alpha, self.weight, self.time_limit)
+            self.reused = _ReusedLP(self.ctrl, x, t, N + 2 * self.alpha, self.weight, self.reuse_time_limit)
         out, U, info = self.reused.solve(x, t, N, tau_lb)
         if U is None and out.status != Status.INFEASIBLE:  # numerical trouble: solve afresh
             self.fallbacks += 1
@@ -190,7 +196,8 @@ class LPMPCController(StatefulController):
 
 def lp_mpc(model: LinearDCOC, x0, alpha_lp: int, *, G_tight=None, N_recover: int = 10, N_ub: float = np.inf,
            tau_lb0: int | None = None, weight: float = 0.0, plant=None, plant_in_G=None, max_steps: int = 100_000,
-           reuse: bool = True, time_limit: float | None = None, progress: bool = False) -> MPCResult:
+           reuse: bool = True, time_limit: float | None = None, reuse_time_limit: float | None = None,
+           progress: bool = False) -> MPCResult:
     """Run Algorithm 3.3 (:class:`LPMPCController`) from x0 in the closed-loop engine until the plant leaves G (or
     ``max_steps``). plant, plant_in_G : the simulated system x_{t+1} = plant(x, u, t) and its G test; default: the
     model. The other arguments are the controller's."""
@@ -198,7 +205,8 @@ def lp_mpc(model: LinearDCOC, x0, alpha_lp: int, *, G_tight=None, N_recover: int
     # a horizon beyond the steps left cannot change the run; with N_ub = inf and a state that can be held in G for
     # ever, Steps 15-16 would lengthen N without end
     ctl = LPMPCController(model, alpha_lp, G_tight=G_tight, N_recover=N_recover, N_ub=min(N_ub, max_steps),
-                          tau_lb0=tau_lb0, weight=weight, reuse=reuse, time_limit=time_limit)
+                          tau_lb0=tau_lb0, weight=weight, reuse=reuse, time_limit=time_limit,
+                          reuse_time_limit=reuse_time_limit)
     fp = FunctionPlant(plant or (lambda x, u, t: model.step(x, u, t)),
                        plant_in_G or (lambda x, t: model.in_G(x, t)), model.n, model.p)
     *_, trajs, wall = run_closed_loop(fp, ctl, x[None], max_steps=int(max_steps), progress=progress,
