@@ -13,6 +13,13 @@ Reading of "one_year_dv_ms": the on/off MPC is run for 365 days in the +-0.01 de
 Delta v_max = 51.7 m/s (``one_year_fuel_ms``); the key is the Delta v it has used when the year ends (or when it
 leaves G first, ``one_year_days_simulated`` < 365). The quadratic-cost MPC does not know the budget; it runs the
 year with fuel that does not run out (``quadratic_fuel_ms``) and its key is the Delta v it used.
+
+Measured (2-core machine, the parts run side by side with ``--set 'parts=[...]'``): the quadratic-cost MPC of
+:data:`QUADRATIC` keeps the +-0.01 deg window for the whole year but uses 235.2 m/s, against the LP-MPC's 52.1 m/s
+(with fuel that never binds) and the 61 m/s the dissertation quotes from its reference [80]. Its weights (equal at
+the window's edge and at full thrust) are not tuned for fuel; [80]'s are not printed, so the comparison shows this
+tuning, not the best a quadratic cost can do. The on/off run from x0 = 0 with 10 m/s leaves G after 84.91 days (85
+printed); Figure 3.5 shows it spend its fuel by day 81 and drift out.
 """
 
 from __future__ import annotations
