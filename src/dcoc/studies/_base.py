@@ -94,12 +94,11 @@ class StudyRun:
             self.note(f"the part {name} was taken from its checkpoint (computed by the interrupted run; the wall "
                       f"time counts the resumed run only)")
             return rec.get("value")
-        metrics, settings = dict(self.metrics), json.dumps(_plain(self.settings), sort_keys=True)
+        metrics, before = dict(self.metrics), _plain(self.settings)  # _plain copies: the part may change them
         notes, figures = len(self.notes), set(self.figure_data)
         value = json.loads(json.dumps(_plain(fn(*args, **kwargs)), allow_nan=False))
         if path is None:
             return value
-        before = json.loads(settings)
         now = _plain(self.settings)
         rec = {**stamp, "part": name, "value": value,
                "metrics": {k: v for k, v in self.metrics.items() if k not in metrics or metrics[k] != v},

@@ -116,13 +116,12 @@ def run(ctx: StudyRun) -> None:
     steps = cfg["short_max_steps"]
     long_steps = int(np.ceil(cfg["long_max_days"] * DAY / station.dt))
     year_steps = min(long_steps, int(round(365 * DAY / station.dt)))
-    run_parts = {"continuous": lambda: _continuous(ctx, station, steps),
-                 "onoff_x0_zero": lambda: _onoff_x0_zero(ctx, long_steps),
-                 "one_year": lambda: _one_year(ctx, cfg["one_year_fuel_ms"], year_steps),
-                 "window_0.05deg": lambda: _wide_window(ctx, long_steps),
-                 "quadratic": lambda: _quadratic_part(ctx, cfg["quadratic_fuel_ms"], year_steps)}
-    for name in PARTS:  # each part kept by --checkpoint once it has finished, taken from there by --resume
-        ctx.part(name, run_parts[name])
+    # each part kept by --checkpoint once it has finished, taken from there by --resume
+    ctx.part("continuous", _continuous, ctx, station, steps)
+    ctx.part("onoff_x0_zero", _onoff_x0_zero, ctx, long_steps)
+    ctx.part("one_year", _one_year, ctx, cfg["one_year_fuel_ms"], year_steps)
+    ctx.part("window_0.05deg", _wide_window, ctx, long_steps)
+    ctx.part("quadratic", _quadratic_part, ctx, cfg["quadratic_fuel_ms"], year_steps)
     if ctx.quick:
         ctx.note(f"quick mode: the MPC runs stop after {steps} steps and the long on/off runs after "
                  f"{long_steps} steps, so their exit times and Delta v are of those short runs")
