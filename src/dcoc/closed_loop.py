@@ -24,6 +24,7 @@ one for the mode theta_t (unused without modes), one for the next disturbance w_
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -228,9 +229,25 @@ class _Recorder:
                           message=_run_message(status, tau))
 
 
+@dataclass
+class _LoopState:
+    """The arrays of a :func:`run_closed_loop` call that its steps update in place (and a checkpoint holds)."""
+
+    X: np.ndarray
+    W: np.ndarray
+    exit_times: np.ndarray
+    censored: np.ndarray
+    totals: np.ndarray
+    rec: _Recorder
+    step_times: dict | None
+    streams: _Streams | None
+    p: int
+
+
 def run_closed_loop(plant, controller, X0, W0=None, *, max_steps: int, t0: int = 0, record=None,
                     record_every: int = 1, seed: int = 0, progress: bool = False, desc: str = "closed loop",
-                    time_steps: bool = False, initial_check: bool = True, run_ids=None):
+                    time_steps: bool = False, initial_check: bool = True, run_ids=None, checkpoint=None,
+                    checkpoint_every: float = 60.0, resume: bool = False):
     """Run ``controller`` on ``plant`` from the states X0 (N, n) (and disturbance indices W0 (N,) on a
     stochastic plant) until each run leaves G or ``max_steps`` steps are done.
 
@@ -238,7 +255,9 @@ def run_closed_loop(plant, controller, X0, W0=None, *, max_steps: int, t0: int =
     controller call (a run's ``step_times``). With ``initial_check`` a run that starts outside G ends at once
     (tau = 0); without, the first step is taken regardless (an MPC that recovers from outside G). ``run_ids``
     (default 0 .. N - 1) number the runs' random streams: a batch of a larger Monte Carlo passes its runs' numbers
-    and draws exactly what those runs draw in the whole. Returns
+    and draws exactly what those runs draw in the whole. ``checkpoint`` : a path (.npz) where the runs' state is
+    written every ``checkpoint_every`` seconds and at the end; with ``resume`` the runs continue from it where it
+    exists (:mod:`dcoc.closed_loop_checkpoint`). Returns
     (exit times (N,), censored (N,), total yields (N,), {run: Trajectory}, wall time)."""
     P = _plant(plant)
     X = np.array(X0, dtype=float).reshape(-1, P.n)
@@ -247,27 +266,49 @@ def run_closed_loop(plant, controller, X0, W0=None, *, max_steps: int, t0: int =
     record = range(N) if record is None else record
     rec = _Recorder(record, record_every, P.stochastic, N)
     ids = range(N) if run_ids is None else np.asarray(run_ids, dtype=np.int64).reshape(N)
-    streams = _Streams(seed, ids) if P.stochastic else None
-    exit_times = np.full(N, max_steps, dtype=np.int64)
-    censored = np.ones(N, dtype=bool)
-    totals = np.zeros(N)
-    step_times = {i: [] for i in rec.ids} if time_steps else None
     vectorized = getattr(controller, "vectorized", True)
+    state = _LoopState(X, W, np.full(N, max_steps, dtype=np.int64), np.ones(N, dtype=bool), np.zeros(N), rec,
+                       {i: [] for i in rec.ids} if time_steps else None,
+                       _Streams(seed, ids) if P.stochastic else None, P.p)
     groups = [np.arange(N)] if vectorized else [np.array([i]) for i in range(N)]
+    ck = None
+    if resume and checkpoint is None:
+        raise ValueError("resume=True needs a checkpoint path")
+    if checkpoint is not None:
+        from .closed_loop_checkpoint import LoopCheckpoint, run_signature
+
+        sig = run_signature(plant, controller, X, W, list(ids), max_steps=int(max_steps), t0=int(t0),
+                            record=rec.ids, record_every=int(record_every), seed=int(seed),
+                            time_steps=bool(time_steps), initial_check=bool(initial_check))
+        ck = LoopCheckpoint(checkpoint, checkpoint_every, sig, controller,
+                            mid_run=vectorized or hasattr(controller, "checkpoint_state"))
+    first, start = 0, None
+    if ck is not None and resume and os.path.exists(checkpoint):
+        first, step, alive = ck.restore(state)
+        start = (step, alive) if step > 0 else None
     t_start = time.perf_counter()
     # one run (an MPC over a year) counts its steps; a batch counts the runs that ended
     pb = (bar(max_steps, enabled=progress, desc=desc, unit="step") if N == 1
           else bar(N, enabled=progress, desc=f"{desc} (runs ended)"))
+    if N == 1 and start is not None:
+        pb.update(start[0])  # the steps done before the checkpoint
+    elif N > 1:  # the runs that had ended
+        pb.update(sum(r.size for r in groups[:first]) + (groups[first].size - start[1].size if start else 0))
     try:
-        for runs in groups:
+        for g in range(first, len(groups)):
+            runs = groups[g]
+            resumed = start if g == first else None
             reset = getattr(controller, "reset", None)
-            if reset is not None:
+            if reset is not None and resumed is None:
                 reset(X[runs], W[runs] if P.stochastic else None, t0)
-            _run_group(P, controller, X, W, runs, max_steps, t0, rec, streams, exit_times, censored, totals,
-                       step_times, pb, initial_check)
+            save = None if ck is None or not ck.mid_run else (lambda t, alive, g=g: ck.save_due(state, g, t, alive))
+            _run_group(P, controller, state, runs, max_steps, t0, pb, initial_check, resumed, save)
+            if ck is not None and (ck.due() or g == len(groups) - 1):
+                ck.save(state, g + 1, 0, [])
     finally:
         pb.close()
     wall = time.perf_counter() - t_start
+    exit_times, censored, totals = state.exit_times, state.censored, state.totals
     const = P.constant_yield
     if const is not None:
         totals = const * exit_times.astype(float)
@@ -275,7 +316,7 @@ def run_closed_loop(plant, controller, X0, W0=None, *, max_steps: int, t0: int =
     for i in rec.ids:
         status = Status.CENSORED if censored[i] else Status.EXITED
         trajs[i] = rec.trajectory(i, exit_times[i], X[i].copy(), W[i], exit_times[i], status, totals[i], P.p,
-                                  None if step_times is None else step_times[i])
+                                  None if state.step_times is None else state.step_times[i])
         trajs[i].wall_time = wall
     return exit_times, censored, totals, trajs, wall
 
@@ -294,40 +335,49 @@ def _controls(U, N: int, p: int, t: int) -> np.ndarray:
     return U
 
 
-def _run_group(P, controller, X, W, runs, max_steps, t0, rec, streams, exit_times, censored, totals, step_times,
-               pb, initial_check=True):
-    """Advance the runs ``runs`` together (the ones still in G) until each exits or max_steps is reached."""
-    alive = runs[P.in_G(X[runs], np.full(runs.size, t0))] if initial_check else runs
-    ended0 = np.setdiff1d(runs, alive)
-    exit_times[ended0] = 0
-    censored[ended0] = False
+def _run_group(P, controller, s: _LoopState, runs, max_steps, t0, pb, initial_check=True, resumed=None,
+               save=None):
+    """Advance the runs ``runs`` together (the ones still in G) until each exits or max_steps is reached; from
+    ``resumed`` = (step, runs still in G) of a checkpoint, or from the start. ``save(t, alive)``: the checkpoint's
+    writer, called after each step while one is due."""
+    X, W, rec = s.X, s.W, s.rec
+    if resumed is None:
+        t_begin = 0
+        alive = runs[P.in_G(X[runs], np.full(runs.size, t0))] if initial_check else runs
+        ended0 = np.setdiff1d(runs, alive)
+        s.exit_times[ended0] = 0
+        s.censored[ended0] = False
+    else:
+        t_begin, alive = resumed
     const = P.constant_yield
-    for t in range(max_steps):
+    for t in range(t_begin, max_steps):
         if alive.size == 0:
             break
         XA, WA = X[alive], W[alive]
         TA = np.full(alive.size, t0 + t, dtype=np.int64)
         tic = time.perf_counter()
         UA = _controls(controller(XA, TA, WA) if P.stochastic else controller(XA, TA), alive.size, P.p, t0 + t)
-        if step_times is not None:
+        if s.step_times is not None:
             dt = time.perf_counter() - tic
             for i in alive[rec.mask[alive]]:
-                step_times[int(i)].append(dt)
-        r = streams.draw(t, alive) if streams is not None else None
+                s.step_times[int(i)].append(dt)
+        r = s.streams.draw(t, alive) if s.streams is not None else None
         if const is None:
-            totals[alive] += P.yields(XA, UA)
+            s.totals[alive] += P.yields(XA, UA)
         Y, Wn, modes = P.advance(XA, UA, TA, WA, r)
         rec.step(t, alive, XA, UA, WA, modes)
         X[alive], W[alive] = Y, Wn
         out = ~P.in_G(Y, TA + 1)
         ended = alive[out]
-        exit_times[ended] = t + 1
-        censored[ended] = False
+        s.exit_times[ended] = t + 1
+        s.censored[ended] = False
         alive = alive[~out]
         if X.shape[0] == 1:
             pb.update(1)
         elif ended.size:
             pb.update(ended.size)
+        if save is not None and alive.size and t + 1 < max_steps:
+            save(t + 1, alive)
 
 
 def _blocked_run(problem, x0, max_steps: int, record_every: int, progress: bool, kernel) -> Trajectory:

@@ -20,6 +20,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..checkpoint_files import savez_atomic
 from ..io import SolutionFileError
 from ..progress import bar
 from ..result import Status
@@ -181,42 +182,9 @@ def iterate(step: Callable[[], tuple], stop, *, n0: int, max_iter: int, monitor:
     return status, message, n
 
 
-def check_checkpoint_path(path) -> None:
-    """Refuse, before any work, a checkpoint path that cannot be written; remove the temporary files that killed
-    runs left beside it (``PATH.tmp-PID.npz`` of processes no longer alive)."""
-    if not isinstance(path, (str, os.PathLike)):
-        raise TypeError(f"checkpoint must be a path (str or os.PathLike), got {type(path).__name__}")
-    folder = os.path.dirname(os.path.abspath(os.fspath(path)))
-    if not os.path.isdir(folder):
-        raise ValueError(f"checkpoint {path}: the folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise ValueError(f"checkpoint {path}: the folder {folder} is not writable")
-    import glob
-
-    for tmp in glob.glob(glob.escape(os.fspath(path)) + ".tmp-*.npz"):
-        pid = tmp.rsplit(".tmp-", 1)[1][:-4]
-        if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
-            try:
-                os.remove(tmp)
-            except OSError:
-                pass
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def write_checkpoint(path, arrays: dict, n: int, errs, dvs, meta: dict) -> None:
-    tmp = f"{path}.tmp-{os.getpid()}.npz"
-    np.savez(tmp, n=n, errs=np.asarray(errs, dtype=float), dvs=np.asarray(dvs, dtype=float),
-             meta=json.dumps({"format": CHECKPOINT_FORMAT, **meta}), **{f"a_{k}": v for k, v in arrays.items()})
-    os.replace(tmp, path)
+    savez_atomic(path, n=n, errs=np.asarray(errs, dtype=float), dvs=np.asarray(dvs, dtype=float),
+                 meta=json.dumps({"format": CHECKPOINT_FORMAT, **meta}), **{f"a_{k}": v for k, v in arrays.items()})
 
 
 def read_checkpoint(path, meta: dict, expected: dict, resumable=()):

@@ -334,7 +334,7 @@ class RunOptions:
         if self.resume and self.checkpoint is None:
             raise ValueError("resume=True needs a checkpoint path")
         if self.checkpoint is not None:
-            from .engine import check_checkpoint_path
+            from ..checkpoint_files import check_checkpoint_path
 
             check_checkpoint_path(self.checkpoint)
         if self.callback is not None and not callable(self.callback):

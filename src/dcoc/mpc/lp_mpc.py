@@ -138,6 +138,22 @@ class LPMPCController(StatefulController):
                 tau = zero_control_exit_time(self.ctrl, x) if self.ctrl.in_G(x) else 1
             self.tau_lb0 = int(min(max(tau, 1), self.N_ub))
 
+    def checkpoint_state(self) -> dict:
+        """The run's state for a closed-loop checkpoint (:mod:`dcoc.closed_loop_checkpoint`): the warm start
+        tau_lb,0 and the counters. The kept HiGHS model is not in it: a resumed run builds it afresh."""
+        return {"tau_lb0": self.tau_lb0, "lps": [int(c) for c in self.lps], "recoveries": self.recoveries,
+                "infeasible": self.infeasible, "fallbacks": self.fallbacks,
+                "failures": [[int(t), str(m)] for t, m in self.failures]}
+
+    def restore_state(self, state: dict) -> None:
+        """Continue from :meth:`checkpoint_state`'s data (with a fresh kept model)."""
+        self.reused = None
+        self.tau_lb0 = None if state["tau_lb0"] is None else int(state["tau_lb0"])
+        self.lps = [int(c) for c in state["lps"]]
+        self.recoveries, self.infeasible = int(state["recoveries"]), int(state["infeasible"])
+        self.fallbacks = int(state["fallbacks"])
+        self.failures = [(int(t), str(m)) for t, m in state["failures"]]
+
 
     def control(self, x, t: int) -> np.ndarray:
         """Steps 3-19 of Algorithm 3.3 at state x and step t."""
@@ -197,10 +213,12 @@ class LPMPCController(StatefulController):
 def lp_mpc(model: LinearDCOC, x0, alpha_lp: int, *, G_tight=None, N_recover: int = 10, N_ub: float = np.inf,
            tau_lb0: int | None = None, weight: float = 0.0, plant=None, plant_in_G=None, max_steps: int = 100_000,
            reuse: bool = True, time_limit: float | None = None, reuse_time_limit: float | None = None,
-           progress: bool = False) -> MPCResult:
+           progress: bool = False, checkpoint=None, checkpoint_every: float = 60.0,
+           resume: bool = False) -> MPCResult:
     """Run Algorithm 3.3 (:class:`LPMPCController`) from x0 in the closed-loop engine until the plant leaves G (or
     ``max_steps``). plant, plant_in_G : the simulated system x_{t+1} = plant(x, u, t) and its G test; default: the
-    model. The other arguments are the controller's."""
+    model. checkpoint, checkpoint_every, resume : the run's checkpoint, as in :func:`dcoc.run_closed_loop`. The
+    other arguments are the controller's."""
     x = model.check_x0(x0)
     # a horizon beyond the steps left cannot change the run; with N_ub = inf and a state that can be held in G for
     # ever, Steps 15-16 would lengthen N without end
@@ -210,7 +228,8 @@ def lp_mpc(model: LinearDCOC, x0, alpha_lp: int, *, G_tight=None, N_recover: int
     fp = FunctionPlant(plant or (lambda x, u, t: model.step(x, u, t)),
                        plant_in_G or (lambda x, t: model.in_G(x, t)), model.n, model.p)
     *_, trajs, wall = run_closed_loop(fp, ctl, x[None], max_steps=int(max_steps), progress=progress,
-                                      desc="LP-MPC", time_steps=True, initial_check=False)
+                                      desc="LP-MPC", time_steps=True, initial_check=False, checkpoint=checkpoint,
+                                      checkpoint_every=checkpoint_every, resume=resume)
     tr = trajs[0]
     return MPCResult(t=tr.t, states=tr.states, controls=tr.controls, exit_time=tr.exit_time, status=tr.status,
                      total_yield=tr.total_yield, step_times=tr.step_times, wall_time=wall, nit=tr.exit_time,

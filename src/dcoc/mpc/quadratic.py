@@ -101,6 +101,15 @@ class QuadraticMPCController(StatefulController):
         self._mpc = None
         self.solve_failures = 0
 
+    def checkpoint_state(self) -> dict:
+        """The run's state for a closed-loop checkpoint: the failure count (a resumed run builds do-mpc's model and
+        its initial guess afresh, at the state it resumes from)."""
+        return {"solve_failures": self.solve_failures}
+
+    def restore_state(self, state: dict) -> None:
+        self._mpc = None
+        self.solve_failures = int(state["solve_failures"])
+
     def control(self, x, t: int) -> np.ndarray:
         if self._mpc is None:
             self._build(t)

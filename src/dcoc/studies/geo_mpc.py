@@ -67,11 +67,11 @@ def station_plant(station, model, hold, horizon_s):
                          in_G=model.in_G, hold=hold, pulse_level=station.thrust if hold == "pulse" else None, **ODE)
 
 
-def _mpc(station, linear, x0, plant, max_steps, progress=False):
+def _mpc(station, linear, x0, plant, max_steps, progress=False, **checkpoint):
     return lp_mpc(linear, x0, MPC["alpha_lp"], G_tight=station.G(tightened=True), N_recover=MPC["N_recover"],
                   N_ub=MPC["N_ub"], tau_lb0=MPC["tau_lb0"], weight=MPC["weight"], plant=plant.step,
                   plant_in_G=plant.in_G, max_steps=max_steps, progress=progress, time_limit=MPC["lp_time_limit_s"],
-                  reuse_time_limit=MPC["reuse_time_limit_s"])
+                  reuse_time_limit=MPC["reuse_time_limit_s"], **checkpoint)
 
 
 def _lp_counts(ctx, prefix, run) -> None:
@@ -81,12 +81,21 @@ def _lp_counts(ctx, prefix, run) -> None:
     ctx.metric(f"{prefix}_lp_failures", len(run.lp_failures))
 
 
-def _closed_loop(ctx, station, x0, hold, max_steps):
+def _loop_checkpoint(ctx, name: str) -> dict:
+    """With ``dcoc run --checkpoint`` the closed loop ``name`` writes its checkpoint every minute, and ``--resume``
+    continues it from there (the kept LP model and do-mpc's initial guess are rebuilt at the resumed step)."""
+    opts = ctx.solve_options(f"closed_loop_{name}")
+    opts.pop("progress")
+    return opts
+
+
+def _closed_loop(ctx, station, x0, hold, max_steps, name):
     """(MPC result, exit time in days, plant) of one MPC run on the continuous-time plant."""
     horizon = max_steps + MPC["N_ub"] + MPC["alpha_lp"] + 2
     model, linear = geo_station_models(station, horizon)
     plant = station_plant(station, model, hold, horizon * station.dt)
-    run = _mpc(station, linear, x0, plant, max_steps, progress=ctx.progress and max_steps > 1000)
+    run = _mpc(station, linear, x0, plant, max_steps, progress=ctx.progress and max_steps > 1000,
+               **_loop_checkpoint(ctx, name))
     return run, plant.exit_time(run.states[-1], run.exit_time) / DAY, plant
 
 
@@ -103,7 +112,8 @@ def _quadratic_year(ctx, station, steps):
     ctl = QuadraticMPCController(model, Q, R, QUADRATIC["horizon"], soft_penalty=QUADRATIC["soft_penalty"],
                                  dt=station.dt)
     *_, runs, _ = run_closed_loop(plant, ctl, np.zeros((1, 7)), max_steps=steps, time_steps=True,
-                                  progress=ctx.progress and steps > 1000, desc="quadratic MPC")
+                                  progress=ctx.progress and steps > 1000, desc="quadratic MPC",
+                                  **_loop_checkpoint(ctx, "quadratic"))
     return runs[0]
 
 
@@ -130,7 +140,7 @@ def run(ctx: StudyRun) -> None:
 def _onoff_x0_zero(ctx, long_steps):
     """On/off thrust from x0 = 0 with Delta v_max = 10 m/s (85 days printed); Figure 3.5."""
     station = GeoStation(dv_max=10.0)
-    zero, zero_days, _ = _closed_loop(ctx, station, np.zeros(7), "pulse", long_steps)
+    zero, zero_days, _ = _closed_loop(ctx, station, np.zeros(7), "pulse", long_steps, "onoff_x0_zero")
     ctx.metric("onoff_x0_zero_10ms_exit_days", zero_days)
     ctx.metric("onoff_x0_zero_10ms_censored", bool(zero.censored))
     ctx.metric("onoff_step_mean_s", float(np.mean(zero.step_times)))
@@ -142,7 +152,8 @@ def _onoff_x0_zero(ctx, long_steps):
 
 def _one_year(ctx, fuel_ms, year_steps):
     """The year inside +-0.01 deg from x0 = 0 with the printed budget (one_year_dv_ms: the Delta v used)."""
-    year, year_days, _ = _closed_loop(ctx, GeoStation(dv_max=fuel_ms), np.zeros(7), "pulse", year_steps)
+    year, year_days, _ = _closed_loop(ctx, GeoStation(dv_max=fuel_ms), np.zeros(7), "pulse", year_steps,
+                                      "one_year")
     ctx.metric("one_year_dv_ms", float(year.states[-1][6]))
     ctx.metric("one_year_days_simulated", year_days)
     _lp_counts(ctx, "one_year", year)
@@ -151,7 +162,7 @@ def _one_year(ctx, fuel_ms, year_steps):
 def _wide_window(ctx, long_steps):
     """The +-0.05 deg window with 51.7 m/s from x0 = 0 (420 days printed)."""
     wide, wide_days, _ = _closed_loop(ctx, GeoStation(dv_max=51.7, r_max=5 * R_MAX), np.zeros(7), "pulse",
-                                      long_steps)
+                                      long_steps, "window_0.05deg")
     ctx.metric("window_0.05deg_exit_days", wide_days)
     ctx.metric("window_0.05deg_censored", bool(wide.censored))
     ctx.metric("window_0.05deg_dv_ms", float(wide.states[-1][6]))
@@ -180,13 +191,13 @@ def _continuous(ctx, station, steps):
     dt_run = _mpc(station, linear, X0_CONTINUOUS, model, steps)
     ctx.metric("mpc_dt_exit_steps", dt_run.exit_time)
     _lp_counts(ctx, "mpc_dt", dt_run)
-    ct_run, ct_days, _ = _closed_loop(ctx, station, X0_CONTINUOUS, "zero", steps)
+    ct_run, ct_days, _ = _closed_loop(ctx, station, X0_CONTINUOUS, "zero", steps, "ct")
     ctx.metric("mpc_ct_exit_days", ct_days)
     _lp_counts(ctx, "mpc_ct", ct_run)
     times = np.concatenate([dt_run.step_times, ct_run.step_times])
     ctx.metric("mpc_step_mean_s", float(np.mean(times)))
     ctx.metric("mpc_step_worst_s", float(np.max(times)))
-    onoff, onoff_days, _ = _closed_loop(ctx, station, X0_CONTINUOUS, "pulse", steps)
+    onoff, onoff_days, _ = _closed_loop(ctx, station, X0_CONTINUOUS, "pulse", steps, "onoff_ct")
     ctx.metric("onoff_ct_exit_days", onoff_days)
     _lp_counts(ctx, "onoff_ct", onoff)
     ctx.figure("figure_3_4", draw_figure_3_4, dt=station.dt, r_max=R_MAX, nlp_states=model.trajectory(
