@@ -151,3 +151,38 @@ def test_lp_mpc_stopped_and_resumed_repeats_the_uninterrupted_run(tmp_path):
     np.testing.assert_array_equal(again.lps_per_step, whole.lps_per_step)
     assert len(again.step_times) == len(whole.step_times)
     assert again.recovery_steps == whole.recovery_steps
+
+
+def test_an_smpc_monte_carlo_resumed_times_every_step_once(tmp_path):
+    from dcoc.models import smpc_example as S
+    from dcoc.montecarlo import monte_carlo
+    from dcoc.smpc import SMPCController
+
+    def ctl():
+        return SMPCController(S.linear_model(), S.chain(), 8, t_max=10.0, E=S.E, state_map=lambda x: (x[:2], x[2]))
+
+    x0 = np.r_[S.X0, 0.0]  # the plant's state carries the time
+
+    whole_ctl = ctl()
+    whole = monte_carlo(S.plant(), whole_ctl, x0, S.W0, runs=6, seed=5, max_steps=40, record=6)
+    path = tmp_path / "mc.npz"
+    stopped = ctl()
+    real = stopped.plant_control
+
+    def stop_late(x, w, t):
+        if len(stopped.records) == whole_ctl.timing()["steps"] // 2:
+            raise Stop
+        return real(x, w, t)
+
+    stopped.plant_control = stop_late
+    with pytest.raises(Stop):
+        monte_carlo(S.plant(), stopped, x0, S.W0, runs=6, seed=5, max_steps=40, record=6, checkpoint=path,
+                    checkpoint_every=0.0)
+    again_ctl = ctl()
+    again = monte_carlo(S.plant(), again_ctl, x0, S.W0, runs=6, seed=5, max_steps=40, record=6, checkpoint=path,
+                        resume=True)
+    np.testing.assert_array_equal(again.exit_times, whole.exit_times)
+    for a, b in zip(again.trajectories, whole.trajectories):
+        np.testing.assert_allclose(a.states, b.states, atol=1e-9)
+    assert again_ctl.timing()["steps"] == whole_ctl.timing()["steps"]
+    assert [r.program for r in again_ctl.records] == [r.program for r in whole_ctl.records]

@@ -12,6 +12,9 @@ The controller protocol (greedy grid policies, stochastic policies, :class:`dcoc
   some of the runs elsewhere -- the batches of a Monte Carlo on a Dask cluster, :mod:`dcoc.parallel`;
 - ``controller.fast_loop(problem, x0, max_steps, t0, record_every, progress)`` (optional): a compiled closed loop
   the controller declares for a deterministic plant; returns a :class:`Trajectory`, or None where it has none.
+- ``controller.checkpoint_state()`` -> JSON data and ``controller.restore_state(data)`` (optional): what a
+  checkpoint of the runs (``run_closed_loop(checkpoint=...)``, :mod:`dcoc.closed_loop_checkpoint`) keeps of the
+  controller, so that a run resumes inside a run of a controller with per-run state.
 
 Plants: a :class:`dcoc.Problem` (x' = f(x, u[, t])), a :class:`dcoc.StochasticProblem` (the Markov chain of W and
 the modes of (4.59) sampled per run), or :class:`FunctionPlant` for any x' = step(x, u, t) with its own G.

@@ -56,10 +56,12 @@ class LoopCheckpoint:
             raise ValueError(f"checkpoint_every must be a number of seconds >= 0, got {every!r}")
         self.path, self.every, self.signature, self.controller = path, float(every), signature, controller
         self.mid_run = mid_run  # the controller's state can be saved inside a run (see the module docstring)
-        self.last = time.perf_counter()
+        self.last, self.cost = time.perf_counter(), 0.0
 
     def due(self) -> bool:
-        return time.perf_counter() - self.last >= self.every
+        """``every`` seconds since the last write, and at least ten times as long as that write took (so a
+        large checkpoint, of many recorded runs, costs at most a tenth of the run); every step where every = 0."""
+        return time.perf_counter() - self.last >= (max(self.every, 10.0 * self.cost) if self.every else 0.0)
 
     def save_due(self, state, group: int, step: int, alive) -> None:
         """:meth:`save` where ``every`` seconds have passed since the last one."""
@@ -69,6 +71,7 @@ class LoopCheckpoint:
     def save(self, state, group: int, step: int, alive) -> None:
         """Write the engine's ``state`` (a :class:`dcoc.closed_loop._LoopState`) with the group ``group`` of runs
         next at step ``step`` with the runs ``alive`` still going (step 0 and no runs: the group has not started)."""
+        start = time.perf_counter()
         rec, ids = state.rec, state.rec.ids
         lists = [rec.rec[i] for i in ids]
         n, p = state.X.shape[1], state.p
@@ -90,6 +93,7 @@ class LoopCheckpoint:
         if hasattr(self.controller, "checkpoint_state"):
             meta["controller"] = self.controller.checkpoint_state()
         savez_atomic(self.path, meta=json.dumps(meta), **arrays)
+        self.cost = time.perf_counter() - start
         self.last = time.perf_counter()
 
     def restore(self, state) -> tuple[int, int, np.ndarray]:

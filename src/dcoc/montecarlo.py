@@ -9,6 +9,7 @@ counted and reported; the mean over all runs with min(tau, max_steps) is then a 
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -113,7 +114,8 @@ def _on_cluster(executor, problem, controller, X, W, max_steps, record, seed, pr
 
 
 def monte_carlo(problem: StochasticProblem, controller, x0, w0, *, runs: int = 1000, seed: int | None = 0,
-                max_steps: int = 1_000_000, record: int = 1, progress: bool = False) -> MonteCarloResult:
+                max_steps: int = 1_000_000, record: int = 1, progress: bool = False, checkpoint=None,
+                checkpoint_every: float = 60.0, resume: bool = False) -> MonteCarloResult:
     """Simulate ``runs`` closed loops x_{t+1} = f(x_t, u_t, w_t, theta_t), u_t = controller(x_t, t, w_t), until each
     leaves G or ``max_steps`` steps are done.
 
@@ -121,6 +123,8 @@ def monte_carlo(problem: StochasticProblem, controller, x0, w0, *, runs: int = 1
     controller : a controller of :mod:`dcoc.closed_loop` (e.g. a :class:`dcoc.StochasticGreedyPolicy` or an
         SMPC), or a callable u = c(x (N, n), t (N,), w (N,)) -> (N, p).
     record : how many runs (the first ones) to keep as :class:`Trajectory`.
+    checkpoint, checkpoint_every, resume : the runs' checkpoint, as in :func:`dcoc.run_closed_loop` (a local run;
+        the batches on a cluster are not checkpointed, and a warning says so).
     """
     if not isinstance(problem, StochasticProblem):
         raise TypeError(f"problem must be a dcoc.StochasticProblem, got {type(problem).__name__}")
@@ -145,8 +149,12 @@ def monte_carlo(problem: StochasticProblem, controller, x0, w0, *, runs: int = 1
     if executor.name == "local" or runs < 2:
         exit_times, censored, _, trajs, wall = run_closed_loop(
             problem, controller, X, W.astype(np.int64), max_steps=int(max_steps), record=range(record),
-            seed=int(seed), progress=progress, desc="Monte Carlo")
+            seed=int(seed), progress=progress, desc="Monte Carlo", checkpoint=checkpoint,
+            checkpoint_every=checkpoint_every, resume=resume)
     else:
+        if checkpoint is not None:
+            warnings.warn(f"monte_carlo on the cluster {executor.name!r}: the batches are not checkpointed "
+                          f"({checkpoint} is not written)", stacklevel=2)
         exit_times, censored, trajs, wall = _on_cluster(executor, problem, controller, X, W.astype(np.int64),
                                                         int(max_steps), record, int(seed), progress)
     return MonteCarloResult(exit_times=exit_times, censored=censored, seed=int(seed), max_steps=int(max_steps),

@@ -47,6 +47,16 @@ class TreeControllerLoop:
     def reset(self, x0=None, w0=None, t0: int = 0) -> None:
         """The trees and the step records are kept across runs (the trees depend only on w)."""
 
+    def checkpoint_state(self) -> dict:
+        """The step records, for a closed-loop checkpoint (:mod:`dcoc.closed_loop_checkpoint`): a resumed Monte
+        Carlo times every step of its runs."""
+        return {"wall_time": [r.wall_time for r in self.records], "program": [r.program for r in self.records],
+                "milp_status": [str(r.milp_status) for r in self.records]}
+
+    def restore_state(self, state: dict) -> None:
+        self.records[:] = [StepRecord(float(t), str(p), str(s)) for t, p, s in
+                           zip(state["wall_time"], state["program"], state["milp_status"], strict=True)]
+
     def merge(self, other: "TreeControllerLoop") -> None:
         """Append the step records of ``other``, a copy of this controller that ran some of the runs elsewhere
         (a Monte-Carlo batch on a Dask worker), so that :meth:`timing` counts every step."""

@@ -41,15 +41,21 @@ class StudyRun:
     parts: tuple = ()  # the study's declared parts (Study.parts)
 
     def solve_options(self, name: str) -> dict:
-        """The run keywords of the long solve ``name``: this run's progress setting and, with ``dcoc run
-        --checkpoint`` or ``--resume``, its checkpoint CHECKPOINTS/NAME.npz (continued where one is there)."""
+        """The run keywords of the long solve ``name``: this run's progress setting and
+        :meth:`checkpoint_options`."""
+        return {"progress": self.progress, **self.checkpoint_options(name)}
+
+    def checkpoint_options(self, name: str) -> dict:
+        """With ``dcoc run --checkpoint`` or ``--resume``, the checkpoint keywords of the long computation
+        ``name`` (a solve, a closed loop, a Monte Carlo): CHECKPOINTS/NAME.npz, continued where one is there;
+        none otherwise."""
         if self.checkpoints is None:
-            return {"progress": self.progress}
+            return {}
         self.checkpoints.mkdir(parents=True, exist_ok=True)
         path = self.checkpoints / f"{name}.npz"
         if self.resume and path.exists():
-            self.note(f"the solve {name} was resumed from its checkpoint: its time counts the resumed part only")
-        return {"progress": self.progress, "checkpoint": path, "resume": self.resume}
+            self.note(f"{name} was resumed from its checkpoint: its time counts the resumed part only")
+        return {"checkpoint": path, "resume": self.resume}
 
     def part(self, name: str, fn: Callable, *args, **kwargs):
         """Run ``fn(*args, **kwargs)``, the part ``name`` of the study, and return what it returns (plain JSON data

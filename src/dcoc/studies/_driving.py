@@ -30,12 +30,12 @@ def model_metrics(ctx, problem, controller, x0, w0, *, runs: int, seed: int, max
     """Monte Carlo of ``controller`` on the calibrated hybrid model, every run recorded: mean_exit_s, its 95 %
     interval, runs, censored, lane_change_period_s and mean_abs_accel (keys between ``prefix`` and ``suffix``).
     Returns the result."""
-    mc = monte_carlo(problem, controller, x0, w0, runs=runs, seed=seed, max_steps=max_steps, record=runs,
-                     progress=progress)
-    s = mc.summary(problem.dt)
-
     def key(name):
         return f"{prefix}{name}{suffix}"
+
+    mc = monte_carlo(problem, controller, x0, w0, runs=runs, seed=seed, max_steps=max_steps, record=runs,
+                     progress=progress, **ctx.checkpoint_options(f"monte_carlo_{key('runs')}"))
+    s = mc.summary(problem.dt)
 
     ctx.metric(key("mean_exit_s"), round(s["mean"], 2))
     ctx.metric(key("mean_exit_ci95_s"), [round(v, 2) for v in s["ci95"]])

@@ -33,7 +33,7 @@ def _dp_mean(ctx, cfg, plant, x0, key):
     """The DP policy of ``plant`` (Jacobi VI) in the Monte Carlo of the same plant; returns the mean [s]."""
     dp = stochastic_value_iteration(plant, acc.acc_grid(), sweep="jacobi", max_iter=cfg["dp_max_iter"])
     mc = monte_carlo(plant, dp.policy(), x0, W0, runs=cfg["dp_runs"], seed=6, max_steps=cfg["dp_max_steps"],
-                     progress=ctx.progress)
+                     progress=ctx.progress, **ctx.checkpoint_options(f"monte_carlo_{key}"))
     mc_metrics(ctx, mc, key, dt=acc.DT, unit="_s")
     return mc.summary(acc.DT)["mean"]
 
@@ -43,7 +43,8 @@ def _smpc_mean(ctx, cfg, plant, x0, chain, beta, key, tag):
     runs, cap = cfg["smpc_runs"], cfg["smpc_cap_steps"]
     ctl = SMPCController(acc.acc_linear_model(), acc.lead_speed_chain(chain), N, t_max=10.0, E=acc.ACC_E,
                          beta=beta, normalize_leaves=True)
-    res = monte_carlo(plant, ctl, x0, W0, runs=runs, seed=6, max_steps=cap, record=1, progress=ctx.progress)
+    res = monte_carlo(plant, ctl, x0, W0, runs=runs, seed=6, max_steps=cap, record=1, progress=ctx.progress,
+                      **ctx.checkpoint_options(f"monte_carlo_{key}"))
     s = res.summary(acc.DT)
     ctx.metric(key, round(s["mean"], 1))
     ctx.metric(f"{key}_ci95", [round(v, 1) for v in s["ci95"]])

@@ -81,21 +81,13 @@ def _lp_counts(ctx, prefix, run) -> None:
     ctx.metric(f"{prefix}_lp_failures", len(run.lp_failures))
 
 
-def _loop_checkpoint(ctx, name: str) -> dict:
-    """With ``dcoc run --checkpoint`` the closed loop ``name`` writes its checkpoint every minute, and ``--resume``
-    continues it from there (the kept LP model and do-mpc's initial guess are rebuilt at the resumed step)."""
-    opts = ctx.solve_options(f"closed_loop_{name}")
-    opts.pop("progress")
-    return opts
-
-
 def _closed_loop(ctx, station, x0, hold, max_steps, name):
     """(MPC result, exit time in days, plant) of one MPC run on the continuous-time plant."""
     horizon = max_steps + MPC["N_ub"] + MPC["alpha_lp"] + 2
     model, linear = geo_station_models(station, horizon)
     plant = station_plant(station, model, hold, horizon * station.dt)
     run = _mpc(station, linear, x0, plant, max_steps, progress=ctx.progress and max_steps > 1000,
-               **_loop_checkpoint(ctx, name))
+               **ctx.checkpoint_options(f"closed_loop_{name}"))
     return run, plant.exit_time(run.states[-1], run.exit_time) / DAY, plant
 
 
@@ -113,7 +105,7 @@ def _quadratic_year(ctx, station, steps):
                                  dt=station.dt)
     *_, runs, _ = run_closed_loop(plant, ctl, np.zeros((1, 7)), max_steps=steps, time_steps=True,
                                   progress=ctx.progress and steps > 1000, desc="quadratic MPC",
-                                  **_loop_checkpoint(ctx, "quadratic"))
+                                  **ctx.checkpoint_options("closed_loop_quadratic"))
     return runs[0]
 
 
