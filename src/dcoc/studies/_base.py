@@ -52,7 +52,7 @@ class StudyRun:
         if self.checkpoints is None:
             return {}
         self.checkpoints.mkdir(parents=True, exist_ok=True)
-        path = self.checkpoints / f"{name}.npz"
+        path = self.checkpoints / (re.sub(r"[^A-Za-z0-9_.-]", "_", name) + ".npz")
         if self.resume and path.exists():
             self.note(f"{name} was resumed from its checkpoint: its time counts the resumed part only")
         return {"checkpoint": path, "resume": self.resume}

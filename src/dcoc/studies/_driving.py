@@ -49,14 +49,15 @@ def model_metrics(ctx, problem, controller, x0, w0, *, runs: int, seed: int, max
     return mc
 
 
-def dp_policy(problem, n: int, max_iter: int, progress: bool = False):
+def dp_policy(problem, n: int, max_iter: int, progress: bool = False, **checkpoint):
     """Conventional DP (k = 1, Jacobi, V_0 = 0, eps = 0.01, as ``driving-dp``) on the grid n x n (x n_L) x 4 of the
-    driving problem (with or without the lane-change limit, as ``problem``)."""
+    driving problem (with or without the lane-change limit, as ``problem``); ``checkpoint``: the solve's checkpoint
+    keywords (:meth:`StudyRun.checkpoint_options`)."""
     from ..dp.stochastic import stochastic_value_iteration
 
     grid = driving.driving_grid(n, lane_limit=problem.n == 4)
     return stochastic_value_iteration(problem, grid, gain=1.0, eps=0.01, initial=0.0, sweep="jacobi",
-                                      max_iter=max_iter, progress=progress)
+                                      max_iter=max_iter, progress=progress, **checkpoint)
 
 
 def step_metrics(ctx, controller, suffix: str = "") -> dict:

@@ -108,7 +108,8 @@ def policy_table(ctx, cfg, problem, x0, w0) -> dict:
                               progress=ctx.progress)
         rows[name] = policy_row(mc, ep, 1e3 * float(ep.step_times.mean()) if ep.step_times.size else None)
 
-    sol = dp_policy(problem, cfg["dp_grid"], cfg["dp_max_iter"], progress=ctx.progress)
+    sol = dp_policy(problem, cfg["dp_grid"], cfg["dp_max_iter"], progress=ctx.progress,
+                    **ctx.checkpoint_options(f"values_dp_n{cfg['dp_grid']}"))
     add(f"DP (n = {cfg['dp_grid']})", sol.policy())
     adp_cfg = dict(cfg["adp"])
     (res, _), = adp_policies(problem, adp_cfg, (18, 12, 6), sets=1, lane_limit=False, progress=ctx.progress)

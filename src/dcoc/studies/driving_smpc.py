@@ -70,7 +70,8 @@ def _dp_beside(ctx, problem, x0, w0):
     """Beside it: conventional DP without the lane-change limit (the dissertation quotes its ADP, "similar for
     DP")."""
     cfg = ctx.config
-    sol = dp_policy(problem, cfg["dp_grid"], cfg["dp_max_iter"], progress=ctx.progress)
+    sol = dp_policy(problem, cfg["dp_grid"], cfg["dp_max_iter"], progress=ctx.progress,
+                    **ctx.checkpoint_options(f"values_dp_n{cfg['dp_grid']}"))
     ctx.metric("dp_iterations_no_lane_limit", sol.iterations if sol.success else None)
     ctx.metric("dp_status_no_lane_limit", sol.status)
     model_metrics(ctx, problem, sol.policy(), x0, w0, runs=cfg["dp_runs"], seed=1, max_steps=cfg["max_steps"],
