@@ -253,3 +253,37 @@ def test_a_stalled_kept_lp_is_solved_afresh_under_its_own_limit(monkeypatch):
     ctl.tau_lb0 = plain.tau_lb0 = 5
     np.testing.assert_allclose(ctl.control(x, 1), plain.control(x, 1), atol=1e-9)
     assert ctl.fallbacks >= 1 and not ctl.failures
+
+
+def test_after_a_failed_kept_lp_the_next_steps_are_solved_afresh_for_doubling_spans(monkeypatch):
+    """A kept model that fails again and again is tried at steps 0, 2, 5, 10, ... (1, 2, 4, ... fresh steps
+    between its tries), and every step still gets the control of a controller without reuse; a kept solve that
+    succeeds ends the spans."""
+    from dcoc.mathprog.solver import SolveOutcome
+    from dcoc.mpc import LPMPCController
+    import importlib
+
+    mod = importlib.import_module("dcoc.mpc.lp_mpc")
+    model = LinearDCOC(np.eye(2), [[1.0], [0.0]], Box([-1.0, 0.0], [1.0, 1.0]), Box([-0.5], [0.5]),
+                       d=[0.1, 0.0], B_abs=[[0.0], [1.0]])
+    x = np.array([0.2, 0.1])
+    plain = LPMPCController(model, 5, tau_lb0=5, weight=0.01, reuse=False)
+    ctl = LPMPCController(model, 5, tau_lb0=5, weight=0.01)
+    tried, real = [], mod._ReusedLP.solve
+    stalled = SolveOutcome(status="time_limit", message="Time limit reached", wall_time=2.0)
+    fail = [True]
+
+    def kept(self, x0, t0, N, tau_lb):
+        tried.append(t0)
+        return (stalled, None, None) if fail[0] else real(self, x0, t0, N, tau_lb)
+
+    monkeypatch.setattr(mod._ReusedLP, "solve", kept)
+    for t in range(12):
+        ctl.tau_lb0 = plain.tau_lb0 = 5
+        np.testing.assert_allclose(ctl.control(x, t), plain.control(x, t), atol=1e-9)
+    assert sorted(set(tried)) == [0, 2, 5, 10]
+    fail[0] = False
+    for t in range(12, 40):
+        ctl.control(x, t)
+    # after the try at 10, 8 fresh steps; the try at 19 succeeds and the kept model serves every step after it
+    assert sorted(set(tried)) == [0, 2, 5, 10] + list(range(19, 40)) and ctl.fresh_steps == 0

@@ -12,6 +12,11 @@ Model reuse (``reuse=True``): one HiGHS model of LP (3.19) with a horizon cap is
 between the LPs of a step; only bounds and costs change (x0 and d_t in the dynamics rows, tau_lb and N through
 the bounds and costs of e_t and the rows of G), and HiGHS warm-starts from its last basis. The cap doubles
 when N outgrows it. It needs A_t, B_t, G and U constant in t (d_t may vary); otherwise every LP is rebuilt.
+A kept solve that fails (not optimal, or past ``reuse_time_limit``) is solved again on a fresh model, and the next
+steps build their LPs afresh before the kept model is tried again: 1 step after one failure, then 2, 4, ... up to
+:data:`MAX_FRESH_STEPS` while its tries keep failing. HiGHS can stall on the kept model for a whole regime of a
+run (the GEO year with all fuel spent, where LP (3.19) is degenerate: a stall at every step, measured), and the
+fresh model solves the same LPs in seconds.
 """
 
 from __future__ import annotations
@@ -28,7 +33,9 @@ from ..mathprog.solver import INF, HighsSolver
 from ..result import Status
 from ..validation import check_int
 
-__all__ = ["lp_mpc", "LPMPCController", "MPCResult"]
+__all__ = ["lp_mpc", "LPMPCController", "MPCResult", "MAX_FRESH_STEPS"]
+
+MAX_FRESH_STEPS = 256  # the longest run of steps solved on fresh models after the kept model failed
 
 
 @dataclass(kw_only=True, repr=False)
@@ -128,6 +135,7 @@ class LPMPCController(StatefulController):
     def reset(self, x0=None, w0=None, t0: int = 0) -> None:
         """Start a run from x0 (the first tau_lb,0 is tau(x0, {0}) unless given)."""
         self.reused = None
+        self.fresh_until, self.fresh_steps = 0, 0  # steps before t = fresh_until build their LPs afresh
         self.lps, self.recoveries, self.infeasible, self.fallbacks = [], 0, 0, 0
         self.failures: list[tuple[int, str]] = []
         self.tau_lb0 = None
@@ -142,8 +150,8 @@ class LPMPCController(StatefulController):
         """The run's state for a closed-loop checkpoint (:mod:`dcoc.closed_loop_checkpoint`): the warm start
         tau_lb,0 and the counters. The kept HiGHS model is not in it: a resumed run builds it afresh."""
         return {"tau_lb0": self.tau_lb0, "lps": [int(c) for c in self.lps], "recoveries": self.recoveries,
-                "infeasible": self.infeasible, "fallbacks": self.fallbacks,
-                "failures": [[int(t), str(m)] for t, m in self.failures]}
+                "infeasible": self.infeasible, "fallbacks": self.fallbacks, "fresh_until": self.fresh_until,
+                "fresh_steps": self.fresh_steps, "failures": [[int(t), str(m)] for t, m in self.failures]}
 
     def restore_state(self, state: dict) -> None:
         """Continue from :meth:`checkpoint_state`'s data (with a fresh kept model)."""
@@ -152,6 +160,7 @@ class LPMPCController(StatefulController):
         self.lps = [int(c) for c in state["lps"]]
         self.recoveries, self.infeasible = int(state["recoveries"]), int(state["infeasible"])
         self.fallbacks = int(state["fallbacks"])
+        self.fresh_until, self.fresh_steps = int(state.get("fresh_until", 0)), int(state.get("fresh_steps", 0))
         self.failures = [(int(t), str(m)) for t, m in state["failures"]]
 
 
@@ -198,15 +207,18 @@ class LPMPCController(StatefulController):
         return prog.controls(out.x)[0]
 
     def _solve(self, x, t, N, tau_lb):
-        if not self.reuse:
+        if not self.reuse or t < self.fresh_until:
             return _rebuilt_lp(self.ctrl, x, t, N, tau_lb, self.weight, self.solver)
         if self.reused is None or N > self.reused.cap:
             self.reused = _ReusedLP(self.ctrl, x, t, N + 2 * self.alpha, self.weight, self.reuse_time_limit)
         out, U, info = self.reused.solve(x, t, N, tau_lb)
-        if U is None and out.status != Status.INFEASIBLE:  # numerical trouble: solve afresh
-            self.fallbacks += 1
+        if U is None and out.status != Status.INFEASIBLE:  # numerical trouble or a stall: solve afresh, and the
+            self.fallbacks += 1                            # next steps too (module docstring)
             self.reused = None
-            out, U, info = _rebuilt_lp(self.ctrl, x, t, N, tau_lb, self.weight, self.solver)
+            self.fresh_steps = min(2 * self.fresh_steps, MAX_FRESH_STEPS) if self.fresh_steps else 1
+            self.fresh_until = t + 1 + self.fresh_steps
+            return _rebuilt_lp(self.ctrl, x, t, N, tau_lb, self.weight, self.solver)
+        self.fresh_steps = 0
         return out, U, info
 
 
