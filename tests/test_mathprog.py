@@ -287,3 +287,34 @@ def test_after_a_failed_kept_lp_the_next_steps_are_solved_afresh_for_doubling_sp
         ctl.control(x, t)
     # after the try at 10, 8 fresh steps; the try at 19 succeeds and the kept model serves every step after it
     assert sorted(set(tried)) == [0, 2, 5, 10] + list(range(19, 40)) and ctl.fresh_steps == 0
+
+
+def test_a_kept_lp_that_stalls_only_when_warm_started_is_still_tried_ever_more_rarely(monkeypatch):
+    """As measured on the GEO year with all fuel spent: each rebuilt kept model solves its first (cold) LP and
+    stalls on the next; its first solves do not end the doubling spans of fresh steps."""
+    from dcoc.mathprog.solver import SolveOutcome
+    from dcoc.mpc import LPMPCController
+    import importlib
+
+    mod = importlib.import_module("dcoc.mpc.lp_mpc")
+    model = LinearDCOC(np.eye(2), [[1.0], [0.0]], Box([-1.0, 0.0], [1.0, 1.0]), Box([-0.5], [0.5]),
+                       d=[0.1, 0.0], B_abs=[[0.0], [1.0]])
+    x = np.array([0.2, 0.1])
+    ctl = LPMPCController(model, 5, tau_lb0=5, weight=0.01)
+    warm, real = [], mod._ReusedLP.solve
+    stalled = SolveOutcome(status="time_limit", message="Time limit reached", wall_time=2.0)
+
+    def kept(self, x0, t0, N, tau_lb):
+        if self.solves == 0:
+            return real(self, x0, t0, N, tau_lb)
+        warm.append(t0)
+        self.solves += 1
+        return stalled, None, None
+
+    monkeypatch.setattr(mod._ReusedLP, "solve", kept)
+    for t in range(60):
+        ctl.tau_lb0 = 5
+        ctl.control(x, t)
+    assert len(set(warm)) <= 6 and np.all(np.diff(sorted(set(warm))) >= 1)
+    gaps = np.diff(sorted(set(warm)))
+    assert np.all(gaps[1:] > gaps[:-1])  # ever longer spans between the stalls

@@ -14,7 +14,8 @@ the bounds and costs of e_t and the rows of G), and HiGHS warm-starts from its l
 when N outgrows it. It needs A_t, B_t, G and U constant in t (d_t may vary); otherwise every LP is rebuilt.
 A kept solve that fails (not optimal, or past ``reuse_time_limit``) is solved again on a fresh model, and the next
 steps build their LPs afresh before the kept model is tried again: 1 step after one failure, then 2, 4, ... up to
-:data:`MAX_FRESH_STEPS` while its tries keep failing. HiGHS can stall on the kept model for a whole regime of a
+:data:`MAX_FRESH_STEPS` while its tries keep failing (until one of its warm-started solves succeeds; a rebuilt
+kept model's first, cold solve does not count). HiGHS can stall on the kept model for a whole regime of a
 run (the GEO year with all fuel spent, where LP (3.19) is degenerate: a stall at every step, measured), and the
 fresh model solves the same LPs in seconds.
 """
@@ -66,6 +67,7 @@ class _ReusedLP:
         self.prog = build_program(model, x0, cap, 1, "lp", t0=t0, weight=weight)
         self.solver = HighsSolver(time_limit=time_limit)
         self.solver.load(self.prog)
+        self.solves = 0  # the first is a cold solve; the later ones warm-start from the last basis
         p = self.prog
         self.e0 = p.e_slice().start
         s = model.step_data(0)
@@ -87,6 +89,7 @@ class _ReusedLP:
         if p.mono_start >= 0:
             sol.change_row_bounds(p.mono_start + np.arange(self.cap - 1), -INF, np.where(t[1:] <= N, 0.0, INF))
         out = sol.resolve()
+        self.solves += 1
         if not out.has_solution or out.status != Status.OPTIMAL:  # a time limit's feasible point included: solve
             return out, None, None                                  # afresh (the caller's fallback)
         e = out.x[self.e0:self.e0 + self.cap][:N]
@@ -218,7 +221,8 @@ class LPMPCController(StatefulController):
             self.fresh_steps = min(2 * self.fresh_steps, MAX_FRESH_STEPS) if self.fresh_steps else 1
             self.fresh_until = t + 1 + self.fresh_steps
             return _rebuilt_lp(self.ctrl, x, t, N, tau_lb, self.weight, self.solver)
-        self.fresh_steps = 0
+        if self.reused.solves > 1:  # a warm-started solve went through (the stalls come there, not in the first)
+            self.fresh_steps = 0
         return out, U, info
 
 
