@@ -230,7 +230,8 @@ def test_a_time_limit_holds_for_each_solve_of_a_kept_model():
 
 
 def test_a_stalled_kept_lp_is_solved_afresh_under_its_own_limit(monkeypatch):
-    """The kept model of LP (3.19) runs under reuse_time_limit, fresh ones under time_limit; a kept solve that ends
+    """The kept model of LP (3.19) runs its warm-started solves under reuse_time_limit, fresh ones (and its own
+    first, cold solve) under time_limit; a kept solve that ends
     at its limit (a stall) is replaced by a fresh solve, which gives the control a controller without reuse gives."""
     from dcoc.mathprog.solver import SolveOutcome
     from dcoc.mpc import LPMPCController
@@ -245,8 +246,10 @@ def test_a_stalled_kept_lp_is_solved_afresh_under_its_own_limit(monkeypatch):
     plain.reset(x)
     ctl = LPMPCController(model, 5, tau_lb0=5, weight=0.01, time_limit=50.0, reuse_time_limit=2.0)
     ctl.reset(x)
-    ctl.control(x, 0)  # builds the kept model
-    assert ctl.reused.solver.time_limit == 2.0 and ctl.solver.time_limit == 50.0
+    ctl.control(x, 0)  # builds the kept model: its first solve is cold, under the fresh LPs' limit
+    assert ctl.reused.limits == (50.0, 2.0) and ctl.solver.time_limit == 50.0
+    ctl.control(x, 1)
+    assert ctl.reused.solves > 1 and ctl.reused.solver.time_limit == 2.0  # the warm-started ones under their own
     stalled = SolveOutcome(status="time_limit", message="Time limit reached (no feasible point found)",
                            wall_time=2.0)
     monkeypatch.setattr(lp_mpc_module._ReusedLP, "solve", lambda self, *a: (stalled, None, None))

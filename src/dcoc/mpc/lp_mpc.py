@@ -62,10 +62,11 @@ class MPCResult(Trajectory):
 class _ReusedLP:
     """LP (3.19) for horizons up to a cap, kept in one HiGHS model; only bounds and costs change."""
 
-    def __init__(self, model: LinearDCOC, x0, t0: int, cap: int, weight: float, time_limit):
+    def __init__(self, model: LinearDCOC, x0, t0: int, cap: int, weight: float, cold_limit, warm_limit):
         self.model, self.weight, self.cap = model, weight, cap
         self.prog = build_program(model, x0, cap, 1, "lp", t0=t0, weight=weight)
-        self.solver = HighsSolver(time_limit=time_limit)
+        self.limits = (cold_limit, warm_limit)  # the first solve is cold (a fresh LP's limit), the later ones warm
+        self.solver = HighsSolver(time_limit=cold_limit)
         self.solver.load(self.prog)
         self.solves = 0  # the first is a cold solve; the later ones warm-start from the last basis
         p = self.prog
@@ -88,6 +89,7 @@ class _ReusedLP:
         sol.change_row_bounds(srows, -INF, np.where(np.repeat(t <= N, self.m), np.tile(self.bs, self.cap), INF))
         if p.mono_start >= 0:
             sol.change_row_bounds(p.mono_start + np.arange(self.cap - 1), -INF, np.where(t[1:] <= N, 0.0, INF))
+        sol.time_limit = self.limits[self.solves > 0]
         out = sol.resolve()
         self.solves += 1
         if not out.has_solution or out.status != Status.OPTIMAL:  # a time limit's feasible point included: solve
@@ -116,9 +118,9 @@ class LPMPCController(StatefulController):
     reuse : keep one HiGHS model between steps (see the module docstring).
     time_limit : HiGHS's limit in seconds on each LP built afresh (None: none); past it the step takes the recovery
         LP (3.20), counted in ``failures``.
-    reuse_time_limit : the limit on each solve of the kept model (default ``time_limit``): a warm-started solve
-        takes a fraction of a fresh one, so a kept model that runs past a short limit has stalled and is replaced
-        by a fresh one (counted in ``fallbacks``).
+    reuse_time_limit : the limit on each warm-started solve of the kept model (default ``time_limit``; its first,
+        cold solve has ``time_limit``): a warm-started solve takes a fraction of a fresh one, so a kept model that
+        runs past a short limit has stalled and is replaced by a fresh one (counted in ``fallbacks``).
     """
 
 
@@ -213,7 +215,8 @@ class LPMPCController(StatefulController):
         if not self.reuse or t < self.fresh_until:
             return _rebuilt_lp(self.ctrl, x, t, N, tau_lb, self.weight, self.solver)
         if self.reused is None or N > self.reused.cap:
-            self.reused = _ReusedLP(self.ctrl, x, t, N + 2 * self.alpha, self.weight, self.reuse_time_limit)
+            self.reused = _ReusedLP(self.ctrl, x, t, N + 2 * self.alpha, self.weight, self.time_limit,
+                                    self.reuse_time_limit)
         out, U, info = self.reused.solve(x, t, N, tau_lb)
         if U is None and out.status != Status.INFEASIBLE:  # numerical trouble or a stall: solve afresh, and the
             self.fallbacks += 1                            # next steps too (module docstring)

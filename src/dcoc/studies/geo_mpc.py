@@ -42,14 +42,16 @@ REFERENCE = {"nlp_exit_steps": 415, "mpc_dt_exit_steps": 415, "mpc_ct_exit_days"
 # the quadratic-cost baseline (do-mpc): Q on the position scaled by the window, R on the thrust scaled by F_th, equal
 # weight at the edge of the window and at full thrust; 48 steps (6.7 h) of horizon; G soft
 QUADRATIC = {"horizon": 48, "q_position": "1 / r_max^2", "r_thrust": "1 / F_th^2", "soft_penalty": 1e4}
-# lp_time_limit_s / reuse_time_limit_s: HiGHS's limits on each fresh LP and on each solve of the kept one (not
-# printed): the kept model of LP (3.19) stalled for more than 20 minutes at step 45 of MPC-Continuous-Time (highspy
-# 1.16.1; the same LP solves in seconds on a fresh model, which the controller then builds). A warm-started solve
-# takes well under a second, a fresh one seconds (the first step's ten up to 191 s together, with five jobs on two
-# cores); the limits are wall-clock time, so they stay far above that, and an LP past 300 s could not serve the
-# 500-s sampling period anyway
+# lp_time_limit_s / reuse_time_limit_s: HiGHS's limits on each fresh (or cold) LP and on each warm-started solve
+# of the kept one (not printed): the kept model of LP (3.19) stalled for more than 20 minutes at step 45 of
+# MPC-Continuous-Time (highspy 1.16.1; the same LP solves in seconds on a fresh model, which the controller then
+# builds), and at every few steps of the one-year run once all fuel was spent. A warm-started solve takes 0.02-0.1 s
+# here (three LPs a step: 0.07-0.1 s a step with four jobs on the two cores), a fresh one up to seconds (the first
+# step's ten up to 191 s together, with five jobs on two cores); the limits are wall-clock time, so they stay far
+# above that (a warm solve cut short costs a fresh solve, which gives the same optimum), and an LP past 300 s could
+# not serve the 500-s sampling period anyway
 MPC = {"alpha_lp": 30, "N_ub": 600, "N_recover": 5, "tau_lb0": 300, "weight": 0.005, "lp_time_limit_s": 300.0,
-       "reuse_time_limit_s": 30.0}
+       "reuse_time_limit_s": 3.0}
 ODE = {"method": "DOP853", "rtol": 1e-9, "atol": 1e-9}
 # the study's parts, each a set of keys; ``dcoc run geo-mpc --set 'parts=["one_year"]'`` runs some of them alone
 PARTS = ("continuous", "onoff_x0_zero", "one_year", "window_0.05deg", "quadratic")
