@@ -11,7 +11,7 @@ tau_lb from Algorithm 3.1 (alpha = 30, same w) on the linear model (:func:`dcoc.
 
 Reading of "one_year_dv_ms": the on/off MPC is run for 365 days in the +-0.01 deg window with the printed budget
 Delta v_max = 51.7 m/s (``one_year_fuel_ms``); the key is the Delta v it has used when the year ends (or when it
-leaves G first, ``one_year_days_simulated`` < 365). The quadratic-cost MPC does not know the budget; it runs the
+leaves G first: ``one_year_days_simulated``, whose target is the printed "one year", 365 days). The quadratic-cost MPC does not know the budget; it runs the
 year with fuel that does not run out (``quadratic_fuel_ms``) and its key is the Delta v it used.
 
 Measured (2-core machine, the parts run side by side with ``--set 'parts=[...]'``): the quadratic-cost MPC of
@@ -19,7 +19,13 @@ Measured (2-core machine, the parts run side by side with ``--set 'parts=[...]'`
 (with fuel that never binds) and the 61 m/s the dissertation quotes from its reference [80]. Its weights (equal at
 the window's edge and at full thrust) are not tuned for fuel; [80]'s are not printed, so the comparison shows this
 tuning, not the best a quadratic cost can do. The on/off run from x0 = 0 with 10 m/s leaves G after 84.91 days (85
-printed); Figure 3.5 shows it spend its fuel by day 81 and drift out.
+printed); Figure 3.5 shows it spend its fuel by day 81 and drift out. With the printed 51.7 m/s the budget is
+spent by day 360.3 of the +-0.01 deg year (its recorded Delta v reaches 51.7 at step 62,257) and the satellite
+leaves G after 363.52 days; in the +-0.05 deg window after 407.26 days (420 printed). Both runs spend the fuel
+1-3 % sooner than the dissertation's, alike in both windows; the perturbations depend on the epoch, which is not
+printed (:attr:`GeoStation.epoch`), and the Sun's and Moon's pull across the orbit plane, which drives most of
+the Delta v, varies with it; an epoch sweep was not run. In both runs the last step, in the recovery LP (3.20) with
+no fuel left, thrusts and so leaves G through Delta v a few steps (under 0.02 days) before the position would.
 """
 
 from __future__ import annotations
@@ -38,7 +44,8 @@ DAY = 86400.0
 REFERENCE = {"nlp_exit_steps": 415, "mpc_dt_exit_steps": 415, "mpc_ct_exit_days": 2.92, "nlp_solve_s": 3180,
              "mpc_step_mean_s": 1.4, "mpc_step_worst_s": 16, "onoff_ct_exit_days": 2.92,
              "onoff_x0_zero_10ms_exit_days": 85, "onoff_step_mean_s": 11.2, "onoff_step_worst_s": 63.3,
-             "one_year_dv_ms": 51.7, "window_0.05deg_exit_days": 420, "quadratic_mpc_one_year_dv_ms": 61}
+             "one_year_dv_ms": 51.7, "one_year_days_simulated": 365, "window_0.05deg_exit_days": 420,
+             "quadratic_mpc_one_year_dv_ms": 61}
 # the quadratic-cost baseline (do-mpc): Q on the position scaled by the window, R on the thrust scaled by F_th, equal
 # weight at the edge of the window and at full thrust; 48 steps (6.7 h) of horizon; G soft
 QUADRATIC = {"horizon": 48, "q_position": "1 / r_max^2", "r_thrust": "1 / F_th^2", "soft_penalty": 1e4}
@@ -126,6 +133,11 @@ def run(ctx: StudyRun) -> None:
     ctx.part("one_year", _one_year, ctx, cfg["one_year_fuel_ms"], year_steps)
     ctx.part("window_0.05deg", _wide_window, ctx, long_steps)
     ctx.part("quadratic", _quadratic_part, ctx, cfg["quadratic_fuel_ms"], year_steps)
+    days = ctx.metrics.get("one_year_days_simulated")
+    if not ctx.quick and days is not None and days < 365:
+        ctx.note(f"one_year_dv_ms: the run left G after {days:.2f} days, before the year ended, with "
+                 f"{ctx.metrics['one_year_dv_ms']:.2f} of the {cfg['one_year_fuel_ms']} m/s spent: the budget did "
+                 f"not last the year here")
     if ctx.quick:
         ctx.note(f"quick mode: the MPC runs stop after {steps} steps and the long on/off runs after "
                  f"{long_steps} steps, so their exit times and Delta v are of those short runs")
