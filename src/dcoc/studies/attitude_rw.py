@@ -7,6 +7,17 @@ discrete-time nonlinear model (MPC-Discrete-Time) and on the continuous-time mod
 Settings as printed: dt = 2 s, G (3.46), G~ (3.45) for the MPC, x0 (3.47), |u_i| <= 4 rad/s^2, N_ub = 200,
 N_add = 25 (alpha), N_recover = 5, tau_lb,0 = 100, w = 0.005 (and 0.001 for three wheels). The nonlinear programs
 take N and tau_lb from Algorithm 3.1 (alpha = 25) on the linear model (:func:`dcoc.mathprog.nlp_iter`).
+
+Readings of the differences (measured): two wheels, NLP 115 against 122: NLP (3.17) is not convex and IPOPT's
+local optimum depends on tau_lb (solved directly with N = tau_lb + 25: tau_lb = 100 gives 122, 110 gives 110, 115
+gives 115, 120 gives 120, 125 is infeasible); ``nlp_iter`` starts at the LP-iter's exit time (115), as the end of
+Section 3.2.2 describes, and lands there; for three wheels the same rule gives 220 (216 printed). Three wheels, MPC
+146 / 155 (w = 0.005 / 0.001) against 209 / 213: with the linear model as its own plant the MPC already exits at
+178 (w = 0.001; tau_lb,0 = 50 / 100 / 150 give 180 / 178 / 176) where Algorithm 3.1 reaches 194, so the LP's
+answer depends on the path of tau_lb; on the nonlinear plant the runs end on the wheel-3 saturation row together
+with the tightened theta row: (3.19) has one eps_t for all rows, so once eps_t > 0 is needed for theta the other
+rows may take up to eps_t at no cost, and the wheel rows have no tightening margin. Which rows absorb it is decided
+by the LP's degeneracy (HiGHS here, the Hybrid Toolbox's lpsol there); it is not tuned away.
 """
 
 from __future__ import annotations
