@@ -166,6 +166,54 @@ def test_sumo_closed_loop_and_commands():
         driving.driving_problem(calibration="file.json")
 
 
+def test_sumo_episodes_stopped_and_resumed_from_their_checkpoint(tmp_path):
+    """Each finished episode is kept; a call stopped inside an episode resumes at it, with the results (and the
+    controller's declared state) of the uninterrupted call; a checkpoint of another call is refused."""
+    from dcoc.io import SolutionFileError
+
+    pr = driving.driving_problem(lane_limit=False)
+
+    class Weave:
+        """Changes lane every 7th step and counts its calls in a declared state; stops at call ``stop_at``."""
+
+        def __init__(self, stop_at=None):
+            self.calls, self.made, self.stop_at = 0, 0, stop_at  # calls: declared (restored); made: by this object
+
+        def __call__(self, x, t, w):
+            self.calls += 1
+            self.made += 1
+            if self.calls == self.stop_at:
+                raise KeyboardInterrupt
+            return np.tile([0.0, float(t[0] % 7 == 6)], (len(x), 1))
+
+        def checkpoint_state(self):
+            return {"calls": self.calls}
+
+        def restore_state(self, state):
+            self.calls = state["calls"]
+
+    kw = dict(episodes=3, seed=1000, max_steps=20)
+    whole_ctl = Weave()
+    whole = sumo_closed_loop(pr, whole_ctl, **kw)
+    assert whole.lane_changes.sum() > 0 and whole.exit_times[0] > 0
+    path = tmp_path / "sumo.npz"
+    first = int(whole.exit_times[0])  # steps of the first episode (dt = 1 s)
+    with pytest.raises(KeyboardInterrupt):  # inside a later episode
+        sumo_closed_loop(pr, Weave(stop_at=first + 3), checkpoint=path, **kw)
+    again_ctl = Weave()
+    again = sumo_closed_loop(pr, again_ctl, checkpoint=path, resume=True, **kw)
+    for name in ("exit_times", "censored", "lane_changes", "mean_abs_accel"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(whole, name))
+    assert again.exit_reasons == whole.exit_reasons and len(again.step_times) == len(whole.step_times)
+    # the first two episodes (7 + 2 steps) had ended before the stop: only the third is run again
+    assert again_ctl.made == whole_ctl.calls - first - int(whole.exit_times[1])
+    assert again_ctl.calls == whole_ctl.calls  # its state too
+    with pytest.raises(SolutionFileError, match="another call"):
+        sumo_closed_loop(pr, Weave(), checkpoint=path, resume=True, episodes=3, seed=1000, max_steps=21)
+    with pytest.raises(ValueError, match="resume=True needs a checkpoint"):
+        sumo_closed_loop(pr, Weave(), resume=True, **kw)
+
+
 @pytest.mark.slow
 def test_shipped_calibration_regenerates_bit_for_bit():
     cal = driving.load_calibration()

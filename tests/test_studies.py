@@ -142,7 +142,7 @@ def test_an_interrupted_study_run_resumes_from_its_checkpoints(tmp_path, capsys)
         args = ["run", "_resumable", "--no-progress", "--out", str(out)]
         assert main(args + ["--checkpoint"]) == 130
         assert "--resume continues" in capsys.readouterr().err
-        assert not (out / "results.json").exists() and (out / "checkpoints" / "values.npz").exists()
+        assert not (out / "results.json").exists() and len(list((out / "checkpoints").glob("values-*.npz"))) == 1
         cut["at"], cut["seen"] = None, []
         assert main(args + ["--resume"]) == 0
         res = json.loads((out / "results.json").read_text())
@@ -150,6 +150,20 @@ def test_an_interrupted_study_run_resumes_from_its_checkpoints(tmp_path, capsys)
         assert any("resumed from its checkpoint" in n for n in res["notes"])
     finally:
         REGISTRY.pop("_resumable")
+
+
+def test_checkpoints_of_other_settings_are_other_files(tmp_path):
+    """A long computation's checkpoint is named with a digest of the run's settings, so a run with other --set
+    values (another policy behind the same controller type) starts afresh instead of resuming another's runs."""
+    from dcoc.studies._base import StudyRun
+
+    def path(**config):
+        return StudyRun(quick=False, out=tmp_path, config=config, checkpoints=tmp_path / "ck").checkpoint_options(
+            "mc")["checkpoint"]
+
+    assert path(runs=10) == path(runs=10) and path(runs=10) != path(runs=20)
+    assert path(runs=10, parts=["a"]) == path(runs=10, parts=["b"])  # which parts run does not count
+    assert StudyRun(quick=False, out=tmp_path, config={}).checkpoint_options("mc") == {}
 
 
 def test_an_interrupted_run_keeps_its_finished_parts(tmp_path, capsys):

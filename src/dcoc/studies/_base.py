@@ -3,6 +3,7 @@ a printed table of our numbers beside the dissertation's."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -45,6 +46,12 @@ class StudyRun:
         :meth:`checkpoint_options`."""
         return {"progress": self.progress, **self.checkpoint_options(name)}
 
+    def _stamp(self) -> dict:
+        """What a run's numbers depend on (its checkpoints are kept for it): the version and the settings, not
+        which parts run."""
+        return {"version": __version__, "config": _plain({k: v for k, v in self.config.items() if k != "parts"}),
+                "quick": self.quick}
+
     def checkpoint_options(self, name: str) -> dict:
         """With ``dcoc run --checkpoint`` or ``--resume``, the checkpoint keywords of the long computation
         ``name`` (a solve, a closed loop, a Monte Carlo): CHECKPOINTS/NAME.npz, continued where one is there;
@@ -52,7 +59,10 @@ class StudyRun:
         if self.checkpoints is None:
             return {}
         self.checkpoints.mkdir(parents=True, exist_ok=True)
-        path = self.checkpoints / (re.sub(r"[^A-Za-z0-9_.-]", "_", name) + ".npz")
+        # the name carries a digest of the run's settings: a closed loop's checkpoint knows its initial states and
+        # its controller's type, not the policy itself, so a run with other --set values must not find it
+        digest = hashlib.sha256(json.dumps(self._stamp(), sort_keys=True).encode()).hexdigest()[:10]
+        path = self.checkpoints / f"{re.sub(r'[^A-Za-z0-9_.-]', '_', name)}-{digest}.npz"
         if self.resume and path.exists():
             self.note(f"{name} was resumed from its checkpoint: its time counts the resumed part only")
         return {"checkpoint": path, "resume": self.resume}
@@ -74,9 +84,7 @@ class StudyRun:
             return None
         file = re.sub(r"[^A-Za-z0-9_.-]", "_", name.replace(":", "--"))
         path = None if self.checkpoints is None else self.checkpoints / f"part-{file}.json"
-        # what the part's numbers depend on: not on which other parts run
-        stamp = {"version": __version__, "config": _plain({k: v for k, v in self.config.items() if k != "parts"}),
-                 "quick": self.quick}
+        stamp = self._stamp()
         if path is not None and self.resume and path.exists():
             from ..io import SolutionFileError
 

@@ -76,7 +76,8 @@ def sumo_metrics(ctx, problem, controller, *, episodes: int, max_steps: int, suf
     sumo_mean_exit_s, its interval, censored, lane-change period, mean |a|, exit reasons (keys with ``suffix``)."""
     from ..traffic import sumo_closed_loop
 
-    ep = sumo_closed_loop(problem, controller, episodes=episodes, seed=1000, max_steps=max_steps, progress=progress)
+    ep = sumo_closed_loop(problem, controller, episodes=episodes, seed=1000, max_steps=max_steps, progress=progress,
+                          **ctx.checkpoint_options(f"sumo_episodes{suffix}"))
     ctx.metric(f"sumo_mean_exit_s{suffix}", round(ep.mean, 2))
     ctx.metric(f"sumo_mean_exit_ci95_s{suffix}", [round(v, 2) for v in ep.ci95()])
     ctx.metric(f"sumo_censored{suffix}", int(ep.censored.sum()))

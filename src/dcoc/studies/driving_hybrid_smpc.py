@@ -105,7 +105,7 @@ def policy_table(ctx, cfg, problem, x0, w0) -> dict:
         mc = monte_carlo(problem, policy, x0, w0, runs=runs, seed=3, max_steps=cfg["max_steps"], record=runs,
                          progress=ctx.progress, **ctx.checkpoint_options(f"monte_carlo_table_{name}"))
         ep = sumo_closed_loop(problem, policy, episodes=eps, seed=1000, max_steps=cfg["sumo_max_steps"],
-                              progress=ctx.progress)
+                              progress=ctx.progress, **ctx.checkpoint_options(f"sumo_table_{name}"))
         rows[name] = policy_row(mc, ep, 1e3 * float(ep.step_times.mean()) if ep.step_times.size else None)
 
     sol = dp_policy(problem, cfg["dp_grid"], cfg["dp_max_iter"], progress=ctx.progress,

@@ -7,8 +7,10 @@ model's Monte Carlo is the model error, measured."""
 
 from __future__ import annotations
 
+import json
 import time
-from dataclasses import dataclass
+import warnings
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -49,6 +51,55 @@ class SumoEpisodes:
         return float(self.exit_times.sum() / n) if n else None
 
 
+class _EpisodeCheckpoint:
+    """The finished episodes of a :func:`sumo_closed_loop` call, each written (atomically) as it ends, with the
+    controller's declared state; refused by a call of another problem, controller, horizon or traffic."""
+
+    FORMAT = "dcoc-sumo-episodes-1"
+
+    def __init__(self, path, problem, controller, max_steps, L_max, settings):
+        from ..checkpoint_files import check_checkpoint_path
+
+        check_checkpoint_path(path)
+        self.path, self.controller, self.episodes = path, controller, {}
+        traffic = asdict(settings) if settings is not None else "default"
+        self.signature = json.loads(json.dumps({"problem": problem.fingerprint(), "controller": type(
+            controller).__name__, "max_steps": int(max_steps), "L_max": float(L_max), "traffic": traffic},
+            default=str))
+
+    def read(self) -> dict:
+        import os
+
+        from ..io import SolutionFileError
+
+        if not os.path.exists(self.path):
+            return {}
+        try:
+            with np.load(self.path, allow_pickle=False) as z:
+                meta = json.loads(str(z["meta"]))
+            ok = meta.get("format") == self.FORMAT
+        except Exception as exc:  # truncated or damaged files fail in many ways inside zipfile / zlib / json
+            raise SolutionFileError(f"checkpoint {self.path} cannot be read as SUMO episodes: "
+                                    f"{type(exc).__name__}: {exc}") from None
+        if not ok or meta.get("signature") != self.signature:
+            raise SolutionFileError(f"checkpoint {self.path} holds the episodes of another call (problem, "
+                                    f"controller, max_steps, L_max or traffic differ)")
+        self.episodes = {int(k): v for k, v in meta["episodes"].items()}
+        if "controller" in meta:
+            self.controller.restore_state(meta["controller"])
+        return self.episodes
+
+    def add(self, seed: int, result: dict, step_times) -> None:
+        from ..checkpoint_files import savez_atomic
+
+        self.episodes[seed] = {**result, "steps": [float(v) for v in step_times]}
+        meta = {"format": self.FORMAT, "signature": self.signature,
+                "episodes": {str(k): v for k, v in self.episodes.items()}}
+        if hasattr(self.controller, "checkpoint_state"):
+            meta["controller"] = self.controller.checkpoint_state()
+        savez_atomic(self.path, meta=json.dumps(meta))
+
+
 def _reason(x: np.ndarray) -> str:
     if x[0] < 0.5 * x[2]:
         return "T_g,c < 0.5 s"
@@ -57,9 +108,10 @@ def _reason(x: np.ndarray) -> str:
     return "speed limit"
 
 
-def _episodes(seeds, *, problem, controller, max_steps, L_max, settings, tick=None):
+def _episodes(seeds, *, problem, controller, max_steps, L_max, settings, tick=None, done=None):
     """The episodes of ``seeds`` in one :class:`TrafficSimulation`: their results by name, the controller's step
-    times, and the controller if it records its steps (a copy on a Dask worker, merged by the caller)."""
+    times, and the controller if it records its steps (a copy on a Dask worker, merged by the caller).
+    ``done(seed, result, step_times)`` is called after each episode (the checkpoint's writer)."""
     lane_limit = problem.n == 4
     reset = getattr(controller, "reset", None)
     out = {k: [] for k in ("t", "c", "lc", "a", "why")}
@@ -94,6 +146,8 @@ def _episodes(seeds, *, problem, controller, max_steps, L_max, settings, tick=No
             out["lc"].append(n_lc)
             out["a"].append(float(np.mean(acc)) if acc else 0.0)
             out["why"].append(why or "censored")
+            if done is not None:
+                done(int(seed), {k: v[-1] for k, v in out.items()}, steps[len(steps) - len(acc):])
             if tick is not None:
                 tick.update(1)
     return out, steps, (controller if callable(getattr(controller, "merge", None)) else None)
@@ -101,10 +155,12 @@ def _episodes(seeds, *, problem, controller, max_steps, L_max, settings, tick=No
 
 def sumo_closed_loop(problem: StochasticProblem, controller, *, episodes: int = 10, seed: int = 0,
                      max_steps: int = 3000, L_max: float = L_MAX, settings: TrafficSettings | None = None,
-                     progress: bool = False) -> SumoEpisodes:
+                     progress: bool = False, checkpoint=None, resume: bool = False) -> SumoEpisodes:
     """Run ``controller`` for ``episodes`` seeded SUMO episodes (seeds seed, seed + 1, ...). Inside
     :func:`dcoc.parallel.use_cluster` the episodes go to the workers in batches (each worker runs its own SUMO),
-    with the same results: an episode depends only on its seed."""
+    with the same results: an episode depends only on its seed. ``checkpoint`` (a local run): a .npz file where
+    each finished episode is kept (with the controller's ``checkpoint_state()``, e.g. an SMPC's step records);
+    with ``resume`` the episodes found there are not run again."""
     if not isinstance(problem, StochasticProblem) or problem.n not in (3, 4):
         raise TypeError("problem must be the driving problem of dcoc.models.driving (a StochasticProblem with "
                         f"x = [s_c, s_o, v_m(, L)]), got {problem!r}")
@@ -116,10 +172,25 @@ def sumo_closed_loop(problem: StochasticProblem, controller, *, episodes: int = 
     seeds = np.arange(seed, seed + episodes)
     executor = current_executor()
     t0 = time.perf_counter()
-    if executor.name == "local" or episodes < 2:
+    if resume and checkpoint is None:
+        raise ValueError("resume=True needs a checkpoint path")
+    if checkpoint is not None and (executor.name == "local" or episodes < 2):
+        ck = _EpisodeCheckpoint(checkpoint, problem, controller, max_steps, L_max, settings)
+        kept = ck.read() if resume else {}
+        left = [int(s) for s in seeds if int(s) not in kept]
+        with progress_bar(episodes, enabled=progress, desc="SUMO episodes") as bar:
+            bar.update(episodes - len(left))
+            _episodes(left, tick=bar, done=ck.add, **common)
+        rows = [ck.episodes[int(s)] for s in seeds]
+        parts = [({k: [r[k] for r in rows] for k in ("t", "c", "lc", "a", "why")},
+                  [v for r in rows for v in r["steps"]])]
+    elif executor.name == "local" or episodes < 2:
         with progress_bar(episodes, enabled=progress, desc="SUMO episodes") as bar:
             parts = [_episodes(seeds.tolist(), tick=bar, **common)[:2]]
     else:  # a few batches per worker, so that long and short episodes even out; each batch starts one SUMO
+        if checkpoint is not None:
+            warnings.warn(f"sumo_closed_loop on the cluster {executor.name!r}: the episodes are not checkpointed "
+                          f"({checkpoint} is not written)", stacklevel=2)
         batches = [b.tolist() for b in np.array_split(seeds, min(episodes, 4 * len(executor.workers)))]
         with progress_bar(len(batches), enabled=progress, desc="SUMO episodes (batches)", unit="batch") as bar:
             done = executor.map(_episodes, batches, tick=bar, **common)
