@@ -11,8 +11,9 @@ tau_lb from Algorithm 3.1 (alpha = 30, same w) on the linear model (:func:`dcoc.
 
 Reading of "one_year_dv_ms": the on/off MPC is run for 365 days in the +-0.01 deg window with the printed budget
 Delta v_max = 51.7 m/s (``one_year_fuel_ms``); the key is the Delta v it has used when the year ends (or when it
-leaves G first: ``one_year_days_simulated``, whose target is the printed "one year", 365 days). The quadratic-cost MPC does not know the budget; it runs the
-year with fuel that does not run out (``quadratic_fuel_ms``) and its key is the Delta v it used.
+leaves G first: ``one_year_days_simulated``, whose target is the printed "one year", 365 days). The
+quadratic-cost MPC does not know the budget; it runs the year with fuel that does not run out
+(``quadratic_fuel_ms``) and its key is the Delta v it used.
 
 Measured (2-core machine, the parts run side by side with ``--set 'parts=[...]'``): the quadratic-cost MPC of
 :data:`QUADRATIC` keeps the +-0.01 deg window for the whole year but uses 235.2 m/s, against the LP-MPC's 52.1 m/s
