@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .checkpoint_files import check_checkpoint_args
 from .disturbances import _sample_rows
 from .interpolation import method_code
 from .problem import Problem, StochasticProblem
@@ -275,8 +276,7 @@ def run_closed_loop(plant, controller, X0, W0=None, *, max_steps: int, t0: int =
                        _Streams(seed, ids) if P.stochastic else None, P.p)
     groups = [np.arange(N)] if vectorized else [np.array([i]) for i in range(N)]
     ck = None
-    if resume and checkpoint is None:
-        raise ValueError("resume=True needs a checkpoint path")
+    check_checkpoint_args(checkpoint, resume, checkpoint_every)
     if checkpoint is not None:
         from .closed_loop_checkpoint import LoopCheckpoint, run_signature
 

@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from .checkpoint_files import check_checkpoint_path, savez_atomic
+from .checkpoint_files import read_state_file, restore_controller, write_state_file
 
 __all__ = ["LoopCheckpoint", "FORMAT"]
 
@@ -51,9 +51,7 @@ class LoopCheckpoint:
     engine's step loop and between groups of runs), ``restore`` into the engine's arrays."""
 
     def __init__(self, path, every: float, signature: dict, controller, *, mid_run: bool):
-        check_checkpoint_path(path)
-        if not (isinstance(every, (int, float)) and np.isfinite(every) and every >= 0):
-            raise ValueError(f"checkpoint_every must be a number of seconds >= 0, got {every!r}")
+        """path and every as checked by :func:`dcoc.checkpoint_files.check_checkpoint_args`."""
         self.path, self.every, self.signature, self.controller = path, float(every), signature, controller
         self.mid_run = mid_run  # the controller's state can be saved inside a run (see the module docstring)
         self.last, self.cost = time.perf_counter(), 0.0
@@ -83,16 +81,14 @@ class LoopCheckpoint:
                   "rec_u": np.array([u for r in lists for u in r["u"]], dtype=float).reshape(-1, p),
                   "rec_w": np.array([w for r in lists for w in r["w"]], dtype=np.int64),
                   "rec_m": np.array([m for r in lists for m in r["m"]], dtype=np.int64)}
-        meta = {"format": FORMAT, "signature": self.signature, "group": int(group), "step": int(step)}
+        meta = {"group": int(group), "step": int(step)}
         if state.step_times is not None:
             arrays["st_len"] = np.array([len(state.step_times[i]) for i in ids], dtype=np.int64)
             arrays["st"] = np.array([s for i in ids for s in state.step_times[i]], dtype=float)
         if state.streams is not None:
             arrays["stream_buf"] = state.streams.buf
             meta["streams"] = [g.bit_generator.state for g in state.streams.gens]
-        if hasattr(self.controller, "checkpoint_state"):
-            meta["controller"] = self.controller.checkpoint_state()
-        savez_atomic(self.path, meta=json.dumps(meta), **arrays)
+        write_state_file(self.path, FORMAT, self.signature, self.controller, meta, **arrays)
         self.cost = time.perf_counter() - start
         self.last = time.perf_counter()
 
@@ -101,20 +97,7 @@ class LoopCheckpoint:
         another format or of other runs with a :class:`dcoc.io.SolutionFileError` naming the file and the reason."""
         from .io import SolutionFileError
 
-        try:
-            with np.load(self.path, allow_pickle=False) as z:
-                meta = json.loads(str(z["meta"]))
-                arrays = {k: z[k].copy() for k in z.files if k != "meta"}
-        except Exception as exc:  # truncated or damaged files fail in many ways inside zipfile / zlib / json
-            raise SolutionFileError(f"checkpoint {self.path} cannot be read as a closed-loop checkpoint: "
-                                    f"{type(exc).__name__}: {exc}") from None
-        if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-            raise SolutionFileError(f"checkpoint {self.path} is not a closed-loop checkpoint of format {FORMAT}")
-        theirs = meta.get("signature") or {}
-        diff = sorted(k for k in set(theirs) | set(self.signature) if theirs.get(k) != self.signature.get(k))
-        if diff:
-            raise SolutionFileError(f"checkpoint {self.path} was written by other runs: they differ in "
-                                    f"{', '.join(diff)}")
+        meta, arrays = read_state_file(self.path, FORMAT, self.signature, "a closed-loop checkpoint")
         try:
             for name in ("X", "W", "exit_times", "censored", "totals"):
                 target = getattr(state, name)
@@ -138,12 +121,7 @@ class LoopCheckpoint:
             group, step, alive = int(meta["group"]), int(meta["step"]), arrays["alive"]
         except (KeyError, ValueError, TypeError) as exc:
             raise SolutionFileError(f"checkpoint {self.path} is damaged: {type(exc).__name__}: {exc}") from None
-        if "controller" in meta:
-            restore = getattr(self.controller, "restore_state", None)
-            if restore is None:
-                raise SolutionFileError(f"checkpoint {self.path} holds the state of a controller that "
-                                        f"{type(self.controller).__name__} cannot restore")
-            restore(meta["controller"])
+        restore_controller(self.path, meta, self.controller)
         self.last = time.perf_counter()
         return group, step, alive
 

@@ -331,15 +331,11 @@ class RunOptions:
     """Threads of the kernel backend (None: its default)."""
 
     def __post_init__(self):
-        if self.resume and self.checkpoint is None:
-            raise ValueError("resume=True needs a checkpoint path")
-        if self.checkpoint is not None:
-            from ..checkpoint_files import check_checkpoint_path
+        from ..checkpoint_files import check_checkpoint_args
 
-            check_checkpoint_path(self.checkpoint)
+        check_checkpoint_args(self.checkpoint, self.resume, self.checkpoint_every)
         if self.callback is not None and not callable(self.callback):
             raise TypeError(f"callback must be callable as callback(n, max_error), got {type(self.callback).__name__}")
-        check_number(self.checkpoint_every, "checkpoint_every", low=0.0)
         if self.threads is not None:
             check_int(self.threads, "threads", 1)
 

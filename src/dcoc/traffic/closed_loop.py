@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..checkpoint_files import check_checkpoint_args, read_state_file, restore_controller, write_state_file
 from ..models.driving import L_MAX, speed_pair_index
 from ..montecarlo import normal_interval95
 from ..parallel import current_executor
@@ -58,9 +59,6 @@ class _EpisodeCheckpoint:
     FORMAT = "dcoc-sumo-episodes-1"
 
     def __init__(self, path, problem, controller, max_steps, L_max, settings):
-        from ..checkpoint_files import check_checkpoint_path
-
-        check_checkpoint_path(path)
         self.path, self.controller, self.episodes = path, controller, {}
         traffic = asdict(settings) if settings is not None else "default"
         self.signature = json.loads(json.dumps({"problem": problem.fingerprint(), "controller": type(
@@ -68,36 +66,25 @@ class _EpisodeCheckpoint:
             default=str))
 
     def read(self) -> dict:
+        """The episodes kept in the file (none where there is no file), the controller's state restored."""
         import os
-
-        from ..io import SolutionFileError
 
         if not os.path.exists(self.path):
             return {}
-        try:
-            with np.load(self.path, allow_pickle=False) as z:
-                meta = json.loads(str(z["meta"]))
-            ok = meta.get("format") == self.FORMAT
-        except Exception as exc:  # truncated or damaged files fail in many ways inside zipfile / zlib / json
-            raise SolutionFileError(f"checkpoint {self.path} cannot be read as SUMO episodes: "
-                                    f"{type(exc).__name__}: {exc}") from None
-        if not ok or meta.get("signature") != self.signature:
-            raise SolutionFileError(f"checkpoint {self.path} holds the episodes of another call (problem, "
-                                    f"controller, max_steps, L_max or traffic differ)")
+        meta, _ = read_state_file(self.path, self.FORMAT, self.signature, "SUMO episodes")
         self.episodes = {int(k): v for k, v in meta["episodes"].items()}
-        if "controller" in meta:
-            self.controller.restore_state(meta["controller"])
+        restore_controller(self.path, meta, self.controller)
         return self.episodes
 
     def add(self, seed: int, result: dict, step_times) -> None:
-        from ..checkpoint_files import savez_atomic
-
         self.episodes[seed] = {**result, "steps": [float(v) for v in step_times]}
-        meta = {"format": self.FORMAT, "signature": self.signature,
-                "episodes": {str(k): v for k, v in self.episodes.items()}}
-        if hasattr(self.controller, "checkpoint_state"):
-            meta["controller"] = self.controller.checkpoint_state()
-        savez_atomic(self.path, meta=json.dumps(meta))
+        write_state_file(self.path, self.FORMAT, self.signature, self.controller,
+                         {"episodes": {str(k): v for k, v in self.episodes.items()}})
+
+    def results(self, seeds) -> tuple[dict, list]:
+        """The episodes of ``seeds`` as :func:`_episodes` returns them: results by name and the step times."""
+        rows = [self.episodes[int(s)] for s in seeds]
+        return {k: [r[k] for r in rows] for k in ("t", "c", "lc", "a", "why")}, [v for r in rows for v in r["steps"]]
 
 
 def _reason(x: np.ndarray) -> str:
@@ -172,21 +159,16 @@ def sumo_closed_loop(problem: StochasticProblem, controller, *, episodes: int = 
     seeds = np.arange(seed, seed + episodes)
     executor = current_executor()
     t0 = time.perf_counter()
-    if resume and checkpoint is None:
-        raise ValueError("resume=True needs a checkpoint path")
-    if checkpoint is not None and (executor.name == "local" or episodes < 2):
-        ck = _EpisodeCheckpoint(checkpoint, problem, controller, max_steps, L_max, settings)
-        kept = ck.read() if resume else {}
+    check_checkpoint_args(checkpoint, resume)
+    if executor.name == "local" or episodes < 2:
+        ck = None if checkpoint is None else _EpisodeCheckpoint(checkpoint, problem, controller, max_steps, L_max,
+                                                                 settings)
+        kept = ck.read() if ck is not None and resume else {}
         left = [int(s) for s in seeds if int(s) not in kept]
         with progress_bar(episodes, enabled=progress, desc="SUMO episodes") as bar:
             bar.update(episodes - len(left))
-            _episodes(left, tick=bar, done=ck.add, **common)
-        rows = [ck.episodes[int(s)] for s in seeds]
-        parts = [({k: [r[k] for r in rows] for k in ("t", "c", "lc", "a", "why")},
-                  [v for r in rows for v in r["steps"]])]
-    elif executor.name == "local" or episodes < 2:
-        with progress_bar(episodes, enabled=progress, desc="SUMO episodes") as bar:
-            parts = [_episodes(seeds.tolist(), tick=bar, **common)[:2]]
+            part = _episodes(left, tick=bar, done=None if ck is None else ck.add, **common)[:2]
+        parts = [part if ck is None else ck.results(seeds)]
     else:  # a few batches per worker, so that long and short episodes even out; each batch starts one SUMO
         if checkpoint is not None:
             warnings.warn(f"sumo_closed_loop on the cluster {executor.name!r}: the episodes are not checkpointed "
