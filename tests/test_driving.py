@@ -77,11 +77,37 @@ def test_empty_cell_rules():
     assert P[1, 1, 0, 0] == 1.0                # nearest cell of (1 s, 1 s) for l = 0 is (1 s, 0.5 s)
     W = cal.p_w()
     assert W[0, 3, 4] == 1.0 and W[5, 3, 4] == 1.0   # another theta: the row pooled over theta
-    assert W[1, 7, 8] == 1.0 and W[1, 10, 10] == 1.0  # never observed: w stays
+    assert W[1, 7, 8] == 1.0
+    # pairs never observed: each car by its own chain (v_c index 1 was seen to stay, v_o index 3 to go to 4) ...
+    np.testing.assert_array_equal(W[:, 8], np.tile(np.eye(25)[1 * 5 + 4], (7, 1)))
+    # ... and a speed never observed at all stays (v_c index 2, v_o index 0)
+    assert W[1, 10, 10] == 1.0
     c = cal.init_c()
     assert c[2, 2, 3] == 25.0 and c[0, 0, 3] == 25.0 and c[0, 0, 2] == S_MAX
     with pytest.raises(ValueError, match="theta_counts must have shape"):
         DrivingCalibration(np.zeros((2, 2)), cal.w_counts, c, c, c, c)
+
+
+def test_the_pair_never_observed_is_not_absorbing_and_value_iteration_converges():
+    """On the shipped counts (98, 98) km/h is never observed; its row is the product of the two cars' own chains,
+    counted here from the raw transitions, so it is not absorbing (the earlier rule, w' = w, held an ego at 98 km/h
+    in G for ever, and VI on the 2^3 grid needed 5565 sweeps)."""
+    cal = driving.load_calibration()
+    pooled = cal.w_counts.sum(axis=0)
+    assert np.flatnonzero(pooled.sum(axis=-1) == 0).tolist() == [24]
+    nV = len(SPEEDS)
+    own_c, own_o = np.zeros((nV, nV)), np.zeros((nV, nV))
+    for w, w1 in zip(*np.nonzero(pooled)):
+        own_c[w // nV, w1 // nV] += pooled[w, w1]
+        own_o[w % nV, w1 % nV] += pooled[w, w1]
+    expected = np.outer(own_c[4] / own_c[4].sum(), own_o[4] / own_o[4].sum()).ravel()
+    P = cal.p_w()
+    for p in range(N_THETA):
+        np.testing.assert_allclose(P[p, 24], expected, rtol=1e-12)
+    assert P[0, 24, 24] < 0.9                    # it leaves (98, 98) km/h, as each car leaves 98 km/h
+    sol = stochastic_value_iteration(driving.driving_problem(cal), driving.driving_grid(2), gain=1.0, eps=0.01,
+                                     initial=0.0, sweep="jacobi", max_iter=2000)
+    assert sol.success and sol.values.max() < 1000.0
 
 
 def test_json_round_trip_and_foreign_file():

@@ -277,6 +277,11 @@ def test_compare_finds_changed_metrics(tmp_path, capsys):
     (b / "results.json").write_text(json.dumps(res))
     assert main(["compare", str(a), str(b)]) == 1
     assert "exit_time_optimal: 17 -> 16" in capsys.readouterr().out
+    assert main(["compare", str(a / "results.json"), str(b / "results.json")]) == 1   # the files themselves
+    assert "exit_time_optimal: 17 -> 16" in capsys.readouterr().out
+    (tmp_path / "empty").mkdir()
+    assert main(["compare", str(tmp_path / "empty"), str(b)]) == 2                    # no run there: said so
+    assert "neither a results.json nor a folder with runs" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("key, timing", [

@@ -18,13 +18,23 @@ are shipped in ``data/driving_calibration.json``. Rules for cells without observ
 
 * P_theta(. | i, j, l) with no count: the counts of (i, j) pooled over l; if still none, the nearest (i', j') in T x
   T (Euclidean, ties to the first) with counts for that l.
-* P_W(. | w, p) with no count: the row of w pooled over all p; if still none, w stays (w' = w).
+* P_W(. | w, p) with no count: the row of w pooled over all p; if still none (a pair of speeds never observed),
+  the two cars change speed independently, each by its own observed chain (its transitions pooled over p and the
+  other car's speed); a speed never observed at all stays.
 * init_c / init_o (i, j, p) with no count: the mean over all (i, j) for that p; if none, s_max.
 
 Measured on the shipped counts (200,000 SUMO steps): the closest car ahead bins to 62 / 71 / 80 / 89 / 98 km/h in
 45.3 / 42.2 / 9.8 / 2.1 / 0.6 % of the steps although the desired speeds are uniform on V (faster cars queue behind
 slower ones and leave the range of detection; Krauss dawdling), so with v_min = 71 km/h the ego mostly closes on a
 slow car: the exit times of this model are far below the dissertation's.
+
+One pair of speeds is never observed: both cars at 98 km/h (w = 24), and no observed pair ever moves into it. An
+earlier rule let such a pair stay (w' = w), which made it absorbing: an ego at 98 km/h keeping its gap behind two
+98 km/h cars then leaves G only through a cut-in. Its exit time was of the order of 1e6 s, so value iteration
+(k = 1) did not converge there. Measured with that rule, without the lane-change limit on the 8^2 x 4 grid: after
+200,000 sweeps the 232 states in G with w = 24 still grew by 0.945 a sweep, while every other state had e = 0
+exactly. With the lane-change limit, the 2^3 grid needed 5565 sweeps. The present rule (each car by its own chain)
+gives 733 and 424 sweeps. Runs that start from an observed pair are the same under both rules.
 
 Readings: the time gaps use the state at t (T_g = s / v_m of (4.50)); s_o has no lower clamp in (4.53), so the DP
 grid's s_o axis [-d, s_max] clamps successors below it; a lane change (l = 1) is always allowed by U and excluded by
@@ -56,6 +66,13 @@ V_MIN, V_MAX = SPEEDS[1], SPEEDS[4]
 N_THETA = 7
 CALIBRATION_FILE = "driving_calibration.json"
 _INIT_C_MODES, _INIT_O_MODES = (3, 4, 7), (2, 3, 5)
+
+
+def _own_speed_chain(counts) -> np.ndarray:
+    """One car's speed chain from its counted transitions (pooled over theta and the other car's speed); a speed
+    never observed stays."""
+    rows = counts.sum(axis=-1, keepdims=True)
+    return np.where(rows > 0, counts / np.where(rows > 0, rows, 1.0), np.eye(len(counts)))
 
 
 def nn_index(values, support) -> np.ndarray:
@@ -129,11 +146,15 @@ class DrivingCalibration:
         """P_W(w' | w, p), shape (7, |W|, |W|), rows summing to 1."""
         C = self.w_counts.copy()
         pooled = C.sum(axis=0)
-        nW = C.shape[1]
+        nV = len(SPEEDS)
+        pairs = pooled.reshape(nV, nV, nV, nV)          # (i_c, i_o, i_c', i_o')
+        car_c, car_o = _own_speed_chain(pairs.sum(axis=(1, 3))), _own_speed_chain(pairs.sum(axis=(0, 2)))
+        for w in np.flatnonzero(pooled.sum(axis=-1) == 0):
+            pooled[w] = np.outer(car_c[w // nV], car_o[w % nV]).ravel()
         for p in range(N_THETA):
-            for w in range(nW):
+            for w in range(C.shape[1]):
                 if C[p, w].sum() == 0:
-                    C[p, w] = pooled[w] if pooled[w].sum() > 0 else np.eye(nW)[w]
+                    C[p, w] = pooled[w]
         return C / C.sum(axis=-1, keepdims=True)
 
     @staticmethod

@@ -291,15 +291,24 @@ TIMING_KEYS = (r"^(?!.*(exit|period|value|survival|dv_ms|_m_per_s|dt_mpc))"
 
 
 def compare_runs(a: str | os.PathLike, b: str | os.PathLike, ignore: str = TIMING_KEYS) -> dict:
-    """Compare the metrics of two runs (folders with results.json, or folders of such folders) key by key. Keys
-    matching the regular expression ``ignore`` (wall times and what depends on them, such as LP fallbacks under a
-    solver time limit) are counted apart. Returns {study: {"keys": n, "differ": [(key, a, b)], "ignored": n}}."""
+    """Compare the metrics of two runs (two results.json files, two folders with results.json, or two folders of
+    such folders) key by key. Keys matching the regular expression ``ignore`` (wall times and what depends on them,
+    such as LP fallbacks under a solver time limit) are counted apart. Returns
+    {study: {"keys": n, "differ": [(key, a, b)], "ignored": n}}; a path that holds no run raises
+    FileNotFoundError."""
     import re
 
     pattern = re.compile(ignore)
     a, b = Path(a), Path(b)
-    pairs = [(a / "results.json", b / "results.json")] if (a / "results.json").exists() else \
-        [(f, b / f.parent.name / "results.json") for f in sorted(a.glob("*/results.json"))]
+    if a.is_file():
+        pairs = [(a, b)]
+    elif (a / "results.json").exists():
+        pairs = [(a / "results.json", b / "results.json")]
+    else:
+        pairs = [(f, b / f.parent.name / "results.json") for f in sorted(a.glob("*/results.json"))]
+    if not pairs:
+        raise FileNotFoundError(f"{a} is neither a results.json nor a folder with runs (no results.json in it or "
+                                "in its subfolders)")
     out = {}
     for fa, fb in pairs:
         if not fb.exists():
