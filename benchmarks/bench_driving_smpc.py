@@ -25,7 +25,8 @@ from dcoc.models import driving
 from dcoc.models.driving_smpc import gap_bound
 from dcoc.montecarlo import monte_carlo
 from dcoc.smpc import build_tree_program
-from dcoc.smpc.driving import LANE_CHANGE_FORMS, HybridLaneSMPC, LaneChangeSMPC, solve_from_zero
+from dcoc.smpc.driving import LANE_CHANGE_FORMS, HybridLaneSMPC, LaneChangeSMPC
+from dcoc.smpc.programs import solve_from_zero
 
 
 def closed_loop_states(count: int):

@@ -8,7 +8,7 @@ import pytest
 
 from dcoc import Box, MarkovChain
 from dcoc.mathprog import HighsSolver, LinearDCOC
-from dcoc.smpc import SMPCController, build_tree, build_tree_program
+from dcoc.smpc import SMPCController, build_tree, build_tree_program, solve_from_zero
 
 P3 = np.array([[0.0, 0.8, 0.2], [0.3, 0.5, 0.2], [0.35, 0.4, 0.25]])
 
@@ -73,6 +73,30 @@ def test_tree_milp_equals_brute_force(N, w0, x0):
     assert lp.success and lp.objective <= out.objective + 1e-9  # the relaxation never costs more
 
 
+@pytest.mark.parametrize("N,w0,x0", [(4, 0, 0.5), (6, 1, -1.0), (7, 2, 1.2), (3, 1, 0.0)])
+def test_solve_from_zero_reaches_the_brute_force_optimum(N, w0, x0):
+    """The SMPC controllers solve from the zero controls (a MIP start, or no solve where that point costs 0): the
+    optimum is the enumerated one, and the plan returned costs what the solve says."""
+    import copy
+
+    chain, model = _tiny()
+    tree = build_tree(chain, w0, N)
+    inner = np.nonzero(~tree.is_leaf)[0]
+    best = min(_tree_value(tree, model, chain, x0, dict(zip(inner, us)))
+               for us in itertools.product([-1.0, 0.0, 1.0], repeat=inner.size))
+    prog = build_tree_program(model, tree, [x0], chain.values, kind="milp")
+    out = solve_from_zero(prog, HighsSolver())
+    assert out.success and out.objective == pytest.approx(best, abs=1e-9)
+    assert prog.c @ out.x == pytest.approx(out.objective, abs=1e-9)
+    zero_cost = prog.c @ prog.point(np.zeros((prog.n_inner, prog.p))) == 0.0
+    assert (out.wall_time == 0.0) == zero_cost and (best == 0.0 or not zero_cost)   # no solve only at a 0 cost
+    # a negative cost: 0 is no longer a lower bound, so the solver must be asked
+    neg = copy.copy(prog)
+    neg.c = prog.c.copy()
+    neg.c[np.flatnonzero(prog.integrality)[-1]] = -1.0
+    assert solve_from_zero(neg, HighsSolver()).wall_time > 0.0
+
+
 def test_time_limit_falls_back_to_the_lp():
     from dcoc.models import smpc_example as S
 
@@ -92,6 +116,8 @@ def test_bad_inputs():
         build_tree(np.eye(2), 0, 3)
     with pytest.raises(ValueError, match="t_max"):
         SMPCController(_tiny()[1], chain, 5, t_max=0)
+    with pytest.raises(TypeError, match="zero_start must be True or False"):
+        SMPCController(_tiny()[1], chain, 5, zero_start="yes")
 
 
 @pytest.mark.parametrize("N,w0,x0", [(2, 0, 0.0), (4, 1, 0.1), (6, 0, -0.1)])

@@ -3,9 +3,9 @@ SMPC loop (Algorithm 5.2), and the driving SMPC of Section 5.5.3 (Algorithms 5.3
 
 from .controller import SMPCController, StepRecord, TreeControllerLoop
 from .driving import HybridLaneSMPC, LaneChangeSMPC
-from .programs import TemplateCache, TreeProgram, TreeProgramTemplate, build_tree_program
+from .programs import TemplateCache, TreeProgram, TreeProgramTemplate, build_tree_program, solve_from_zero
 from .tree import ScenarioTree, TreeCache, build_tree
 
 __all__ = ["ScenarioTree", "build_tree", "TreeCache", "build_tree_program", "TreeProgram", "TreeProgramTemplate",
-           "TemplateCache", "SMPCController",
+           "TemplateCache", "solve_from_zero", "SMPCController",
            "StepRecord", "TreeControllerLoop", "LaneChangeSMPC", "HybridLaneSMPC"]

@@ -1,6 +1,7 @@
 """The SMPC loop of Algorithm 5.2 as a controller: for the current (x, w, t) the tree T_N(w) (cached per w,
-Section 5.5), MILP (5.27) under the time limit t_max, LP (5.41) when the limit is hit, and the root control
-u_eta0 applied (5.39). Every call records its wall time and which program answered."""
+Section 5.5), MILP (5.27) under the time limit t_max (from the zero controls, a MIP start, as the driving SMPCs),
+LP (5.41) when the limit is hit, and the root control u_eta0 applied (5.39). Every call records its wall time
+and which program answered."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from ..disturbances import MarkovChain
 from ..mathprog.linear_model import LinearDCOC
 from ..mathprog.solver import HighsSolver
 from ..validation import check_int
-from .programs import TemplateCache
+from .programs import TemplateCache, solve_from_zero
 from .tree import TreeCache
 
 __all__ = ["SMPCController", "StepRecord", "TreeControllerLoop"]
@@ -79,6 +80,10 @@ class SMPCController(TreeControllerLoop):
 
     model : the SMPC's linear model (A_t, B_t, G_t, U_t) of (5.1); ``E`` maps the disturbance values into it.
     state_map : plant state -> (model state, t), default (x, 0) for time-invariant models.
+    zero_start : solve from the zero controls (:func:`dcoc.smpc.programs.solve_from_zero`: a MIP start, and no
+        solve where that plan costs 0), as the driving SMPCs do; False: HiGHS from scratch. The optimum is the
+        same; where several plans reach it (with beta = 0, every plan whose tree has no exit costs 0) the first
+        applies the zero control and the second whatever vertex HiGHS returns, so the closed loops differ.
     """
 
     model: LinearDCOC
@@ -90,12 +95,15 @@ class SMPCController(TreeControllerLoop):
     normalize_leaves: bool = False
     big_m: float = 100.0
     state_map: object = None
+    zero_start: bool = True
     records: list = field(default_factory=list)
 
     def __post_init__(self):
         self.N = check_int(self.N, "N", 1)
         if not self.t_max > 0:
             raise ValueError(f"t_max must be > 0 seconds, got {self.t_max}")
+        if not isinstance(self.zero_start, (bool, np.bool_)):
+            raise TypeError(f"zero_start must be True or False, got {self.zero_start!r}")
         self.trees = TreeCache(self.chain, self.N, self.normalize_leaves)
         self.templates = TemplateCache()  # the programs' x0-free parts, per tree (none kept for a time-varying model)
         self.milp = HighsSolver(time_limit=self.t_max)
@@ -106,11 +114,11 @@ class SMPCController(TreeControllerLoop):
         tree = self.trees(int(w))
         args = dict(t0=int(t), E=self.E, big_m=self.big_m, beta=self.beta)
         prog = self.templates(self.model, tree, self.chain.values, kind="milp", **args).program(x)
-        out = self.milp.solve(prog)
+        out = self._solve(prog, self.milp)
         used = "milp"
         if out.status == "time_limit" or not out.has_solution:  # Steps 7-9 and 13
             prog = self.templates(self.model, tree, self.chain.values, kind="lp", **args).program(x)
-            lp = self.lp.solve(prog)
+            lp = self._solve(prog, self.lp)
             if not lp.has_solution:
                 raise RuntimeError(f"both MILP (5.27) ({out.message}) and LP (5.41) ({lp.message}) failed at t = {t}")
             sol, used = lp.x, "lp"
@@ -118,6 +126,9 @@ class SMPCController(TreeControllerLoop):
             sol = out.x
         self.records.append(StepRecord(time.perf_counter() - t_start, used, out.status))
         return prog.root_control(sol).copy()
+
+    def _solve(self, prog, solver):
+        return solve_from_zero(prog, solver) if self.zero_start else solver.solve(prog)
 
     def plant_control(self, x, w: int, t: int) -> np.ndarray:
         xm, tm = (x, 0) if self.state_map is None else self.state_map(x)

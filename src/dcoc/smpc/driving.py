@@ -16,14 +16,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..mathprog.solver import HighsSolver, SolveOutcome
+from ..mathprog.solver import HighsSolver
 from ..models.driving import V_MAX, V_MIN, DrivingCalibration
 from ..models.driving_smpc import (A_MAX, A_MIN, gap_bound, lane_change_model, lane_choice_model,
                                    lane_following_model, lane_state_model, smpc_chain)
-from ..result import Status
 from ..validation import check_int, check_number
 from .controller import StepRecord, TreeControllerLoop
-from .programs import TemplateCache
+from .programs import TemplateCache, solve_from_zero
 from .tree import ScenarioTree, TreeCache
 
 __all__ = ["LaneChangeSMPC", "HybridLaneSMPC", "cruise_acceleration", "cruise_tree_accelerations"]
@@ -91,16 +90,6 @@ class _DrivingSMPCBase(TreeControllerLoop):
         prog = self.templates(m.model, tree, self.chain.values, kind=kind, E=m.E, beta=m.weights(self.beta_a),
                               links=m.links, big_m=100.0).program(x0)
         return prog, solve_from_zero(prog, solver)
-
-
-def solve_from_zero(prog, solver):
-    """Solve ``prog`` from the point of zero free controls (no acceleration, no lane change). Every term of the
-    objective is >= 0, so where that point costs 0 (no node leaves G) it is optimal and no solver is called."""
-    start = prog.point(np.zeros((prog.n_inner, prog.p)))
-    if prog.c @ start == 0.0:
-        return SolveOutcome(status=Status.OPTIMAL, has_solution=True, x=start, objective=0.0, wall_time=0.0,
-                            message="zero controls cost 0: optimal without a solve")
-    return solver.solve(prog, start=start if prog.kind == "milp" else None)
 
 
 def _lane_state_root(sc, so, vm):

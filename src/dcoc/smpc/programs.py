@@ -15,9 +15,11 @@ import scipy.sparse as sp
 
 from ..mathprog.linear_model import LinearDCOC
 from ..mathprog.programs import Program, RowBuilder
+from ..mathprog.solver import SolveOutcome
+from ..result import Status
 from .tree import ScenarioTree
 
-__all__ = ["build_tree_program", "TreeProgram", "TreeProgramTemplate", "TemplateCache"]
+__all__ = ["build_tree_program", "TreeProgram", "TreeProgramTemplate", "TemplateCache", "solve_from_zero"]
 
 
 class TreeProgram(Program):
@@ -406,3 +408,17 @@ def _point_function(model, tree, t0, x0, x0h, Wv, E, slot, offsets, nv, Px, Pu, 
         return v
 
     return point
+
+
+def solve_from_zero(prog: TreeProgram, solver) -> SolveOutcome:
+    """Solve the tree program ``prog`` with ``solver`` (a :class:`dcoc.mathprog.HighsSolver`) from the point of zero
+    controls at every inner node, a MIP start. Where the objective is bounded below by 0 (no negative cost, every
+    costed variable >= 0: (5.27a) and (5.41)) and that point costs 0 (no node leaves G), it is optimal and no solver
+    is called. The optimum is the cold solve's; among equal optima the solver may return another one."""
+    start = prog.point(np.zeros((prog.n_inner, prog.p)))
+    c = np.asarray(prog.c)
+    bounded = np.all(c >= 0) and np.all(np.asarray(prog.col_lower)[c > 0] >= 0)
+    if bounded and c @ start == 0.0:
+        return SolveOutcome(status=Status.OPTIMAL, has_solution=True, x=start, objective=0.0, wall_time=0.0,
+                            message="zero controls cost 0: optimal without a solve")
+    return solver.solve(prog, start=start if prog.kind == "milp" else None)

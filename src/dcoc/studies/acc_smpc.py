@@ -38,11 +38,12 @@ def _dp_mean(ctx, cfg, plant, x0, key):
     return mc.summary(acc.DT)["mean"]
 
 
-def _smpc_mean(ctx, cfg, plant, x0, chain, beta, key, tag):
-    """Algorithm 5.2 with N = 100 on ``plant`` (the tree from ``chain``); returns the first run and the mean [s]."""
+def _smpc_mean(ctx, cfg, plant, x0, chain, beta, key, tag, zero_start=True):
+    """Algorithm 5.2 with N = 100 on ``plant`` (the tree from ``chain``; ``zero_start``: see
+    :class:`dcoc.smpc.SMPCController`); returns the first run and the mean [s]."""
     runs, cap = cfg["smpc_runs"], cfg["smpc_cap_steps"]
     ctl = SMPCController(acc.acc_linear_model(), acc.lead_speed_chain(chain), N, t_max=10.0, E=acc.ACC_E,
-                         beta=beta, normalize_leaves=True)
+                         beta=beta, normalize_leaves=True, zero_start=zero_start)
     res = monte_carlo(plant, ctl, x0, W0, runs=runs, seed=6, max_steps=cap, record=1, progress=ctx.progress,
                       **ctx.checkpoint_options(f"monte_carlo_{key}"))
     s = res.summary(acc.DT)
@@ -100,6 +101,13 @@ def _reconstructed(ctx, cfg, plant, x0):
         key = f"smpc_mean_exit_s_N{N}" if beta == 0 else f"smpc_mean_exit_s_beta_{beta:g}"
         tag = f"N{N}" if beta == 0 else f"beta_{beta:g}"
         samples[beta], _ = _smpc_mean(ctx, cfg, plant, x0, "reconstructed", beta, key, tag)
+    # the tie among optimal plans: the same MILPs solved by HiGHS from scratch (beta = 0, where most plans tie)
+    _, cold = _smpc_mean(ctx, cfg, plant, x0, "reconstructed", 0.0, f"smpc_mean_exit_s_N{N}_cold_start",
+                         f"N{N}_cold_start", zero_start=False)
+    ctx.note(f"beta = 0: every plan whose tree has no exit costs 0, so the MILP has many optima; the SMPC applies "
+             f"the zero control among them (solved from that MIP start); HiGHS from scratch returns another vertex "
+             f"of the same optimum, and the closed loop then lives {cold:.1f} s on average "
+             f"(smpc_mean_exit_s_N{N}_cold_start)")
     ctx.note(f"SMPC means over {cfg['smpc_runs']} runs per beta (the dissertation: 1000), to fit the MILP solves "
              "into a run here; the lead-vehicle chain is reconstructed, so the numbers are not comparable one for one")
     acc_sample_figure(ctx, samples[0.01], "Figure 5.5 (SMPC, beta_a = 0.01)", "figure_5_5")
