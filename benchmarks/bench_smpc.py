@@ -1,6 +1,8 @@
 """Tree-based SMPC timings (Chapter 5): tree building (Algorithm 5.1) for N = 1000 against a naive reference
 (a linear scan of the candidate list instead of a heap), and per-step SMPC times (Steps 4-14 of Algorithm 5.2)
-for (5.43) at N = 100, 300, 500 and for ACC at N = 100, over closed loops from x0.
+for (5.43) at N = 100, 300, 500 and for ACC at N = 100, over closed loops from x0; and the MILPs of an ACC closed
+loop on the persistent-0.95 chain (100-step trees) solved from the zero controls (the controllers' path,
+``solve_from_zero``) against HiGHS from scratch, the same programs in the same process.
 
 Dissertation (MATLAB 2015a, Hybrid Toolbox, laptop): ACC N = 100 mean 5 ms, worst 60 ms; (5.43) grows nearly
 exponentially with N and reaches t_max = 10 s for N >= 400.
@@ -19,7 +21,8 @@ import numpy as np
 
 from dcoc.models import acc
 from dcoc.models import smpc_example as S
-from dcoc.smpc import SMPCController, build_tree
+from dcoc.mathprog import HighsSolver
+from dcoc.smpc import SMPCController, build_tree, solve_from_zero
 
 
 def naive_tree(chain, w0, N):
@@ -84,6 +87,44 @@ def main():
     tm = closed_loop_steps(ctl, step_acc, acc.acc_x0(), 10, args.steps, np.random.default_rng(0), lc)
     print(f"ACC N = 100: {tm['steps']} steps, mean {tm['mean_ms']:.1f} ms, worst {tm['worst_ms']:.1f} ms "
           "(dissertation: mean 5 ms, worst 60 ms)")
+    zero_start_against_cold(lm, args.steps)
+
+
+def zero_start_against_cold(lm, steps):
+    """The MILPs (5.27) met along an ACC closed loop on the persistent-0.95 chain, each solved from the zero
+    controls and from scratch: medians per program, the ratio, and the largest objective difference."""
+    chain = acc.lead_speed_chain("persistent-0.95")
+    ctl = SMPCController(lm, chain, 100, t_max=10.0, E=acc.ACC_E, normalize_leaves=True)
+    progs, solve = [], ctl._solve
+
+    def keep(prog, solver):
+        if prog.kind == "milp":
+            progs.append(prog)
+        return solve(prog, solver)
+
+    ctl._solve = keep
+
+    def step_acc(x, u, w, t):
+        return lm.step(x, u, t) + acc.ACC_E[:, 0] * acc.LEAD_SPEEDS[w]
+
+    closed_loop_steps(ctl, step_acc, acc.acc_x0(), 10, steps, np.random.default_rng(0), chain)
+    solver = HighsSolver(time_limit=10.0)
+    zero, cold, gap = [], [], 0.0
+    for prog in progs:
+        a, b = solve_from_zero(prog, solver), solver.solve(prog)
+        zero.append(a.wall_time)
+        cold.append(b.wall_time)
+        gap = max(gap, abs(a.objective - b.objective))
+    if progs:
+        skipped = sum(t == 0.0 for t in zero)
+        solved = [(z, c) for z, c in zip(zero, cold) if z > 0.0]
+        print(f"ACC N = 100, persistent-0.95 chain, {len(progs)} MILPs: from zero {1e3 * sum(zero):.0f} ms in all, "
+              f"from scratch {1e3 * sum(cold):.0f} ms, ratio {sum(cold) / max(sum(zero), 1e-12):.2f}x; {skipped} "
+              f"needed no solve (zero controls cost 0); max |objective difference| {gap:.2g}")
+        if solved:
+            mz, mc = statistics.median(z for z, _ in solved), statistics.median(c for _, c in solved)
+            print(f"  the {len(solved)} solved: medians from zero {1e3 * mz:.1f} ms, from scratch {1e3 * mc:.1f} ms, "
+                  f"ratio {mc / mz:.2f}x (the MIP start itself)")
 
 
 if __name__ == "__main__":
