@@ -282,6 +282,16 @@ def test_compare_finds_changed_metrics(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     assert main(["compare", str(tmp_path / "empty"), str(b)]) == 2                    # no run there: said so
     assert "neither a results.json nor a folder with runs" in capsys.readouterr().err
+    for folder, step_ms, exit_s in ((a, 1.0, 5.0), (b, 2.0, 5.0)):                  # a table: entry by entry
+        res = json.loads((folder / "results.json").read_text())
+        res["metrics"]["exit_time_optimal"] = 17
+        res["metrics"]["table"] = {"DP": {"step_mean_ms": step_ms, "mean_exit_s": exit_s}}
+        (folder / "results.json").write_text(json.dumps(res))
+    assert main(["compare", str(a), str(b)]) == 0                                   # only a timing in it differs
+    res["metrics"]["table"]["DP"]["mean_exit_s"] = 6.0
+    (b / "results.json").write_text(json.dumps(res))
+    assert main(["compare", str(a), str(b)]) == 1
+    assert "table.DP.mean_exit_s: 5.0 -> 6.0" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("key, timing", [

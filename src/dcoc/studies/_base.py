@@ -292,8 +292,9 @@ TIMING_KEYS = (r"^(?!.*(exit|period|value|survival|dv_ms|_m_per_s|dt_mpc))"
 
 def compare_runs(a: str | os.PathLike, b: str | os.PathLike, ignore: str = TIMING_KEYS) -> dict:
     """Compare the metrics of two runs (two results.json files, two folders with results.json, or two folders of
-    such folders) key by key. Keys matching the regular expression ``ignore`` (wall times and what depends on them,
-    such as LP fallbacks under a solver time limit) are counted apart. Returns
+    such folders) key by key, a nested table's entries one by one ("table.row.column"). Keys matching the regular
+    expression ``ignore`` (wall times and what depends on them, such as LP fallbacks under a solver time limit) are
+    counted apart. Returns
     {study: {"keys": n, "differ": [(key, a, b)], "ignored": n}}; a path that holds no run raises
     FileNotFoundError."""
     import re
@@ -314,12 +315,24 @@ def compare_runs(a: str | os.PathLike, b: str | os.PathLike, ignore: str = TIMIN
         if not fb.exists():
             raise FileNotFoundError(f"{fb} does not exist (it is in {fa.parent})")
         ra, rb = json.loads(fa.read_text()), json.loads(fb.read_text())
-        ma, mb = ra["metrics"], rb["metrics"]
+        ma, mb = _flat(ra["metrics"]), _flat(rb["metrics"])
         keys = sorted(set(ma) | set(mb))
         diff = [(k, ma.get(k, "missing"), mb.get(k, "missing")) for k in keys
                 if ma.get(k, "missing") != mb.get(k, "missing")]
         out[ra["study"]] = {"keys": len(keys), "differ": [d for d in diff if not pattern.search(d[0])],
                             "ignored": sum(1 for d in diff if pattern.search(d[0]))}
+    return out
+
+
+def _flat(metrics: dict, prefix: str = "") -> dict:
+    """Nested dict metrics (a table of policies) as one key per leaf, "table.row.column", so that the timings
+    inside a table are counted apart like any other."""
+    out = {}
+    for k, v in metrics.items():
+        if isinstance(v, dict) and v:
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
     return out
 
 
