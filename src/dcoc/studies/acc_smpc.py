@@ -2,7 +2,15 @@
 sweep of Table 5.1, Figure 5.5, beside the DP policy of Section 4.6.3 evaluated on the same plant in this run.
 The SMPC's model is linear and ignores the cut-in; the plant has it (the hybrid model of ``acc-dp``) and the
 same reconstructed lead-vehicle chain. Beside it, the same DP and SMPC on other lead-speed chains (the chain counted
-in SUMO traffic and the reconstruction made more persistent), which shows where the tree SMPC overtakes DP."""
+in SUMO traffic and the reconstruction made more persistent), which shows where the tree SMPC overtakes DP.
+
+With beta = 0 the MILP (5.27) has many optima wherever no node of the tree leaves G (they all cost 0), and the
+dissertation does not say which one Algorithm 5.2 applies. The SMPC here solves from the zero controls, so among
+equal optima it applies a = 0 (:class:`dcoc.smpc.SMPCController`, ``zero_start``); the same MILPs solved by HiGHS
+from scratch give another vertex of the same optimum, and that closed loop is reported beside it
+(``smpc_mean_exit_s_N100_cold_start``). Measured at 96f1558 (10 runs each, reconstructed chain): 242.7 s with the
+zero start, 31.3 s from scratch, which applies |a| = 0.25 m/s^2 (the bound) on average where the zero start applies
+0.018."""
 
 from __future__ import annotations
 
