@@ -1,8 +1,8 @@
 """Tree-based SMPC timings (Chapter 5): tree building (Algorithm 5.1) for N = 1000 against a naive reference
 (a linear scan of the candidate list instead of a heap), and per-step SMPC times (Steps 4-14 of Algorithm 5.2)
 for (5.43) at N = 100, 300, 500 and for ACC at N = 100, over closed loops from x0; and the MILPs of an ACC closed
-loop on the persistent-0.95 chain (100-step trees) solved from the zero controls (the controllers' path,
-``solve_from_zero``) against HiGHS from scratch, the same programs in the same process.
+loop on the persistent-0.95 chain (100-step trees) solved from the zero controls (the driving SMPCs' path,
+``SMPCController(zero_start=True)``) against HiGHS from scratch (the default), the same programs in one process.
 
 Dissertation (MATLAB 2015a, Hybrid Toolbox, laptop): ACC N = 100 mean 5 ms, worst 60 ms; (5.43) grows nearly
 exponentially with N and reaches t_max = 10 s for N >= 400.

@@ -1,5 +1,5 @@
 """The SMPC loop of Algorithm 5.2 as a controller: for the current (x, w, t) the tree T_N(w) (cached per w,
-Section 5.5), MILP (5.27) under the time limit t_max (from the zero controls, a MIP start, as the driving SMPCs),
+Section 5.5), MILP (5.27) under the time limit t_max (from scratch, or from the zero controls as the driving SMPCs),
 LP (5.41) when the limit is hit, and the root control u_eta0 applied (5.39). Every call records its wall time
 and which program answered."""
 
@@ -80,10 +80,12 @@ class SMPCController(TreeControllerLoop):
 
     model : the SMPC's linear model (A_t, B_t, G_t, U_t) of (5.1); ``E`` maps the disturbance values into it.
     state_map : plant state -> (model state, t), default (x, 0) for time-invariant models.
-    zero_start : solve from the zero controls (:func:`dcoc.smpc.programs.solve_from_zero`: a MIP start, and no
-        solve where that plan costs 0), as the driving SMPCs do; False: HiGHS from scratch. The optimum is the
-        same; where several plans reach it (with beta = 0, every plan whose tree has no exit costs 0) the first
-        applies the zero control and the second whatever vertex HiGHS returns, so the closed loops differ.
+    zero_start : False (default): HiGHS solves each program from scratch. True: from the zero controls, as the
+        driving SMPCs do (:func:`dcoc.smpc.programs.solve_from_zero`: a MIP start, and no solve where that plan
+        costs 0; about 1.6x faster on deep trees). The optimum is the same. Where several plans reach it (with
+        beta = 0, every plan whose tree has no exit costs 0), HiGHS returns a vertex (controls at their bounds)
+        and the zero start applies the zero control, so the closed loops differ. The dissertation describes its
+        beta = 0 SMPC as making frequent velocity changes (Section 5.5.2), as the vertex does; hence the default.
     """
 
     model: LinearDCOC
@@ -95,7 +97,7 @@ class SMPCController(TreeControllerLoop):
     normalize_leaves: bool = False
     big_m: float = 100.0
     state_map: object = None
-    zero_start: bool = True
+    zero_start: bool = False
     records: list = field(default_factory=list)
 
     def __post_init__(self):

@@ -5,12 +5,12 @@ same reconstructed lead-vehicle chain. Beside it, the same DP and SMPC on other 
 in SUMO traffic and the reconstruction made more persistent), which shows where the tree SMPC overtakes DP.
 
 With beta = 0 the MILP (5.27) has many optima wherever no node of the tree leaves G (they all cost 0), and the
-dissertation does not say which one Algorithm 5.2 applies. The SMPC here solves from the zero controls, so among
-equal optima it applies a = 0 (:class:`dcoc.smpc.SMPCController`, ``zero_start``); the same MILPs solved by HiGHS
-from scratch give another vertex of the same optimum, and that closed loop is reported beside it
-(``smpc_mean_exit_s_N100_cold_start``). Measured at 96f1558 (10 runs each, reconstructed chain): 242.7 s with the
-zero start, 31.3 s from scratch, which applies |a| = 0.25 m/s^2 (the bound) on average where the zero start applies
-0.018."""
+dissertation does not say which one Algorithm 5.2 applies. HiGHS from scratch returns a vertex, the acceleration at
+its bound, which matches the frequent velocity changes that Section 5.5.2 describes for beta = 0; that is the
+study's SMPC. The same MILPs solved from the zero controls (:class:`dcoc.smpc.SMPCController`, ``zero_start``)
+apply a = 0 among equal optima, and that closed loop is reported beside it (``smpc_mean_exit_s_N100_zero_start``).
+Measured at 96f1558 (10 runs each, reconstructed chain): 31.3 s from scratch (mean |a| 0.247 m/s^2, the bound is
+0.25), 242.7 s from the zero controls (mean |a| 0.018)."""
 
 from __future__ import annotations
 
@@ -46,7 +46,7 @@ def _dp_mean(ctx, cfg, plant, x0, key):
     return mc.summary(acc.DT)["mean"]
 
 
-def _smpc_mean(ctx, cfg, plant, x0, chain, beta, key, tag, zero_start=True):
+def _smpc_mean(ctx, cfg, plant, x0, chain, beta, key, tag, zero_start=False):
     """Algorithm 5.2 with N = 100 on ``plant`` (the tree from ``chain``; ``zero_start``: see
     :class:`dcoc.smpc.SMPCController`); returns the first run and the mean [s]."""
     runs, cap = cfg["smpc_runs"], cfg["smpc_cap_steps"]
@@ -109,13 +109,12 @@ def _reconstructed(ctx, cfg, plant, x0):
         key = f"smpc_mean_exit_s_N{N}" if beta == 0 else f"smpc_mean_exit_s_beta_{beta:g}"
         tag = f"N{N}" if beta == 0 else f"beta_{beta:g}"
         samples[beta], _ = _smpc_mean(ctx, cfg, plant, x0, "reconstructed", beta, key, tag)
-    # the tie among optimal plans: the same MILPs solved by HiGHS from scratch (beta = 0, where most plans tie)
-    _, cold = _smpc_mean(ctx, cfg, plant, x0, "reconstructed", 0.0, f"smpc_mean_exit_s_N{N}_cold_start",
-                         f"N{N}_cold_start", zero_start=False)
-    ctx.note(f"beta = 0: every plan whose tree has no exit costs 0, so the MILP has many optima; the SMPC applies "
-             f"the zero control among them (solved from that MIP start); HiGHS from scratch returns another vertex "
-             f"of the same optimum, and the closed loop then lives {cold:.1f} s on average "
-             f"(smpc_mean_exit_s_N{N}_cold_start)")
+    # the tie among optimal plans: the same MILPs solved from the zero controls (beta = 0, where most plans tie)
+    _, zero = _smpc_mean(ctx, cfg, plant, x0, "reconstructed", 0.0, f"smpc_mean_exit_s_N{N}_zero_start",
+                         f"N{N}_zero_start", zero_start=True)
+    ctx.note(f"beta = 0: every plan whose tree has no exit costs 0, so the MILP has many optima; HiGHS from scratch "
+             f"returns a vertex (the acceleration at its bound); solved from the zero controls, the SMPC applies "
+             f"a = 0 among them and the closed loop lives {zero:.1f} s on average (smpc_mean_exit_s_N{N}_zero_start)")
     ctx.note(f"SMPC means over {cfg['smpc_runs']} runs per beta (the dissertation: 1000), to fit the MILP solves "
              "into a run here; the lead-vehicle chain is reconstructed, so the numbers are not comparable one for one")
     acc_sample_figure(ctx, samples[0.01], "Figure 5.5 (SMPC, beta_a = 0.01)", "figure_5_5")
