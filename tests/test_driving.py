@@ -177,6 +177,26 @@ def test_sumo_closed_loop_and_commands():
     ep = sumo_closed_loop(pr, brake_never_change, episodes=2, seed=11, max_steps=25)
     assert ep.exit_times.shape == (2,) and np.all(ep.exit_times <= 25)
     assert ep.lane_changes.sum() == 0 and ep.lane_change_period is None
+    assert ep.fallbacks is None and ep.total_fallbacks is None   # a policy that records no steps
+
+    from dcoc.smpc import StepRecord
+
+    class EveryThirdFallsBack:
+        """Records its steps as a tree SMPC does; every third answered by the LP."""
+
+        def __init__(self):
+            self.records = [StepRecord(0.0, "lp", "time_limit")]  # a step before the episodes: not counted
+
+        def __call__(self, x, t, w):
+            k = len(self.records)
+            self.records.append(StepRecord(0.0, "lp" if k % 3 == 0 else "milp", "optimal"))
+            return np.tile([0.0, 0.0], (len(x), 1))
+
+    ctl = EveryThirdFallsBack()
+    ep = sumo_closed_loop(pr, ctl, episodes=2, seed=11, max_steps=25)
+    steps = np.cumsum(np.r_[1, ep.exit_times.astype(int)])   # record indices where each episode starts and ends
+    expected = [sum(k % 3 == 0 for k in range(steps[i], steps[i + 1])) for i in range(2)]
+    assert ep.fallbacks == expected and ep.total_fallbacks == sum(expected) > 0
     with TrafficSimulation() as sim:
         s0 = sim.reset(seed=2)
         v0, lane0 = s0.v_m, s0.lane

@@ -73,11 +73,14 @@ def step_metrics(ctx, controller, suffix: str = "") -> dict:
 def sumo_metrics(ctx, problem, controller, *, episodes: int, max_steps: int, suffix: str = "",
                  progress: bool = False):
     """``controller`` in SUMO traffic (:func:`dcoc.traffic.sumo_closed_loop`, seeds 1000, 1001, ...):
-    sumo_mean_exit_s, its interval, censored, lane-change period, mean |a|, exit reasons (keys with ``suffix``)."""
+    sumo_mean_exit_s, its interval, censored, lane-change period, mean |a|, exit reasons, and for a tree SMPC the
+    steps answered by a fallback in these episodes (a MILP cut by its time limit: the episodes then depend on the
+    machine's load) (keys with ``suffix``)."""
     from ..traffic import sumo_closed_loop
 
     ep = sumo_closed_loop(problem, controller, episodes=episodes, seed=1000, max_steps=max_steps, progress=progress,
                           **ctx.checkpoint_options(f"sumo_episodes{suffix}"))
+    ctx.metric(f"sumo_fallbacks{suffix}", ep.total_fallbacks)
     ctx.metric(f"sumo_mean_exit_s{suffix}", round(ep.mean, 2))
     ctx.metric(f"sumo_mean_exit_ci95_s{suffix}", [round(v, 2) for v in ep.ci95()])
     ctx.metric(f"sumo_censored{suffix}", int(ep.censored.sum()))

@@ -28,7 +28,9 @@ __all__ = ["SumoEpisodes", "sumo_closed_loop"]
 
 @dataclass
 class SumoEpisodes:
-    """Exit times [s], censored flags, lane changes and mean |a| per episode, the controller's step times."""
+    """Exit times [s], censored flags, lane changes and mean |a| per episode, the controller's step times; for a
+    controller that records its steps (a tree SMPC), the steps per episode that a fallback answered (a MILP cut
+    by its time limit, so the episode depends on the machine's speed), else None."""
 
     exit_times: np.ndarray
     censored: np.ndarray
@@ -37,6 +39,15 @@ class SumoEpisodes:
     step_times: np.ndarray
     exit_reasons: list
     wall_time: float
+    fallbacks: list | None = None
+
+    @property
+    def total_fallbacks(self) -> int | None:
+        """Fallback steps over all episodes (None where the controller records none, or a checkpoint written
+        before they were counted holds some of the episodes)."""
+        if self.fallbacks is None or any(f is None for f in self.fallbacks):
+            return None
+        return int(sum(self.fallbacks))
 
     @property
     def mean(self) -> float:
@@ -84,7 +95,10 @@ class _EpisodeCheckpoint:
     def results(self, seeds) -> tuple[dict, list]:
         """The episodes of ``seeds`` as :func:`_episodes` returns them: results by name and the step times."""
         rows = [self.episodes[int(s)] for s in seeds]
-        return {k: [r[k] for r in rows] for k in ("t", "c", "lc", "a", "why")}, [v for r in rows for v in r["steps"]]
+        return ({k: [r.get(k) for r in rows] for k in _KEYS}, [v for r in rows for v in r["steps"]])
+
+
+_KEYS = ("t", "c", "lc", "a", "why", "fb")  # an episode's results; "fb": its fallback steps (None: not counted)
 
 
 def _reason(x: np.ndarray) -> str:
@@ -101,13 +115,15 @@ def _episodes(seeds, *, problem, controller, max_steps, L_max, settings, tick=No
     ``done(seed, result, step_times)`` is called after each episode (the checkpoint's writer)."""
     lane_limit = problem.n == 4
     reset = getattr(controller, "reset", None)
-    out = {k: [] for k in ("t", "c", "lc", "a", "why")}
+    records = getattr(controller, "records", None)
+    out = {k: [] for k in _KEYS}
     steps = []
     with TrafficSimulation(settings) as sim:
         for seed in seeds:
             if callable(reset):
                 reset()
             scene = sim.reset(seed=int(seed))
+            n0 = len(records) if isinstance(records, list) else None
             L = float(L_max)
             n_lc, acc, why = 0, [], None
             for t in range(max_steps):
@@ -133,6 +149,7 @@ def _episodes(seeds, *, problem, controller, max_steps, L_max, settings, tick=No
             out["lc"].append(n_lc)
             out["a"].append(float(np.mean(acc)) if acc else 0.0)
             out["why"].append(why or "censored")
+            out["fb"].append(None if n0 is None else sum(r.program != "milp" for r in records[n0:]))
             if done is not None:
                 done(int(seed), {k: v[-1] for k, v in out.items()}, steps[len(steps) - len(acc):])
             if tick is not None:
@@ -180,7 +197,8 @@ def sumo_closed_loop(problem: StochasticProblem, controller, *, episodes: int = 
             if copy is not None:
                 controller.merge(copy)
         parts = [d[:2] for d in done]
-    out = {k: [v for part, _ in parts for v in part[k]] for k in ("t", "c", "lc", "a", "why")}
+    out = {k: [v for part, _ in parts for v in part[k]] for k in _KEYS}
     steps = [v for _, st in parts for v in st]
+    fb = None if all(f is None for f in out["fb"]) else out["fb"]
     return SumoEpisodes(np.array(out["t"]), np.array(out["c"]), np.array(out["lc"]), np.array(out["a"]),
-                        np.array(steps), out["why"], time.perf_counter() - t0)
+                        np.array(steps), out["why"], time.perf_counter() - t0, fb)
