@@ -149,7 +149,7 @@ def _episodes(seeds, *, problem, controller, max_steps, L_max, settings, tick=No
             out["lc"].append(n_lc)
             out["a"].append(float(np.mean(acc)) if acc else 0.0)
             out["why"].append(why or "censored")
-            out["fb"].append(None if n0 is None else sum(r.program != "milp" for r in records[n0:]))
+            out["fb"].append(None if n0 is None else sum(getattr(r, "program", "milp") != "milp" for r in records[n0:]))
             if done is not None:
                 done(int(seed), {k: v[-1] for k, v in out.items()}, steps[len(steps) - len(acc):])
             if tick is not None:
