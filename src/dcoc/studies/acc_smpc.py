@@ -9,8 +9,8 @@ dissertation does not say which one Algorithm 5.2 applies. HiGHS from scratch re
 its bound, which matches the frequent velocity changes that Section 5.5.2 describes for beta = 0; that is the
 study's SMPC. The same MILPs solved from the zero controls (:class:`dcoc.smpc.SMPCController`, ``zero_start``)
 apply a = 0 among equal optima, and that closed loop is reported beside it (``smpc_mean_exit_s_N100_zero_start``).
-Measured at 96f1558 and 291e756 (10 runs each, reconstructed chain): 31.3 s from scratch (mean |a| 0.247 m/s^2, the bound
-is 0.25), 242.7 s from the zero controls (mean |a| 0.018)."""
+Measured at 96f1558 and 291e756 (10 runs each, reconstructed chain): 31.3 s from scratch (mean |a| 0.247 m/s^2,
+the bound is 0.25), 242.7 s from the zero controls (mean |a| 0.018)."""
 
 from __future__ import annotations
 
