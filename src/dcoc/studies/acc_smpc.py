@@ -28,8 +28,11 @@ REFERENCE = {"smpc_mean_exit_s_N100": 3120.7, "dp_mean_exit_s": 2591, "smpc_mean
              "smpc_mean_exit_s_beta_0.05": 1074.1, "smpc_mean_exit_s_beta_0.1": 46.1,
              "smpc_mean_step_ms_N100": 5, "smpc_worst_step_ms_N100": 60}
 W0 = int(np.argmin(np.abs(acc.LEAD_SPEEDS - acc.CUT_IN_SPEED)))
-# chains: the lead-speed chains run beside the reconstruction (DP and SMPC N = 100 on each; see dcoc.models.acc)
-MODES = {"full": {"smpc_runs": 10, "smpc_cap_steps": 6000, "dp_runs": 1000, "dp_max_iter": 50_000,
+# chains: the lead-speed chains run beside the reconstruction (DP and SMPC N = 100 on each; see dcoc.models.acc).
+# dp_max_iter: Jacobi VI (k = 1, eps = 0.01) converges after 8022 sweeps on the reconstructed chain, 61,294 on the
+# SUMO chain (max V 13,199 s: its lead stays in the lowest bin with probability 0.90) and 179,892 on persistent-0.95
+# (measured at 291e756; the earlier limit of 50,000 left the last two unconverged)
+MODES = {"full": {"smpc_runs": 10, "smpc_cap_steps": 6000, "dp_runs": 1000, "dp_max_iter": 500_000,
                   "dp_max_steps": 200_000,
                   "chains": ["sumo", "persistent-0.5", "persistent-0.8", "persistent-0.95"]},
          "quick": {"smpc_runs": 1, "smpc_cap_steps": 60, "dp_runs": 20, "dp_max_iter": 300, "dp_max_steps": 300,
@@ -40,6 +43,11 @@ N = 100
 def _dp_mean(ctx, cfg, plant, x0, key):
     """The DP policy of ``plant`` (Jacobi VI) in the Monte Carlo of the same plant; returns the mean [s]."""
     dp = stochastic_value_iteration(plant, acc.acc_grid(), sweep="jacobi", max_iter=cfg["dp_max_iter"])
+    ctx.metric(f"{key}_vi_status", dp.status)
+    ctx.metric(f"{key}_vi_sweeps", dp.nit)
+    if not dp.success:
+        ctx.note(f"{key}: value iteration stopped after {dp.nit} sweeps ({dp.status}, max |e| "
+                 f"{float(dp.max_error[-1]):.3g}); the Monte Carlo evaluates the greedy policy of those values")
     mc = monte_carlo(plant, dp.policy(), x0, W0, runs=cfg["dp_runs"], seed=6, max_steps=cfg["dp_max_steps"],
                      progress=ctx.progress, **ctx.checkpoint_options(f"monte_carlo_{key}"))
     mc_metrics(ctx, mc, key, dt=acc.DT, unit="_s")
