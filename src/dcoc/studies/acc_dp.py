@@ -21,8 +21,9 @@ W0 = int(np.argmin(np.abs(acc.LEAD_SPEEDS - acc.CUT_IN_SPEED)))
 MODES = {
     "full": {"deltas": np.round(np.unique(np.concatenate([np.arange(0.0, 0.0301, 0.002), [0.001, 0.019]])),
                                 6).tolist(), "mc_runs": 1000, "max_iter": 50_000, "curve_max_iter": 30_000,
-             "mc_max_steps": 200_000},
-    "quick": {"deltas": [0.0, 0.019], "mc_runs": 20, "max_iter": 300, "curve_max_iter": 300, "mc_max_steps": 300},
+             "mc_max_steps": 200_000, "sumo_max_iter": 200_000},
+    "quick": {"deltas": [0.0, 0.019], "mc_runs": 20, "max_iter": 300, "curve_max_iter": 300, "mc_max_steps": 300,
+              "sumo_max_iter": 300},
 }
 
 
@@ -77,8 +78,12 @@ def run(ctx: StudyRun) -> None:
 def _sumo_chain(ctx, cfg, x0):
     """The same DP and Monte Carlo with the lead-speed chain counted in SUMO traffic (dcoc.models.acc)."""
     problem = acc.acc_problem(chain="sumo")
-    conv = stochastic_value_iteration(problem, acc.acc_grid(), sweep="jacobi", max_iter=cfg["max_iter"])
+    # conventional VI needs 61,294 sweeps on this chain (max V 13,199 s; measured at 291e756), more than max_iter
+    conv = stochastic_value_iteration(problem, acc.acc_grid(), sweep="jacobi", max_iter=cfg["sumo_max_iter"])
     ctx.metric("iterations_vi_sumo_chain", conv.iterations if conv.success else None)
+    if not conv.success:
+        ctx.note(f"iterations_vi_sumo_chain: value iteration stopped after {conv.nit} sweeps ({conv.status}); the "
+                 "Monte Carlo evaluates the greedy policy of those values")
     mc = monte_carlo(problem, conv.policy(), x0, W0, runs=cfg["mc_runs"], seed=4, max_steps=cfg["mc_max_steps"],
                      progress=ctx.progress)
     mc_metrics(ctx, mc, "mean_exit_time_sumo_chain", dt=problem.dt, unit="_s")
