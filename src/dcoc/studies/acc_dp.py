@@ -65,7 +65,7 @@ def run(ctx: StudyRun) -> None:
     x0 = acc.acc_x0()
     runs = cfg["mc_runs"]
     mc = monte_carlo(problem, solution.policy(), x0, W0, runs=runs, seed=4, max_steps=cfg["mc_max_steps"], record=1,
-                     progress=ctx.progress)
+                     progress=ctx.progress, **ctx.checkpoint_options("monte_carlo_runs"))
     mc_metrics(ctx, mc, "mean_exit_time", dt=problem.dt, unit="_s")
     ctx.metric("dp_value_at_x0_s", round(float(solution.policy().value(x0[None])[0, W0]) * problem.dt, 1))
     ctx.metric("cut_ins_in_sample", int(mc.trajectories[0].modes.sum()))
@@ -85,7 +85,7 @@ def _sumo_chain(ctx, cfg, x0):
         ctx.note(f"iterations_vi_sumo_chain: value iteration stopped after {conv.nit} sweeps ({conv.status}); the "
                  "Monte Carlo evaluates the greedy policy of those values")
     mc = monte_carlo(problem, conv.policy(), x0, W0, runs=cfg["mc_runs"], seed=4, max_steps=cfg["mc_max_steps"],
-                     progress=ctx.progress)
+                     progress=ctx.progress, **ctx.checkpoint_options("monte_carlo_runs_sumo_chain"))
     mc_metrics(ctx, mc, "mean_exit_time_sumo_chain", dt=problem.dt, unit="_s")
     src = acc.sumo_lead_speed_file()["source"]
     ctx.note(f"with the chain counted in SUMO traffic ({src['observations']} transitions, "
