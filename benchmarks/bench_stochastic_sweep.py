@@ -4,7 +4,9 @@
 Times, in the same process, the compiled kernel (the ``numba`` backend, Jacobi order) and the package's NumPy
 reference backend on the same sweep (gather the 2^d corners, weight them, multiply by the transition rows, sum over
 modes, max over controls), checks that both give the same iterate, and prints medians, the ratio and peak memory
-(tracemalloc, NumPy allocations).
+(tracemalloc, NumPy allocations). Then the greedy policy's value F(x, w') at 10,000 located successors for all
+21 lead speeds (``interpolate_rows``, what a Monte-Carlo step of the DP policy spends most of its time on),
+compiled against the NumPy reference, bit for bit.
 
     python benchmarks/bench_stochastic_sweep.py [--repeats 15]
 """
@@ -54,6 +56,26 @@ def main():
         print(f"  compiled sweep   {1e3 * tc:9.3f} ms  (peak {peak_mb(compiled):7.2f} MB)")
         print(f"  NumPy reference  {1e3 * tn:9.3f} ms  (peak {peak_mb(lambda: numpy_sweep(op, V)):7.2f} MB)")
         print(f"  ratio {tn / tc:7.1f}x, max |difference| {err:.2e}, operator {op.nbytes / 2**20:.2f} MB")
+    policy_values(problem, args.repeats)
+
+
+def policy_values(problem, repeats):
+    """F(x, w') for every w' at 10,000 points of G, compiled against the reference."""
+    from dcoc.interpolation import locate
+    from dcoc.kernels import corner_offsets
+
+    grid = Grid([gd(10.0, 80.0, 15), gd(25.4, 30.0, 10)])
+    rng = np.random.default_rng(1)
+    values = rng.uniform(0, 100, (grid.size, len(problem.disturbance)))
+    X = np.column_stack([rng.uniform(10.0, 80.0, 10_000), rng.uniform(25.4, 30.0, 10_000)])
+    base, frac = locate(grid, X)
+    offsets = corner_offsets(grid.strides, grid.shape)
+    fast, reference = get_backend("numba"), get_backend("numpy")
+    a, b = fast.interpolate_rows(values, base, frac, offsets), reference.interpolate_rows(values, base, frac, offsets)
+    tc = median_time(lambda: fast.interpolate_rows(values, base, frac, offsets), repeats)
+    tn = median_time(lambda: reference.interpolate_rows(values, base, frac, offsets), repeats)
+    print(f"policy values F(x, w'), 10,000 points x {values.shape[1]} speeds: compiled {1e3 * tc:.3f} ms, NumPy "
+          f"{1e3 * tn:.3f} ms, ratio {tn / tc:.1f}x, bit-identical {np.array_equal(a, b)}")
 
 
 if __name__ == "__main__":

@@ -193,6 +193,29 @@ def test_interpolation_matches_reference(backend, method):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_interpolate_rows_matches_reference_and_the_interpolant_per_column(backend, d):
+    """A stochastic policy's F(x, w') for every w' at once: bit for bit the reference's, and each column the
+    scalar interpolant of that column (points inside the grid, some on nodes)."""
+    from dcoc.interpolation import locate
+
+    rng = np.random.default_rng(d)
+    g = Grid([np.linspace(-1.0, 1.0, 7), np.array([0.0, 0.3, 1.1, 2.0]), np.linspace(3.0, 4.0, 3)][:d])
+    ga = GridArrays.from_grid(g)
+    V = rng.standard_normal((g.size, 5))
+    X = np.column_stack([rng.uniform(a[0], a[-1], 400) for a in g.axes])
+    X[:40, 0] = g.axes[0][rng.integers(0, 7, 40)]  # on nodes of the first axis: zero fractions
+    base, frac = locate(g, X)
+    offsets = kernels.corner_offsets(g.strides, g.shape)
+    a = get_backend(backend).interpolate_rows(V, base, frac, offsets)
+    b = REF.interpolate_rows(V, base, frac, offsets)
+    assert a.shape == (400, 5) and np.array_equal(a, b)
+    for j in range(5):
+        column = REF.interpolate(np.ascontiguousarray(V[:, j]), ga, X, method_code("linear"))
+        np.testing.assert_allclose(a[:, j], column, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_base_trajectory_sweep_matches_reference(backend):
     from dcoc.dp.base_trajectory import _base_trajectories
     from dcoc.interpolation import locate

@@ -142,6 +142,14 @@ class TimeIndexedGreedyPolicy(GreedyPolicy):
         return False
 
 
+def _rows_kernel():
+    """The default backend's ``interpolate_rows`` (the NumPy reference where a user backend has none)."""
+    from .kernels import get_backend
+    from .kernels.reference import ReferenceBackend
+
+    return getattr(get_backend(None), "interpolate_rows", None) or ReferenceBackend.interpolate_rows
+
+
 class StochasticGreedyPolicy:
     """The greedy policy of a stochastic value function V(x, w) on a grid times W: (4.21), or (4.61) for hybrid
     problems: argmax_u g(x, u) + sum_p P_theta(p | nn(x), nn(u), w) sum_w' P_W(w' | w, x, p) F(f(x, u, w, p), w'),
@@ -171,15 +179,7 @@ class StochasticGreedyPolicy:
             inside &= np.all((X >= self.grid.lower) & (X <= self.grid.upper), axis=1)
         if inside.any():
             base, frac = locate(self.grid, X[inside])
-            acc = np.zeros((base.size, self.values.shape[1]))
-            for c, off in enumerate(self.offsets):
-                wgt = np.ones(base.size)
-                for i in range(self.grid.ndim):
-                    wgt *= frac[:, i] if (c >> i) & 1 else 1.0 - frac[:, i]
-                nz = wgt != 0
-                if nz.any():
-                    acc[nz] += wgt[nz, None] * self.values[base[nz] + off]
-            out[inside] = acc
+            out[inside] = _rows_kernel()(self.values, base, frac, self.offsets)
         return out
 
     def q_values(self, x, w) -> np.ndarray:

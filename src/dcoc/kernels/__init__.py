@@ -9,6 +9,8 @@ The interface every backend provides (arrays are NumPy arrays; V flat, in grid o
   :class:`dcoc.stochastic_operator.StochasticOperator`);
 - ``backup(V_next, V_out, s0, block, active)``: one Bellman backup V_out = max_u g + F_next(f(x, u));
 - ``interpolate(values, grid_arrays, points, method)``: batch evaluation of an interpolant;
+- ``interpolate_rows(values, base, frac, offsets)`` (optional; where a backend lacks it the NumPy reference
+  serves): every column of a (S, k) value matrix at located points, the value F(x, w') of a stochastic policy;
 - ``simulate_greedy(...)``: the closed-loop step loop of a greedy policy with compiled dynamics;
 - ``base_trajectory_sweep(...)`` and ``staged_level(...)``: base-trajectory VI (2.57), stored and per exact level;
 - ``set_threads(n)``, ``threads()``.

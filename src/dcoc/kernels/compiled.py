@@ -50,6 +50,7 @@ class NumbaBackend:
     backup = staticmethod(_cpu.backup)
     stochastic_sweep = staticmethod(_st.stochastic_sweep)
     interpolate = staticmethod(_cpu.interpolate)
+    interpolate_rows = staticmethod(_cpu.interpolate_rows)
     simulate_greedy = staticmethod(_cpu.simulate_greedy)
 
     @staticmethod

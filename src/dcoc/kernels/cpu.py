@@ -346,6 +346,36 @@ def interpolate(values, ga, points, method: int) -> np.ndarray:
     return out
 
 
+@njit(cache=True)
+def _interpolate_rows(values, base, frac, offsets, out):
+    n, d = frac.shape
+    W = values.shape[1]
+    for i in range(n):
+        for c in range(offsets.shape[0]):
+            w = 1.0
+            for a in range(d):
+                if (c >> a) & 1:
+                    w *= frac[i, a]
+                else:
+                    w *= 1.0 - frac[i, a]
+            if w != 0.0:
+                r = base[i] + offsets[c]
+                for j in range(W):
+                    out[i, j] += w * values[r, j]
+
+
+def interpolate_rows(values, base, frac, offsets) -> np.ndarray:
+    """The multilinear interpolant of every column of ``values`` (S, k) at N points located on the grid (lower
+    corners ``base`` (N,), cell fractions ``frac`` (N, d), corner ``offsets`` (2^d,)): shape (N, k). The corners
+    are summed in order with each weight's factors in axis order, zero weights skipped, as the NumPy reference, so
+    the results are the same to the bit."""
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    out = np.zeros((len(base), values.shape[1]))
+    _interpolate_rows(values, np.ascontiguousarray(base, dtype=np.int64), np.ascontiguousarray(frac, dtype=np.float64),
+                      np.ascontiguousarray(offsets, dtype=np.int64), out)
+    return out
+
+
 # --------------------------------------------------------------------------------------------------------------
 # compiled closed-loop simulation
 

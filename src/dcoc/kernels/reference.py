@@ -232,6 +232,20 @@ class ReferenceBackend:
         nodes = np.clip(c[:, None] - 1 + np.arange(4)[None, :], 0, q - 1)
         return nodes, w
 
+    @staticmethod
+    def interpolate_rows(values, base, frac, offsets) -> np.ndarray:
+        """Every column of ``values`` (S, k) interpolated at located points: (N, k) (see
+        :func:`dcoc.kernels.cpu.interpolate_rows`)."""
+        acc = np.zeros((len(base), values.shape[1]))
+        for c, off in enumerate(offsets):
+            wgt = np.ones(len(base))
+            for i in range(frac.shape[1]):
+                wgt *= frac[:, i] if (c >> i) & 1 else 1.0 - frac[:, i]
+            nz = wgt != 0
+            if nz.any():
+                acc[nz] += wgt[nz, None] * values[base[nz] + off]
+        return acc
+
     def interpolate(self, values, ga, points, method: int) -> np.ndarray:
         X = np.asarray(points, dtype=np.float64).reshape(-1, ga.ndim)
         out = np.zeros(X.shape[0])

@@ -52,6 +52,9 @@ class DaskBackend:
     def interpolate(self, *args, **kwargs):
         return self.local.interpolate(*args, **kwargs)
 
+    def interpolate_rows(self, *args, **kwargs):
+        return self.local.interpolate_rows(*args, **kwargs)
+
     def simulate_greedy(self, *args, **kwargs):
         return self.local.simulate_greedy(*args, **kwargs)
 
