@@ -294,9 +294,8 @@ def compare_runs(a: str | os.PathLike, b: str | os.PathLike, ignore: str = TIMIN
     """Compare the metrics of two runs (two results.json files, two folders with results.json, or two folders of
     such folders) key by key, a nested table's entries one by one ("table.row.column"). Keys matching the regular
     expression ``ignore`` (wall times and what depends on them, such as LP fallbacks under a solver time limit) are
-    counted apart. Returns
-    {study: {"keys": n, "differ": [(key, a, b)], "ignored": n}}; a path that holds no run raises
-    FileNotFoundError."""
+    counted apart. Returns {study: {"keys": n, "differ": [(key, a, b)], "ignored": n}}; a path that holds no run
+    raises FileNotFoundError."""
     import re
 
     pattern = re.compile(ignore)
