@@ -69,13 +69,14 @@ def draw_curves(d):
     return fig
 
 
-def mc_metrics(ctx, mc, prefix: str, dt: float | None = None, unit: str = "") -> None:
-    """mean, 95 % interval and the censored count of a Monte-Carlo result."""
+def mc_metrics(ctx, mc, prefix: str, dt: float | None = None, unit: str = "", tag: str = "") -> None:
+    """mean, 95 % interval and the censored count of a Monte-Carlo result (``tag``: a suffix of the runs and
+    censored keys, where one study writes several results under one prefix)."""
     s = mc.summary(dt)
     ctx.metric(f"{prefix}{unit}", round(s["mean"], 2))
     ctx.metric(f"{prefix}_ci95{unit}", [round(v, 2) for v in s["ci95"]])
-    ctx.metric(f"{prefix}_runs", s["runs"])
-    ctx.metric(f"{prefix}_censored", s["censored"])
+    ctx.metric(f"{prefix}_runs{tag}", s["runs"])
+    ctx.metric(f"{prefix}_censored{tag}", s["censored"])
     if s["censored"]:
-        ctx.note(f"{prefix}: {s['censored']} of {s['runs']} runs were still in G at the cap of {s['max_steps']} "
-                 "steps (censored); the mean counts them at the cap and is a lower bound")
+        ctx.note(f"{prefix}{unit}: {s['censored']} of {s['runs']} runs were still in G at the cap of "
+                 f"{s['max_steps']} steps (censored); the mean counts them at the cap and is a lower bound")

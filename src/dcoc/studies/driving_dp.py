@@ -65,7 +65,7 @@ def _grid(ctx, problem, x0, w0, n: int, last: bool) -> None:
     policy = sol.policy()
     mc = monte_carlo(problem, policy, x0, w0, runs=cfg["mc_runs"], seed=1, max_steps=cfg["mc_max_steps"],
                      record=min(100, cfg["mc_runs"]) if last else 1, progress=ctx.progress)
-    mc_metrics(ctx, mc, "mean_exit", dt=problem.dt, unit=f"_s_n{n}")
+    mc_metrics(ctx, mc, "mean_exit", dt=problem.dt, unit=f"_s_n{n}", tag=f"_n{n}")
     if not last:
         return
     ctx.metric(f"lane_change_period_s_n{n}", lane_change_period(mc.trajectories, problem.dt))
