@@ -147,6 +147,39 @@ def test_an_smpc_monte_carlo_brings_its_step_records_back(cluster):
     assert [r.program for r in remote_ctl.records] == [r.program for r in here_ctl.records]
 
 
+class _OneWorker:
+    """Dask's semantics with every task on one worker: the common arguments arrive once (as scattered) and are
+    shared by the tasks, which run one after the other; the results travel back after all have run (as gathered)."""
+
+    name = "one-worker"
+    workers = ["w0", "w1"]
+
+    def map(self, fn, items, *, tick=None, **common):
+        import cloudpickle  # what dask serializes with
+
+        shared = cloudpickle.loads(cloudpickle.dumps(common))
+        return cloudpickle.loads(cloudpickle.dumps([fn(item, **shared) for item in items]))
+
+
+def test_tasks_sharing_a_worker_count_each_smpc_step_once():
+    """Two Monte-Carlo batches on one worker: each task works on its own copy of the controller, so the merged
+    records are the local run's (with one shared copy every step came back twice)."""
+    from dcoc.models import smpc_example as S
+    from dcoc.smpc import SMPCController
+
+    def run(mc_executor):
+        ctl = SMPCController(S.linear_model(), S.chain(), 8, t_max=10.0, E=S.E, state_map=lambda x: (x[:2], x[2]))
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr("dcoc.montecarlo.current_executor", lambda: mc_executor)
+            mc = monte_carlo(S.plant(), ctl, np.append(S.X0, 0.0), S.W0, runs=4, seed=5, max_steps=12, record=1)
+        return mc, ctl
+
+    shared, shared_ctl = run(_OneWorker())
+    here, here_ctl = run(LocalExecutor())
+    np.testing.assert_array_equal(shared.exit_times, here.exit_times)
+    assert shared_ctl.timing()["steps"] == here_ctl.timing()["steps"] == int(here.exit_times.sum())
+
+
 def _brake_or_change(x, t, w):
     """Brake below a 1.2 s gap; change lanes when the other lane's gap is twice the current one."""
     u = np.zeros((len(x), 2))
@@ -176,3 +209,6 @@ def test_sumo_episodes_on_the_workers_are_the_local_episodes(cluster):
     ctl = LaneChangeSMPC(N=5)  # an SMPC's step records come back from the workers
     ep = run(cluster, ctl, 2, seed=1000)
     assert ctl.timing()["steps"] == ep.step_times.size > 0
+    ctl = LaneChangeSMPC(N=5)  # both batches on one worker: each step still counted once
+    ep = run(_OneWorker(), ctl, 2, seed=1000)
+    assert ctl.timing()["steps"] == ep.step_times.size > 0 and ep.total_fallbacks is not None

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .closed_loop import Trajectory, run_closed_loop
-from .parallel.executor import current_executor
+from .parallel.executor import current_executor, task_copy
 from .progress import bar
 from .problem import StochasticProblem
 from .result import SolveResult
@@ -85,7 +85,9 @@ class MonteCarloResult(SolveResult):
 
 
 def _batch(ids, *, problem, controller, X, W, max_steps, record, seed):
-    """The runs ``ids`` of a Monte Carlo (their own random streams): (exit times, censored, trajectories)."""
+    """The runs ``ids`` of a Monte Carlo (their own random streams): (exit times, censored, trajectories), on a
+    worker (the controller: :func:`dcoc.parallel.executor.task_copy`)."""
+    controller = task_copy(controller)
     exit_times, censored, _, trajs, _ = run_closed_loop(
         problem, controller, X[ids], W[ids], max_steps=max_steps, record=[k for k, i in enumerate(ids) if i < record],
         seed=seed, run_ids=ids)

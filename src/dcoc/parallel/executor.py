@@ -11,7 +11,18 @@ from __future__ import annotations
 import contextlib
 from typing import Any, Callable, Iterable
 
-__all__ = ["LocalExecutor", "DaskExecutor", "current_executor", "use_cluster"]
+__all__ = ["LocalExecutor", "DaskExecutor", "current_executor", "use_cluster", "task_copy"]
+
+
+def task_copy(controller):
+    """The controller a task of :meth:`DaskExecutor.map` should use: its own deep copy where the controller records
+    its steps (has ``merge``, as the tree SMPCs), else the controller itself. ``common`` arguments are scattered
+    once per worker, so tasks that run on the same worker share one object; each task returns its controller to be
+    merged into the caller's, and a shared one would bring the records of every task on that worker back once per
+    task (measured: an SMPC Monte Carlo whose two batches ran on one worker counted each step twice)."""
+    import copy
+
+    return copy.deepcopy(controller) if callable(getattr(controller, "merge", None)) else controller
 
 
 class LocalExecutor:

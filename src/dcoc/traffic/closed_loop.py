@@ -18,6 +18,7 @@ from ..checkpoint_files import check_checkpoint_args, read_state_file, restore_c
 from ..models.driving import L_MAX, speed_pair_index
 from ..montecarlo import normal_interval95
 from ..parallel import current_executor
+from ..parallel.executor import task_copy
 from ..problem import StochasticProblem
 from ..progress import bar as progress_bar
 from ..validation import check_int
@@ -109,6 +110,11 @@ def _reason(x: np.ndarray) -> str:
     return "speed limit"
 
 
+def _worker_episodes(seeds, *, controller, **common):
+    """:func:`_episodes` on a worker, with the task's own controller (:func:`dcoc.parallel.executor.task_copy`)."""
+    return _episodes(seeds, controller=task_copy(controller), **common)
+
+
 def _episodes(seeds, *, problem, controller, max_steps, L_max, settings, tick=None, done=None):
     """The episodes of ``seeds`` in one :class:`TrafficSimulation`: their results by name, the controller's step
     times, and the controller if it records its steps (a copy on a Dask worker, merged by the caller).
@@ -192,7 +198,7 @@ def sumo_closed_loop(problem: StochasticProblem, controller, *, episodes: int = 
                           f"({checkpoint} is not written)", stacklevel=2)
         batches = [b.tolist() for b in np.array_split(seeds, min(episodes, 4 * len(executor.workers)))]
         with progress_bar(len(batches), enabled=progress, desc="SUMO episodes (batches)", unit="batch") as bar:
-            done = executor.map(_episodes, batches, tick=bar, **common)
+            done = executor.map(_worker_episodes, batches, tick=bar, **common)
         for *_, copy in done:  # in the order of the episodes, as a local run would have recorded them
             if copy is not None:
                 controller.merge(copy)
