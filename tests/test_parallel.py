@@ -129,24 +129,6 @@ def test_dcoc_run_on_a_running_cluster(cluster, tmp_path):
     assert main(["run", "intro", "--quick", "--out", str(tmp_path / "x"), "--scheduler", ""]) == 2
 
 
-def test_an_smpc_monte_carlo_brings_its_step_records_back(cluster):
-    from dcoc.models import smpc_example as S
-    from dcoc.smpc import SMPCController
-
-    def run(mc_executor):
-        ctl = SMPCController(S.linear_model(), S.chain(), 8, t_max=10.0, E=S.E, state_map=lambda x: (x[:2], x[2]))
-        with pytest.MonkeyPatch.context() as mp:
-            mp.setattr("dcoc.montecarlo.current_executor", lambda: mc_executor)
-            mc = monte_carlo(S.plant(), ctl, np.append(S.X0, 0.0), S.W0, runs=4, seed=5, max_steps=12, record=1)
-        return mc, ctl
-
-    remote, remote_ctl = run(cluster)
-    here, here_ctl = run(LocalExecutor())
-    np.testing.assert_array_equal(remote.exit_times, here.exit_times)
-    assert remote_ctl.timing()["steps"] == here_ctl.timing()["steps"] == int(here.exit_times.sum())
-    assert [r.program for r in remote_ctl.records] == [r.program for r in here_ctl.records]
-
-
 class _OneWorker:
     """Dask's semantics with every task on one worker: the common arguments arrive once (as scattered) and are
     shared by the tasks, which run one after the other; the results travel back after all have run (as gathered)."""
@@ -161,9 +143,10 @@ class _OneWorker:
         return cloudpickle.loads(cloudpickle.dumps([fn(item, **shared) for item in items]))
 
 
-def test_tasks_sharing_a_worker_count_each_smpc_step_once():
-    """Two Monte-Carlo batches on one worker: each task works on its own copy of the controller, so the merged
-    records are the local run's (with one shared copy every step came back twice)."""
+@pytest.mark.parametrize("where", ["cluster", "one worker"])
+def test_an_smpc_monte_carlo_brings_its_step_records_back(cluster, where):
+    """The SMPC's step records come back from the workers, each step once, also where both batches ran on one
+    worker (each task works on its own copy of the controller; with one shared copy every step came back twice)."""
     from dcoc.models import smpc_example as S
     from dcoc.smpc import SMPCController
 
@@ -174,10 +157,11 @@ def test_tasks_sharing_a_worker_count_each_smpc_step_once():
             mc = monte_carlo(S.plant(), ctl, np.append(S.X0, 0.0), S.W0, runs=4, seed=5, max_steps=12, record=1)
         return mc, ctl
 
-    shared, shared_ctl = run(_OneWorker())
+    remote, remote_ctl = run(cluster if where == "cluster" else _OneWorker())
     here, here_ctl = run(LocalExecutor())
-    np.testing.assert_array_equal(shared.exit_times, here.exit_times)
-    assert shared_ctl.timing()["steps"] == here_ctl.timing()["steps"] == int(here.exit_times.sum())
+    np.testing.assert_array_equal(remote.exit_times, here.exit_times)
+    assert remote_ctl.timing()["steps"] == here_ctl.timing()["steps"] == int(here.exit_times.sum())
+    assert [r.program for r in remote_ctl.records] == [r.program for r in here_ctl.records]
 
 
 def _brake_or_change(x, t, w):
