@@ -80,3 +80,10 @@ def mc_metrics(ctx, mc, prefix: str, dt: float | None = None, unit: str = "", ta
     if s["censored"]:
         ctx.note(f"{prefix}{unit}: {s['censored']} of {s['runs']} runs were still in G at the cap of "
                  f"{s['max_steps']} steps (censored); the mean counts them at the cap and is a lower bound")
+
+
+def note_unconverged(ctx, key: str, result) -> None:
+    """A note where a value iteration whose policy a study evaluates stopped short of its tolerance."""
+    if not result.success:
+        ctx.note(f"{key}: value iteration stopped after {result.nit} sweeps ({result.status}, max |e| "
+                 f"{float(result.max_error[-1]):.3g}); the Monte Carlo evaluates the greedy policy of those values")

@@ -13,7 +13,7 @@ from ..montecarlo import monte_carlo
 from ..stochastic_operator import StochasticOperator
 from ._acc import acc_sample_figure
 from ._base import Study, StudyRun, register
-from ._stochastic import best, delta_curve, first_failure, mc_metrics, plot_curves
+from ._stochastic import best, delta_curve, first_failure, mc_metrics, note_unconverged, plot_curves
 
 REFERENCE = {"iterations_vi": 6442, "iterations_delta_0.019_zeta_0.95": 2521, "mean_exit_time_s": 2591,
              "iterations_vi_inplace": None}
@@ -81,9 +81,7 @@ def _sumo_chain(ctx, cfg, x0):
     # conventional VI needs 61,294 sweeps on this chain (max V 13,199 s; measured at 291e756), more than max_iter
     conv = stochastic_value_iteration(problem, acc.acc_grid(), sweep="jacobi", max_iter=cfg["sumo_max_iter"])
     ctx.metric("iterations_vi_sumo_chain", conv.iterations if conv.success else None)
-    if not conv.success:
-        ctx.note(f"iterations_vi_sumo_chain: value iteration stopped after {conv.nit} sweeps ({conv.status}); the "
-                 "Monte Carlo evaluates the greedy policy of those values")
+    note_unconverged(ctx, "iterations_vi_sumo_chain", conv)
     mc = monte_carlo(problem, conv.policy(), x0, W0, runs=cfg["mc_runs"], seed=4, max_steps=cfg["mc_max_steps"],
                      progress=ctx.progress, **ctx.checkpoint_options("monte_carlo_runs_sumo_chain"))
     mc_metrics(ctx, mc, "mean_exit_time_sumo_chain", dt=problem.dt, unit="_s")

@@ -22,7 +22,7 @@ from ..montecarlo import monte_carlo
 from ..smpc import SMPCController
 from ._acc import acc_sample_figure
 from ._base import Study, StudyRun, register
-from ._stochastic import mc_metrics
+from ._stochastic import mc_metrics, note_unconverged
 
 REFERENCE = {"smpc_mean_exit_s_N100": 3120.7, "dp_mean_exit_s": 2591, "smpc_mean_exit_s_beta_0.01": 1662,
              "smpc_mean_exit_s_beta_0.05": 1074.1, "smpc_mean_exit_s_beta_0.1": 46.1,
@@ -45,9 +45,7 @@ def _dp_mean(ctx, cfg, plant, x0, key):
     dp = stochastic_value_iteration(plant, acc.acc_grid(), sweep="jacobi", max_iter=cfg["dp_max_iter"])
     ctx.metric(f"{key}_vi_status", dp.status)
     ctx.metric(f"{key}_vi_sweeps", dp.nit)
-    if not dp.success:
-        ctx.note(f"{key}: value iteration stopped after {dp.nit} sweeps ({dp.status}, max |e| "
-                 f"{float(dp.max_error[-1]):.3g}); the Monte Carlo evaluates the greedy policy of those values")
+    note_unconverged(ctx, key, dp)
     mc = monte_carlo(plant, dp.policy(), x0, W0, runs=cfg["dp_runs"], seed=6, max_steps=cfg["dp_max_steps"],
                      progress=ctx.progress, **ctx.checkpoint_options(f"monte_carlo_{key}"))
     mc_metrics(ctx, mc, key, dt=acc.DT, unit="_s")
