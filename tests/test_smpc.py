@@ -95,6 +95,8 @@ def test_solve_from_zero_reaches_the_brute_force_optimum(N, w0, x0):
     neg.c = prog.c.copy()
     neg.c[np.flatnonzero(prog.integrality)[-1]] = -1.0
     assert solve_from_zero(neg, HighsSolver()).wall_time > 0.0
+    with pytest.raises(TypeError, match="prog must be a TreeProgram"):
+        solve_from_zero(object(), HighsSolver())
 
 
 def test_time_limit_falls_back_to_the_lp():

@@ -415,6 +415,9 @@ def solve_from_zero(prog: TreeProgram, solver) -> SolveOutcome:
     controls at every inner node, a MIP start. Where the objective is bounded below by 0 (no negative cost, every
     costed variable >= 0: (5.27a) and (5.41)) and that point costs 0 (no node leaves G), it is optimal and no solver
     is called. The optimum is the cold solve's; among equal optima the solver may return another one."""
+    if not isinstance(prog, TreeProgram):
+        raise TypeError(f"prog must be a TreeProgram (from build_tree_program or a template), got "
+                        f"{type(prog).__name__}")
     start = prog.point(np.zeros((prog.n_inner, prog.p)))
     c = np.asarray(prog.c)
     bounded = np.all(c >= 0) and np.all(np.asarray(prog.col_lower)[c > 0] >= 0)
