@@ -169,7 +169,11 @@ class StochasticGreedyPolicy:
         self.values = np.ascontiguousarray(values.reshape(grid.size, nW))
         self.beyond_grid = check_beyond_grid(beyond_grid)
         self.offsets = corner_offsets(grid.strides, grid.shape)
-        self._interpolate_rows = _rows_kernel()  # looked up once: the lookup costs about 30 us, a step's call 0.2 ms
+        self._interpolate_rows = None  # the kernel, looked up at the first call (30 us a lookup, 0.2 ms a small call)
+
+    def __getstate__(self):
+        # the looked-up kernel stays behind: inside use_cluster it is the Dask backend's, which holds the client
+        return {**self.__dict__, "_interpolate_rows": None}
 
     def value(self, x, w_values_rows=None) -> np.ndarray:
         """F(x, w') for every w': shape (N, |W|), 0 outside G."""
@@ -180,6 +184,8 @@ class StochasticGreedyPolicy:
             inside &= np.all((X >= self.grid.lower) & (X <= self.grid.upper), axis=1)
         if inside.any():
             base, frac = locate(self.grid, X[inside])
+            if self._interpolate_rows is None:
+                self._interpolate_rows = _rows_kernel()
             out[inside] = self._interpolate_rows(self.values, base, frac, self.offsets)
         return out
 
