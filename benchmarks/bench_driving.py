@@ -1,8 +1,9 @@
 """The driving problem of Section 4.5.4 on the largest grid of Table 4.3 (8 x 8 x 4 x 8 nodes, 25 speed pairs,
 6 controls, 7 modes): one Jacobi sweep of (4.60) by the compiled kernel (which takes the expectation over w' at the
 nodes once per sweep, a matrix product, and interpolates after) against the NumPy reference backend, in the same
-process; a Monte-Carlo batch of the greedy policy on the model; and SUMO steps per second (libsumo, 15 cars, the
-scene observed every step). Medians, ratios and peak memory (tracemalloc, NumPy allocations).
+process; a Monte-Carlo batch of the greedy policy on the model; SUMO steps per second (libsumo, 15 cars, the
+scene observed every step) and SUMO episodes per second (that policy driving the ego in SUMO until it leaves G, the
+closed loop of the studies). Medians, ratios and peak memory (tracemalloc, NumPy allocations).
 
     python benchmarks/bench_driving.py [--repeats 9]
 """
@@ -73,6 +74,14 @@ def main():
                 break
         t = time.perf_counter() - t0
     print(f"  SUMO: {k + 1} steps in {t:.2f} s ({(k + 1) / t:,.0f} steps/s, scene observed every step)")
+
+    from dcoc.traffic import sumo_closed_loop
+
+    episodes = 20
+    ep = sumo_closed_loop(problem, policy, episodes=episodes, seed=1000)
+    print(f"  SUMO closed loop: {episodes} episodes of the greedy policy, {ep.exit_times.sum():.0f} s driven, in "
+          f"{ep.wall_time:.2f} s ({episodes / ep.wall_time:.2f} episodes/s, "
+          f"{ep.exit_times.sum() / ep.wall_time:,.0f} steps/s, policy {1e3 * np.mean(ep.step_times):.2f} ms/step)")
 
 
 if __name__ == "__main__":
