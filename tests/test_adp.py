@@ -188,6 +188,9 @@ def test_modified_stop_rule_of_algorithm_4_1():
     for n, e in enumerate([0.5, 0.4, 0.3, 0.35], start=1):
         assert stop(n, e) is None
     assert stop(5, 1.5)[0] == Status.DIVERGED
+    # "max |e_100+n| > 1 for some n >= 0" (Section 4.5.3): iteration 100 itself counts, iteration 99 does not
+    assert ModifiedTolerance(Tolerance(0.01, 1e12), after=3)(2, 1.5) is None
+    assert ModifiedTolerance(Tolerance(0.01, 1e12), after=3)(3, 1.5)[0] == Status.DIVERGED
     assert ModifiedTolerance(Tolerance(0.01, 1e12))(1, 0.005)[0] == Status.CONVERGED
 
 

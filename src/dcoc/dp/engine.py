@@ -74,7 +74,8 @@ class Tolerance:
 class ModifiedTolerance:
     """Algorithm 4.1's modified convergence rule (Section 4.5.3), on top of :class:`Tolerance`: converged when
     max |e_n| < ``near`` and max |e_n+1| > max |e_n| (the iterate to keep is then the previous one:
-    ``rollback`` is set), not converged ('diverged') when max |e_n| > ``blowup`` with n > ``after``."""
+    ``rollback`` is set), not converged ('diverged') when max |e_n| > ``blowup`` with n >= ``after`` ("max |e_100+n|
+    > 1 for some n in Z>=0")."""
 
     def __init__(self, base: Tolerance, near: float = 0.05, blowup: float = 1.0, after: int = 100):
         self.base, self.near, self.blowup, self.after = base, near, blowup, after
@@ -83,9 +84,9 @@ class ModifiedTolerance:
 
     def __call__(self, n: int, e: float):
         done = self.base(n, e)
-        if done is None and n > self.after and e > self.blowup:
+        if done is None and n >= self.after and e > self.blowup:
             done = Status.DIVERGED, (f"not converged: max |e_n| = {e:.3g} > {self.blowup:g} after {n} iterations "
-                                     f"(more than {self.after}; Algorithm 4.1's modified rule)")
+                                     f"(at least {self.after}; Algorithm 4.1's modified rule)")
         if done is None and self.prev < self.near and e > self.prev:
             self.rollback = True
             done = Status.CONVERGED, (f"max |e_n| = {self.prev:.3g} < {self.near:g} and the next error is larger "

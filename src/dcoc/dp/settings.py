@@ -266,8 +266,8 @@ class ADPSettings:
     with a small learning rate lags its targets, more passes let it follow)."""
     stop: str = "printed"
     """'printed': max |e_n| <= eps; 'modified': Algorithm 4.1's rule of Section 4.5.3 as well: converged at V~_n
-    when max |e_n| < ``near`` and max |e_n+1| > max |e_n|; not converged when max |e_n| > ``blowup`` after
-    ``blowup_after`` iterations."""
+    when max |e_n| < ``near`` and max |e_n+1| > max |e_n|; not converged when max |e_n| > ``blowup`` at an
+    iteration n >= ``blowup_after``."""
     near: float = 0.05
     """The 0.05 of the modified rule."""
     blowup: float = 1.0
