@@ -13,6 +13,11 @@ lockstep pass (the reference backend) runs a subsample of the same starts in the
     python benchmarks/bench_level_pass.py [--model rocket|geo|both] [--repeats 3] [--level L]
 
 The whole solve is about the level's time times the number of levels (the lowest level has no switching).
+
+Where the other axes move alike at every level (rocket-attitude; ``shared_successors``), the base trajectories and
+switches of the level's starts are also stored once and the level evaluated from them, beside the pass above in the
+same process: the time to store them (once for all levels), a level's time, the ratio and the largest difference
+of the values (float32 fractions).
 """
 
 from __future__ import annotations
@@ -24,6 +29,8 @@ import numba
 import numpy as np
 from _timing import median_time
 
+from dcoc.dp.base_trajectory import SharedSuccessors
+from dcoc.dp.settings import BaseTrajectorySettings
 from dcoc.grid import Grid
 from dcoc.interpolation import locate
 from dcoc.kernels import get_backend
@@ -89,7 +96,8 @@ def count(problem, grid: Grid, pts: np.ndarray, U_switch: np.ndarray, max_steps:
     return {"starts": len(pts), "steps": steps, "switch": n_switch, "interp": n_interp, "corners": n_corners}
 
 
-def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_starts, reference_starts):
+def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_starts, reference_starts,
+           shared=False):
     backend, reference = get_backend("numba"), get_backend("numpy")
     U = problem.U.points
     U_switch = np.ascontiguousarray(U[np.any(U != 0, axis=1)])
@@ -123,6 +131,17 @@ def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_st
               f"{footprint * 8 / 2**20:.0f} MiB (the levels read; the pass does better by locality) and {best:.2f} ns "
               f"in 1 MiB (cache resident, the upper bound): the pass reaches {100 * best / rate:.0f} % of that rate")
     print(f"  whole pass: about {t * (grid.shape[axis] - 1):.0f} s ({grid.shape[axis] - 1} levels with switching)")
+    if shared:
+        t0 = time.perf_counter()
+        succ = SharedSuccessors(problem, grid, axis, np.zeros(U.shape[1]), U_switch,
+                                BaseTrajectorySettings(stage_axis=axis, max_steps=max_steps))
+        t_build = time.perf_counter() - t0
+        t_sh = median_time(lambda: succ.level(backend, V, grid, level), repeats)
+        gap = np.max(np.abs(succ.level(backend, V, grid, level) - run()[0]))
+        print(f"  shared successors (stored once for every level, {succ.nbytes / 2**30:.2f} GiB, in {t_build:.1f} s): "
+              f"{t_sh:.3f} s a level, {t / t_sh:.1f}x faster than the pass above; max |difference| {gap:.1e} steps "
+              f"(float32 fractions); whole pass about {t_build + t_sh * (grid.shape[axis] - 1):.0f} s")
+        del succ
 
 
 def main():
@@ -136,7 +155,7 @@ def main():
         grid = rocket_grid()
         report("rocket-attitude", RocketAttitudeModel().problem(), grid, 4,
                args.level if args.level is not None else 80, int(np.ceil(T_BURN / DT - 1e-9)) + 5, args.repeats,
-               not args.no_peaks, 200_000, 20_000)
+               not args.no_peaks, 200_000, 20_000, shared=True)
     if args.model in ("geo", "both"):
         model = GeoNSModel(coast_steps=60_000)  # as the study builds it
         grid = geo_ns_grid("nominal")

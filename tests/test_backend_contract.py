@@ -470,3 +470,48 @@ def test_the_direct_staged_pass_gives_the_first_class_numbers_bit_for_bit(monkey
     monkeypatch.setattr(base_trajectory, "DIRECT_MIN_STATES", g.size)
     again = be.staged_level(p, pts, p.U.points[1:], np.zeros(2), V, g, "clamp", 1000)
     np.testing.assert_array_equal(again[0], first_class[0])
+
+
+@pytest.mark.parametrize("d", [1, 3, 5, 7])
+def test_shared_level_is_the_maximum_of_interpolated_successors(d):
+    """``shared_level`` of every backend that has it (the NumPy form and the compiled one, unrolled up to 6 axes,
+    generic beyond) against SciPy's multilinear interpolation of each row of the window W at each stored
+    successor's point: per start the larger of its base exit time and the best q0 + F; a start without successors
+    keeps its exit time."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    from dcoc.kernels import corner_offsets
+
+    rng = np.random.default_rng(d)
+    shape = tuple(int(n) for n in rng.integers(2, 5, d))
+    D = 2
+    W = rng.uniform(0, 50, (D,) + shape)
+    size = int(np.prod(shape))
+    strides = np.array([int(np.prod(shape[k + 1:])) for k in range(d)], dtype=np.int64)
+    S = 40
+    counts = rng.integers(0, 6, S)
+    ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    E = int(ptr[-1])
+    row = rng.integers(0, D, E)
+    cell = np.stack([rng.integers(0, n - 1, E) for n in shape], axis=1)
+    frac = rng.uniform(0, 1, (E, d)).astype(np.float32)
+    frac[rng.random((E, d)) < 0.2] = 0.0  # on a node
+    base = (row * size + cell @ strides).astype(np.int32)
+    q0 = rng.integers(1, 9, E).astype(np.float32)
+    L = rng.uniform(0, 60, S)
+    offsets = corner_offsets(strides, shape)
+    F = np.empty(E)
+    for r in range(D):
+        interp = RegularGridInterpolator([np.arange(n, dtype=float) for n in shape], W[r])
+        on = row == r
+        F[on] = interp(cell[on] + frac[on].astype(np.float64))
+    expect = L.copy()
+    for s in range(S):
+        for e in range(ptr[s], ptr[s + 1]):
+            expect[s] = max(expect[s], q0[e] + F[e])
+    for name in ["numpy"] + BACKENDS:
+        be = get_backend(name)
+        if not callable(getattr(be, "shared_level", None)):
+            continue
+        got = be.shared_level(W.reshape(-1), ptr, base, q0, frac, L, offsets)
+        np.testing.assert_allclose(got, expect, rtol=0, atol=1e-11)

@@ -211,14 +211,15 @@ def _interrupt_at(k, seen):
     return cb
 
 
-@pytest.mark.parametrize("stage_axis", [None, 1])
-def test_an_interrupted_solve_resumes_where_it_stopped(stage_axis, tmp_path):
+@pytest.mark.parametrize("stage_axis, shared", [(None, None), (1, False), (1, True)])
+def test_an_interrupted_solve_resumes_where_it_stopped(stage_axis, shared, tmp_path):
     """Interrupted after 4 sweeps (or levels) and resumed from its checkpoint: the same values and count as one
     uninterrupted solve, the resumed run making only the sweeps left; resuming a finished solve returns it. The
     sweeps keep the frozen maximizers (i_th = 3) in the checkpoint, the per-level pass its values in a
-    memory-mapped file beside it (float32 here)."""
+    memory-mapped file beside it (float32 here; with shared successors, rebuilt on resuming)."""
     p, g = _long_budget_problem()
-    kw = dict(eps=0.5, i_th=3) if stage_axis is None else dict(stage_axis=1, values="float32")
+    kw = dict(eps=0.5, i_th=3) if stage_axis is None else dict(stage_axis=1, values="float32",
+                                                                shared_successors=shared)
     whole = base_trajectory_vi(p, g, **kw)
     a, b = np.meshgrid(np.arange(6.0), np.arange(10.0), indexing="ij")
     np.testing.assert_allclose(whole.value, 6 - a + b)
@@ -260,3 +261,40 @@ def test_a_damaged_level_checkpoint_is_refused(tmp_path):
         base_trajectory_vi(p, g, stage_axis=1, checkpoint=ck, resume=True)
     fresh = base_trajectory_vi(p, g, stage_axis=1, checkpoint=ck)  # without resume: a new solve, a new file
     assert fresh.success and values.exists()
+
+
+def _level_dependent_budget(dependent: bool):
+    """The long budget problem, where (if ``dependent``) a switch from budget b >= 5 moves a by 2 instead of 1."""
+    def f(x, u):
+        push = u[..., 0] * (1.0 + (dependent & (x[..., 1] >= 5)))
+        return np.stack([x[..., 0] + 1 - push, x[..., 1] - u[..., 0]], axis=-1)
+    p, g = _long_budget_problem()
+    return Problem(f, p.G, p.U, name="budget-dependent" if dependent else "budget"), g
+
+
+def test_shared_successors_only_where_every_level_moves_alike():
+    """shared_successors=True stores one level's base trajectories and switches for all: exact on the budget
+    problem, V = 6 - a + b (its successors are grid nodes); refused by name where a switch moves the other state
+    differently at another level, where the automatic choice falls back to the per-level simulation (and the
+    values are those of shared_successors=False); a setting that is not a bool is refused."""
+    p, g = _level_dependent_budget(False)
+    res = base_trajectory_vi(p, g, stage_axis=1, shared_successors=True)
+    a, b = np.meshgrid(np.arange(6.0), np.arange(10.0), indexing="ij")
+    assert res.info["shared_successors"]
+    np.testing.assert_array_equal(res.value, 6 - a + b)
+    q, _ = _level_dependent_budget(True)
+    with pytest.raises(ValueError, match="shared_successors=True does not apply: control .* differently"):
+        base_trajectory_vi(q, g, stage_axis=1, shared_successors=True)
+    from dcoc.dp import base_trajectory as bt
+
+    small, bt.SHARED_MIN_STATES = bt.SHARED_MIN_STATES, 1
+    try:
+        auto = base_trajectory_vi(q, g, stage_axis=1)
+        shared_auto = base_trajectory_vi(p, g, stage_axis=1)
+    finally:
+        bt.SHARED_MIN_STATES = small
+    assert not auto.info["shared_successors"] and "differently" in auto.info["shared_successors_reason"]
+    np.testing.assert_array_equal(auto.values, base_trajectory_vi(q, g, stage_axis=1, shared_successors=False).values)
+    assert shared_auto.info["shared_successors"]
+    with pytest.raises(TypeError, match="shared_successors must be True, False or None"):
+        base_trajectory_vi(p, g, stage_axis=1, shared_successors="yes")

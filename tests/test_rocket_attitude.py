@@ -153,3 +153,26 @@ def test_the_A12_reading_is_the_general_equation_A12():
     np.testing.assert_allclose(model.rates(x, u)[:2], alpha[:2], rtol=1e-9)
     printed = RocketAttitudeModel(RocketParameters()).rates(x, u)[:2]
     assert np.all(np.abs(printed - alpha[:2]) > 1e-6)
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_shared_successors_equal_the_per_level_simulation(model, backend):
+    """shared_successors=True (the base trajectories and switches of one level stored once: attitude and time do
+    not depend on the propellant) against the pass that simulates them again at every level: the same values up to
+    the float32 fractions the shared form stores (switches land one and two levels lower, so both rows of the
+    lower levels' window are read); the same longest base trajectory; the values interpolate real ones, so the
+    gap is not zero. The NumPy and the compiled forms of the shared level give the same values to rounding."""
+    from dcoc.models.rocket_attitude import rocket_grid
+
+    problem = model.problem()
+    grid = rocket_grid(5, 3, 160, 4)
+    exact = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=700, shared_successors=False)
+    shared = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=700, shared_successors=True, backend=backend)
+    assert shared.info["shared_successors"] and not exact.info["shared_successors"]
+    assert shared.info["shared_successors_bytes"] > 0
+    assert shared.info["longest_base_trajectory"] == exact.info["longest_base_trajectory"]
+    gap = np.max(np.abs(shared.values - exact.values))
+    assert 0 < gap < 1e-3 and exact.values.max() > 50
+    auto = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=700)
+    assert not auto.info["shared_successors"] and "fewer than" in auto.info["shared_successors_reason"]
+    np.testing.assert_array_equal(auto.values, exact.values)

@@ -47,9 +47,10 @@ def stencil_bytes(grid: Grid, n_controls: int, constant_yield: bool) -> int:
     return grid.size * n_controls * per
 
 
-def available_memory() -> int:
+def available_memory(total: bool = False) -> int:
+    """Bytes of physical memory free now (``total``: installed)."""
     try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        return os.sysconf("SC_PHYS_PAGES" if total else "SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
         return 8 * 2**30
 

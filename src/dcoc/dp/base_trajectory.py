@@ -26,7 +26,11 @@ problem has no compiled dynamics) and nothing but the values is stored. Its cost
 trajectory's length times the switching controls times one interpolation of 2^k corners, k the axes a successor
 does not hit exactly (the resource axis always is): ``benchmarks/bench_level_pass.py`` counts it. ``values=
 'float32'`` stores the values in single precision (a grid whose float64 values do not fit; rounding only, see
-:class:`dcoc.dp.BaseTrajectorySettings`).
+:class:`dcoc.dp.BaseTrajectorySettings`). Where the other axes move alike at every level (rocket-attitude: the
+attitude and the time do not depend on the propellant), the base trajectories and their switches are the same at
+every level; ``shared_successors`` then computes and stores them once (Algorithm 2.3's stored successors, float32
+fractions, for one level's starts instead of the whole grid) and each level only reads the lower levels' values
+through them (:mod:`dcoc.kernels.shared_source`); chosen by itself on large grids where they fit in memory.
 
 Time layers (``layer_axis``): where one state component is the time, which the base step and every switch
 increase (vdp2's t of Section 2.6.3.1), a layer's values depend on its own and on later layers only. The layers
@@ -50,6 +54,7 @@ from ..grid import Grid
 from ..interpolation import locate
 from ..io import SolutionFileError
 from ..kernels import corner_offsets
+from ..operator import available_memory
 from ..problem import Problem
 from ..result import Status
 from .engine import Monitor, Passes, Tolerance, iterate, read_checkpoint, write_checkpoint
@@ -274,6 +279,210 @@ def _check_levels(problem: Problem, x: np.ndarray, axis: int, lower, base_contro
                              "stage_axis does not apply")
 
 
+# the stored successors shared by every level are chosen automatically (shared_successors=None) for grids of this
+# many states and more; a smaller grid's pass is fast anyway, and keeps the exact float64 successors
+SHARED_MIN_STATES = 10_000_000
+SHARED_SAMPLE = 2000  # start states on which the level invariance is checked
+
+
+def _invariance_failure(problem: Problem, grid: Grid, axis: int, base_control, U_switch, X_top, levels_checked,
+                        max_steps: int):
+    """Why the base trajectories and switching successors of the starts X_top (at the top level) are not the same
+    at each level of ``levels_checked`` (the other axes' coordinates bit for bit, the same steps in G, each switch
+    the same number of levels lower, out of G exactly where that goes below the lowest level); None where they
+    are."""
+    levels = grid.axes[axis]
+    top = len(levels) - 1
+    others = [i for i in range(grid.ndim) if i != axis]
+    ub = np.broadcast_to(base_control, (X_top.shape[0], problem.p))
+    for m in levels_checked:
+        xa, xb = X_top.copy(), X_top.copy()
+        xb[:, axis] = levels[m]
+        alive = problem.in_G(xa)
+        if not np.array_equal(alive, problem.in_G(xb)):
+            return f"the starts in G differ between levels {top} and {m}"
+        for _ in range(max_steps):
+            if not alive.any():
+                break
+            xa, xb = xa[alive], xb[alive]
+            for u in U_switch:
+                uu = np.broadcast_to(u, (xa.shape[0], problem.p))
+                ya, yb = np.asarray(problem.step(xa, uu), dtype=float), np.asarray(problem.step(xb, uu), dtype=float)
+                if not np.array_equal(ya[:, others], yb[:, others]):
+                    return f"control {u.tolist()} moves the other states differently at levels {top} and {m}"
+                ia, ib = problem.in_G(ya), problem.in_G(yb)
+                ca = np.searchsorted(levels, ya[:, axis] - 1e-9 * (levels[-1] - levels[0]))
+                drop = top - ca
+                if not np.array_equal(ib, ia & (drop <= m)):
+                    return f"control {u.tolist()} leaves G differently at levels {top} and {m}"
+                both = ib & ia
+                if both.any() and not np.allclose(yb[both, axis], levels[m - drop[both]], rtol=0, atol=1e-9 * (
+                        levels[-1] - levels[0])):
+                    return f"control {u.tolist()} lowers the level by a different number of levels at level {m}"
+            xa, xb = np.asarray(problem.step(xa, ub[:xa.shape[0]]), dtype=float), np.asarray(
+                problem.step(xb, ub[:xb.shape[0]]), dtype=float)
+            if not np.array_equal(xa[:, others], xb[:, others]):
+                return f"the base control moves the other states differently at levels {top} and {m}"
+            alive = problem.in_G(xa)
+            if not np.array_equal(alive, problem.in_G(xb)):
+                return f"the base trajectories leave G differently at levels {top} and {m}"
+    return None
+
+
+def level_points(grid: Grid, axis: int, m: int, ix: np.ndarray):
+    """Flat indices and points of the states ix (indices in grid order of the slice of the other axes) of level m
+    of state ``axis``."""
+    others = [i for i in range(grid.ndim) if i != axis]
+    sub = np.unravel_index(ix, tuple(grid.shape[i] for i in others))
+    flat = m * grid.strides[axis] + sum(sub[j] * grid.strides[i] for j, i in enumerate(others))
+    pts = np.empty((np.size(ix), grid.ndim))
+    pts[:, axis] = grid.axes[axis][m]
+    for j, i in enumerate(others):
+        pts[:, i] = grid.axes[i][sub[j]]
+    return np.asarray(flat, dtype=np.int64), pts
+
+
+class SharedSuccessors:
+    """The base trajectories' switching successors of one level's start states, stored once for every level
+    (settings ``shared_successors``): per start, its successors in G as a cell of the lower levels' value window
+    W (row r - 1: the level r below; ``base`` = (r - 1) x slice size + the lower corner's index among the other
+    axes), their fractions along the other axes (float32, as the stored sweeps keep them), q0 = k + 1 for the
+    k-th base step, and the base exit time L; ``flat`` the starts' flat grid indices at level 0, ``sidx`` their
+    indices in the slice."""
+
+    def __init__(self, problem: Problem, grid: Grid, axis: int, base_control, U_switch, settings):
+        levels = grid.axes[axis]
+        top = len(levels) - 1
+        self.axis, self.top = axis, top
+        self.others = others = [i for i in range(grid.ndim) if i != axis]
+        self.slice_shape = sshape = tuple(grid.shape[i] for i in others)
+        self.slice_size = size = int(np.prod(sshape))
+        sstr = np.array([int(np.prod(sshape[k + 1:])) for k in range(len(sshape))], dtype=np.int64)
+        self.offsets = corner_offsets(sstr, sshape)
+        index = np.int32 if grid.size < 2**31 else np.int64
+        ptr, base, q0, frac, L, flat, sidx = [np.zeros(1, dtype=np.int64)], [], [], [], [], [], []
+        count = 0
+        self.drop = 1
+        gs = grid.strides.astype(np.int64)
+        for c0 in range(0, size, settings.chunk):
+            idx, X = level_points(grid, axis, top, np.arange(c0, min(size, c0 + settings.chunk)))
+            keep = problem.in_G(X)
+            idx, X = idx[keep], np.ascontiguousarray(X[keep])
+            if idx.size == 0:
+                continue
+            tp, pts, tsteps, V0 = _base_trajectories(problem, X, base_control, settings.max_steps)
+            K, M = pts.shape[0], U_switch.shape[0]
+            rows = np.full((K, M), -1, dtype=np.int64)
+            fr = np.zeros((K, M, len(others)), dtype=np.float32)
+            for j, u in enumerate(U_switch):
+                Y = np.asarray(problem.step(pts, np.broadcast_to(u, (K, problem.p))), dtype=float)
+                inside = problem.in_G(Y)
+                if settings.beyond_grid == "zero":
+                    inside &= np.all((Y >= grid.lower) & (Y <= grid.upper), axis=1)
+                b, f = locate(grid, Y)
+                cell = (b[:, None] // gs) % np.asarray(grid.shape)
+                up = f[:, axis] >= 0.5
+                level = cell[:, axis] + up
+                if np.any(inside & (np.abs(f[:, axis] - up) > 1e-6)):
+                    raise ValueError(f"control {u.tolist()} lands between the levels of state {axis}: "
+                                     "stage_axis does not apply")
+                drop = top - level
+                if np.any(inside & (drop < 1)):
+                    raise ValueError(f"control {u.tolist()} does not lower state {axis} by a whole level: "
+                                     "stage_axis does not apply")
+                rows[inside, j] = (drop[inside] - 1) * size + cell[inside][:, others] @ sstr
+                fr[:, j] = f[:, others]
+                if inside.any():
+                    self.drop = max(self.drop, int(drop[inside].max()))
+            hit = rows.reshape(-1) >= 0
+            owner = np.repeat(np.arange(idx.size), np.diff(tp))
+            per_start = np.bincount(np.repeat(owner, M)[hit], minlength=idx.size)
+            ptr.append(count + np.cumsum(per_start))
+            count += int(hit.sum())
+            base.append(rows.reshape(-1)[hit].astype(index))
+            q0.append(np.repeat(tsteps + 1.0, M)[hit].astype(np.float32))
+            frac.append(fr.reshape(-1, len(others))[hit])
+            L.append(V0)
+            flat.append(idx - top * gs[axis])
+            sidx.append(c0 + np.flatnonzero(keep))
+        self.ptr = np.concatenate(ptr)
+        self.base, self.q0 = np.concatenate(base), np.concatenate(q0)
+        self.frac = np.concatenate(frac) if frac else np.zeros((0, len(others)), dtype=np.float32)
+        self.L = np.concatenate(L) if L else np.zeros(0)
+        self.flat = np.concatenate(flat) if flat else np.zeros(0, dtype=np.int64)
+        self.sidx = np.concatenate(sidx) if sidx else np.zeros(0, dtype=np.int64)
+        self.nbytes = sum(a.nbytes for a in (self.ptr, self.base, self.q0, self.frac, self.L, self.flat, self.sidx))
+        self._window, self._ready_for, self._last = None, None, None
+
+    def level(self, backend, V, grid: Grid, m: int) -> np.ndarray:
+        """The values of level m's starts from the final values V of the levels below, written into V too. The
+        window of the lower levels is kept from the previous level and shifted by one (level m - 1 from the
+        values just computed) when that was level m - 1; otherwise it is read from V (the first level of a pass or
+        of a resumed one)."""
+        W = self._window
+        if W is None:
+            W = self._window = np.zeros((self.drop, self.slice_size), dtype=V.dtype)
+        if self._ready_for == m - 1 and self._last is not None:
+            W[1:] = W[:-1].copy()
+            W[0] = 0.0
+            W[0][self.sidx] = self._last
+        else:
+            Vg = V.reshape(grid.shape)
+            for r in range(1, self.drop + 1):
+                if m - r >= 0:
+                    W[r - 1] = np.take(Vg, m - r, axis=self.axis).reshape(-1)
+                else:
+                    W[r - 1] = 0.0  # below the lowest level: outside G, F = 0
+        best = backend.shared_level(W.reshape(-1), self.ptr, self.base, self.q0, self.frac, self.L, self.offsets)
+        V[self.flat + m * grid.strides[self.axis]] = best
+        self._ready_for, self._last = m, best
+        return best
+
+
+def _shared_plan(problem: Problem, grid: Grid, axis: int, base_control, U_switch, settings, backend, V):
+    """(use the shared successors?, why not) for settings.shared_successors (see its docstring)."""
+    want = settings.shared_successors
+    if want is False:
+        return False, "shared_successors=False"
+    if want is None and grid.size < SHARED_MIN_STATES:
+        return False, f"the grid has fewer than {SHARED_MIN_STATES} states"
+    reason = None
+    if not callable(getattr(backend, "shared_level", None)):
+        reason = f"the backend {type(backend).__name__} has no shared_level"
+    elif U_switch.shape[0] == 0 or len(grid.axes[axis]) < 2:
+        reason = "no switching control or a single level"
+    if reason is None:
+        size = int(np.prod([grid.shape[i] for i in range(grid.ndim) if i != axis]))
+        top = len(grid.axes[axis]) - 1
+        pick = np.unique(np.linspace(0, size - 1, min(size, SHARED_SAMPLE)).astype(np.int64))
+        X = level_points(grid, axis, top, pick)[1]
+        X = X[problem.in_G(X)]
+        _check_levels(problem, X, axis, grid.axes[axis][top - 1], base_control, U_switch)  # raises as the pass does
+        if want is None and X.shape[0]:  # the memory first: one simulation of the sample, not four
+            per_start = _successors_per_start(problem, X, base_control, U_switch, settings.max_steps)
+            starts = X.shape[0] / pick.size * size
+            need = starts * (24 + per_start * (12 + 4 * (grid.ndim - 1)))
+            if need > settings.memory_limit or need + V.nbytes > 0.7 * available_memory(total=True):
+                reason = (f"the shared successors would need about {need / 1e9:.1f} GB (memory_limit "
+                          f"{settings.memory_limit / 1e9:.1f} GB, values {V.nbytes / 1e9:.1f} GB)")
+        if reason is None:
+            reason = _invariance_failure(problem, grid, axis, base_control, U_switch, X,
+                                         sorted({top, top // 2, 1, 0}), settings.max_steps)
+    if reason is not None and want:
+        raise ValueError(f"shared_successors=True does not apply: {reason}")
+    return reason is None, reason
+
+
+def _successors_per_start(problem: Problem, X: np.ndarray, base_control, U_switch, max_steps: int) -> float:
+    """The mean number of switching successors in G per start state of X (its base trajectories simulated)."""
+    ptr, pts, _, _ = _base_trajectories(problem, X, base_control, max_steps)
+    n = 0
+    for u in U_switch:
+        n += int(problem.in_G(np.asarray(problem.step(pts, np.broadcast_to(u, (pts.shape[0], problem.p))),
+                                         dtype=float)).sum())
+    return n / max(X.shape[0], 1)
+
+
 def _staged(problem: Problem, grid: Grid, base_control, switch, settings, options, backend,
             t_start: float) -> VIResult:
     """Matrix-free base-trajectory VI, one exact pass per resource level of ``stage_axis`` (lowest level first):
@@ -299,18 +508,24 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
 
     def slice_points(m, lo, hi):
         """Flat indices and points of the level-m slice's states lo .. hi - 1 (in grid order)."""
-        sub = np.unravel_index(np.arange(lo, hi), slice_shape)
-        flat = m * grid.strides[axis] + sum(sub[j] * grid.strides[i] for j, i in enumerate(others))
-        pts = np.empty((hi - lo, grid.ndim))
-        pts[:, axis] = levels[m]
-        for j, i in enumerate(others):
-            pts[:, i] = grid.axes[i][sub[j]]
-        return flat.astype(np.int64), pts
+        return level_points(grid, axis, m, np.arange(lo, hi))
 
     state = {"m": n0, "longest": longest}
+    t_plan = time.perf_counter()
+    shared, why_not = _shared_plan(problem, grid, axis, np.asarray(base_control, dtype=float), U_switch, settings,
+                                   backend, V)
+    if shared:
+        succ = SharedSuccessors(problem, grid, axis, np.asarray(base_control, dtype=float), U_switch, settings)
+        if succ.L.size:
+            state["longest"] = max(state["longest"], int(succ.L.max()))
+    t_plan = time.perf_counter() - t_plan
 
     def step():
         m = state["m"]
+        if shared:
+            succ.level(backend, V, grid, m)
+            state["m"] += 1
+            return 0.0, 0.0
         Um = U_switch if m else U_switch[:0]  # at the lowest level every switch leaves G: the base exit time
         checked = False
         for c0 in range(0, slice_size, settings.chunk):
@@ -346,7 +561,10 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
     compiled = getattr(backend, "can_compile_set", None)
     info = {"solver": "base_trajectory_vi", "grid_shape": list(grid.shape), "problem": problem.name,
             "longest_base_trajectory": state["longest"], "switch_controls": int(len(switch)), "matrix_free": True,
-            "compiled": bool(problem.jit_dynamics is not None and compiled is not None and compiled(problem.G))}
+            "compiled": bool(problem.jit_dynamics is not None and compiled is not None and compiled(problem.G)),
+            "shared_successors": bool(shared), "shared_successors_reason": why_not,
+            "shared_successors_bytes": int(succ.nbytes) if shared else 0,
+            "shared_successors_setup_s": round(t_plan, 3)}
     return VIResult(problem=problem, grid=grid, values=mapped, status=status, message=message, nit=n,
                     max_error=np.zeros(n), delta_v=np.zeros(n), wall_time=time.perf_counter() - t_start,
                     settings=settings.record(), info=info)

@@ -204,12 +204,21 @@ class BaseTrajectorySettings(_Iterative):
     whose float64 values do not fit). Each stored value is then rounded to 24 bits (at most 1.5e-5 steps at 500
     steps); the interpolation sums in float64 with weights summing to 1, so after L levels the values differ from
     the float64 pass by at most L such roundings."""
+    shared_successors: bool | None = None
+    """The per-level pass (``stage_axis``) where the base trajectories and their switching successors are the same
+    at every level (the dynamics of the other axes do not depend on the resource; checked on sampled starts at
+    levels 0, 1, the middle and the top): True computes them once, stores them (float32 fractions, as the stored
+    sweeps do) and evaluates each level from them; False simulates them again at every level and stores nothing;
+    None chooses True where that holds, the grid has at least 10 million states, the backend has ``shared_level``,
+    and the stored successors fit in ``memory_limit`` and, with the values, in 70 % of the machine's memory."""
 
     RESUMABLE = _Iterative.RESUMABLE + ("chunk", "memory_limit")
 
     def __post_init__(self):
         super().__post_init__()
         check_choice(self.values, "values", ("float64", "float32"))
+        if self.shared_successors is not None and not isinstance(self.shared_successors, (bool, np.bool_)):
+            raise TypeError(f"shared_successors must be True, False or None, got {self.shared_successors!r}")
         if self.values != "float64" and self.stage_axis is None:
             raise ValueError("values='float32' needs stage_axis (the per-level pass); the stored sweeps keep float64")
         if self.i_th is not None and not callable(self.i_th):

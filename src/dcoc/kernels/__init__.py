@@ -13,6 +13,8 @@ The interface every backend provides (arrays are NumPy arrays; V flat, in grid o
   serves): every column of a (S, k) value matrix at located points, the value F(x, w') of a stochastic policy;
 - ``simulate_greedy(...)``: the closed-loop step loop of a greedy policy with compiled dynamics;
 - ``base_trajectory_sweep(...)`` and ``staged_level(...)``: base-trajectory VI (2.57), stored and per exact level;
+- ``shared_level(W, ptr, base, q0, frac, L, offsets)`` (optional; where a backend lacks it the per-level pass
+  simulates every level with ``staged_level``): one exact level over successors stored once for every level;
 - ``set_threads(n)``, ``threads()``.
 
 Backends: ``"numba"`` (:mod:`dcoc.kernels.compiled`, the default, compiled and parallel) and ``"numpy"``

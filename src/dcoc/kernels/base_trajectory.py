@@ -132,6 +132,24 @@ def _linear_at(V, y, axes, starts, lens, strides, uni, spacing, wbuf, obuf, ypre
     return total
 
 
+@functools.lru_cache(maxsize=None)
+def _shared_kernel(d: int):
+    """:mod:`dcoc.kernels.shared_source`'s level kernel with the stencil unrolled for d axes (generic beyond
+    MAX_UNROLLED_AXES), kept on disk."""
+    from .codecache import specialize
+    from .cpu import MAX_UNROLLED_AXES, _stencil_source
+
+    lines = "" if d > MAX_UNROLLED_AXES else (_stencil_source(d) + "\nstencil_value = njit(inline='always')("
+                                               "stencil_value)\n")
+    return specialize("shared_source.py", lines).shared_level
+
+
+def shared_level(W, ptr, base, q0, frac, L, offsets, best) -> None:
+    """One level over stored successors shared by every level (:mod:`dcoc.kernels.shared_source`): best[s] =
+    max(L[s], max_e q0[e] + F(W at base[e], frac[e])) for the successors e = ptr[s] .. ptr[s + 1] - 1."""
+    _shared_kernel(frac.shape[1])(W, ptr, base, q0, frac, L, offsets, best)
+
+
 # grids of this many states and more use the pass with the model's dynamics compiled in: its compile (10 to 20 s for
 # each model and process) is then small beside the solve, and it is the faster form per successor; smaller grids
 # use the first-class form, compiled once and kept on disk

@@ -103,6 +103,13 @@ class NumbaBackend:
         return best, int(length.max()) if length.size else 0
 
     @staticmethod
+    def shared_level(W, ptr, base, q0, frac, L, offsets):
+        """The compiled form of :meth:`dcoc.kernels.reference.ReferenceBackend.shared_level`."""
+        best = np.empty(ptr.size - 1)
+        _bt.shared_level(W, ptr, base, q0, frac, L, offsets, best)
+        return best
+
+    @staticmethod
     def set_threads(n: int) -> None:
         numba.set_num_threads(int(n))
 

@@ -337,6 +337,25 @@ class ReferenceBackend:
         return lockstep_level(problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps,
                               self.interpolate)
 
+    @staticmethod
+    def shared_level(W, ptr, base, q0, frac, L, offsets):
+        """One level over successors shared by every resource level (:mod:`dcoc.kernels.shared_source`): per start
+        s, max(L[s], max over e = ptr[s] .. ptr[s + 1] - 1 of q0[e] + F(e)), F(e) the multilinear interpolant of
+        W at the cell with lower corner base[e] and fractions frac[e] (corner c at base[e] + offsets[c])."""
+        best = np.asarray(L, dtype=np.float64).copy()
+        E, d = frac.shape
+        if E == 0:
+            return best
+        bits = (np.arange(offsets.size)[:, None] >> np.arange(d)) & 1  # (2^d, d): corner c takes the upper node
+        for lo in range(0, E, 1 << 18):
+            fr = frac[lo:lo + (1 << 18)].astype(np.float64)
+            w = np.prod(np.where(bits[None], fr[:, None, :], 1.0 - fr[:, None, :]), axis=2)
+            F = np.einsum("ec,ec->e", w, W[base[lo:lo + (1 << 18), None].astype(np.int64) + offsets])
+            q = q0[lo:lo + (1 << 18)] + F
+            owner = np.searchsorted(ptr, np.arange(lo, lo + q.size), side="right") - 1
+            np.maximum.at(best, owner, q)
+        return best
+
     # -- threads and compilation ------------------------------------------------------------------------------
     def set_threads(self, n: int) -> None:
         """NumPy runs on one thread here (BLAS threads are not the algorithms' business)."""

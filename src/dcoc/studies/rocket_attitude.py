@@ -50,7 +50,9 @@ def run(ctx: StudyRun) -> None:
     model = RocketAttitudeModel()
     problem = model.problem()
     ctx.settings.update(x0=X0.tolist(), dt_s=DT, burn_s=T_BURN, theta_limit=THETA_LIMIT, interpolation="linear",
-                        solver="base-trajectory VI, exact per propellant level (stage_axis=4)",
+                        solver="base-trajectory VI, exact per propellant level (stage_axis=4); on grids of 1e7 "
+                               "states and more the base trajectories and switches stored once for every level "
+                               "(shared_successors) where they fit in memory",
                         i_th="8 for m >= 0.77 kg (no effect: every level is exact when computed)",
                         c_m=model.params.c_m)
     names = list(cfg["grids"])  # the nominal grid last: its values stay for Table 2.10
@@ -68,11 +70,13 @@ def run(ctx: StudyRun) -> None:
             for k in ("survival_s", "propellant_left_kg", "delta_v_criterion"):
                 ctx.metric(f"{k}{key}", None)
             ctx.metric(f"tcomp_s_{name}", None)
+            ctx.metric(f"shared_successors_{name}", None)
             continue
         res = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=BURN_STEPS + 5, values=dtype,
                                  **ctx.solve_options(f"values_{name}"))
         ctx.metric(f"grid_{name}", list(grid.shape))
         ctx.metric(f"tcomp_s_{name}", round(res.wall_time, 1))
+        ctx.metric(f"shared_successors_{name}", bool(res.info["shared_successors"]))
         ctx.metric(f"longest_base_trajectory_steps_{name}", res.info["longest_base_trajectory"])
         tr = _outcome(ctx, key, problem, res.policy(), res.value_function())
         if name == "nominal":
@@ -88,7 +92,8 @@ def run(ctx: StudyRun) -> None:
         _readings(ctx, cfg["readings_grid"])
     _single_precision(ctx, problem, nominal)
     if ctx.quick:
-        for k in ("survival_s", "propellant_left_kg", "delta_v_criterion", "tcomp_s", "values_dtype"):
+        for k in ("survival_s", "propellant_left_kg", "delta_v_criterion", "tcomp_s", "values_dtype",
+                  "shared_successors"):
             for name in ("sparse", "dense"):
                 ctx.metric(f"{k}_{name}", None)
         ctx.note("quick mode: a 7 x 7 x 5 x 5 x 160 x 8 grid replaces the nominal one, the sparse and dense grids "
@@ -98,7 +103,8 @@ def run(ctx: StudyRun) -> None:
 
 def _single_precision(ctx, problem, nominal):
     """What float32 values change: CHECK_GRID solved with float64 and with float32 values, the largest difference
-    of the values and whether the run from x0 is the same (every step's control). ``nominal`` (result, run) is
+    of the values and whether the run from x0 is the same (every step's control); the same for the shared
+    successors (their float32 fractions) against the per-level simulation. ``nominal`` (result, run) is
     the float64 solve already made where the nominal grid is CHECK_GRID (quick mode)."""
     grid = rocket_grid(CHECK_GRID[0], CHECK_GRID[1], 160, CHECK_GRID[2])
 
@@ -113,6 +119,12 @@ def _single_precision(ctx, problem, nominal):
                float(np.max(np.abs(r64.values - r32.values.astype(np.float64)))))
     ctx.metric("float32_same_run_from_x0", bool(tr64.exit_time == tr32.exit_time
                                                  and np.array_equal(tr64.controls, tr32.controls, equal_nan=True)))
+    # what the shared successors (float32 fractions, the form the large grids run) change, on the same grid
+    rsh = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=BURN_STEPS + 5, shared_successors=True)
+    trsh = simulate(problem, rsh.policy(), X0, BURN_STEPS + 5)
+    ctx.metric("shared_successors_max_value_difference_steps", float(np.max(np.abs(r64.values - rsh.values))))
+    ctx.metric("shared_successors_same_run_from_x0", bool(tr64.exit_time == trsh.exit_time and np.array_equal(
+        tr64.controls, trsh.controls, equal_nan=True)))
 
 
 def _readings(ctx, shape):
