@@ -124,6 +124,7 @@ def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_st
     print(f"  compiled pass ({threads} threads): {t:.3f} s = {t / S * 1e9:.0f} ns a start state, "
           f"{t * threads / (c['switch'] * S / per) * 1e9:.1f} core-ns a switching successor (dynamics, membership, "
           f"interpolation); NumPy lockstep reference {t_ref:.1f} s ({t_ref / t:.0f}x)")
+    best = None
     if peaks:
         worst, best = gather_peak(footprint), gather_peak(2**17)
         rate = t / (c["corners"] * S / per) * 1e9
@@ -134,13 +135,17 @@ def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_st
     if shared:
         t0 = time.perf_counter()
         succ = SharedSuccessors(problem, grid, axis, np.zeros(U.shape[1]), U_switch,
-                                BaseTrajectorySettings(stage_axis=axis, max_steps=max_steps))
+                                BaseTrajectorySettings(stage_axis=axis, max_steps=max_steps), backend)
         t_build = time.perf_counter() - t0
         t_sh = median_time(lambda: succ.level(backend, V, grid, level), repeats)
         gap = np.max(np.abs(succ.level(backend, V, grid, level) - run()[0]))
+        gathers = succ.base.size * succ.offsets.size  # every corner of the other axes, exact or not
         print(f"  shared successors (stored once for every level, {succ.nbytes / 2**30:.2f} GiB, in {t_build:.1f} s): "
-              f"{t_sh:.3f} s a level, {t / t_sh:.1f}x faster than the pass above; max |difference| {gap:.1e} steps "
-              f"(float32 fractions); whole pass about {t_build + t_sh * (grid.shape[axis] - 1):.0f} s")
+              f"{t_sh:.3f} s a level, {t / t_sh:.1f}x faster than the pass above; {succ.base.size / S:.1f} stored "
+              f"successors a start, {succ.offsets.size} gathers each: {t_sh / gathers * 1e9:.2f} ns a gather"
+              + (f" ({100 * best / (t_sh / gathers * 1e9):.0f} % of the cache-resident rate)" if peaks else "")
+              + f"; max |difference| {gap:.1e} steps (float32 fractions); whole pass about "
+              f"{t_build + t_sh * (grid.shape[axis] - 1):.0f} s")
         del succ
 
 

@@ -515,3 +515,29 @@ def test_shared_level_is_the_maximum_of_interpolated_successors(d):
             continue
         got = be.shared_level(W.reshape(-1), ptr, base, q0, frac, L, offsets)
         np.testing.assert_allclose(got, expect, rtol=0, atol=1e-11)
+
+
+def test_shared_successors_compiled_as_by_the_numpy_step():
+    """The compiled construction of the successors shared by every level against the NumPy one on a small
+    rocket-attitude grid: the same successors per start, window rows and q0, fractions to float32 rounding (the
+    two steps may round differently in the last bit), the same exit times; and both refuse a switch that does not
+    land on a level."""
+    from dcoc.dp.base_trajectory import SharedSuccessors
+    from dcoc.dp.settings import BaseTrajectorySettings
+    from dcoc.models.rocket_attitude import RocketAttitudeModel, RocketParameters, rocket_grid
+
+    problem = RocketAttitudeModel().problem()
+    grid = rocket_grid(5, 3, 160, 4)
+    U = problem.U.points
+    U_switch = np.ascontiguousarray(U[np.any(U != 0, axis=1)])
+    settings = BaseTrajectorySettings(stage_axis=4, max_steps=700)
+    a = SharedSuccessors(problem, grid, 4, np.zeros(2), U_switch, settings, get_backend("numba"))
+    b = SharedSuccessors(problem, grid, 4, np.zeros(2), U_switch, settings, REF)
+    assert a.base.size > 1000 and a.drop == b.drop == 2
+    for name in ("ptr", "base", "q0", "L", "flat", "sidx"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    np.testing.assert_allclose(a.frac, b.frac, rtol=0, atol=1e-6)
+    half = RocketAttitudeModel(RocketParameters(c_m=0.5 * RocketParameters().c_m)).problem()  # half a level a step
+    for be in (get_backend("numba"), REF):
+        with pytest.raises(ValueError, match="between the levels of state 4"):
+            SharedSuccessors(half, grid, 4, np.zeros(2), U_switch, settings, be)

@@ -342,15 +342,54 @@ def level_points(grid: Grid, axis: int, m: int, ix: np.ndarray):
     return np.asarray(flat, dtype=np.int64), pts
 
 
+def _shared_numpy(problem: Problem, grid: Grid, axis: int, X: np.ndarray, base_control, U_switch, settings):
+    """:class:`SharedSuccessors`' arrays for the start states X (at the top level), by the NumPy step: (successors
+    in G per start, window index, q0, fractions of the other axes, base exit time)."""
+    top = grid.shape[axis] - 1
+    others = [i for i in range(grid.ndim) if i != axis]
+    sshape = tuple(grid.shape[i] for i in others)
+    size = int(np.prod(sshape))
+    sstr = np.array([int(np.prod(sshape[k + 1:])) for k in range(len(sshape))], dtype=np.int64)
+    gs = grid.strides.astype(np.int64)
+    tp, pts, tsteps, V0 = _base_trajectories(problem, X, base_control, settings.max_steps)
+    K, M = pts.shape[0], U_switch.shape[0]
+    rows = np.full((K, M), -1, dtype=np.int64)
+    fr = np.zeros((K, M, len(others)), dtype=np.float32)
+    for j, u in enumerate(U_switch):
+        Y = np.asarray(problem.step(pts, np.broadcast_to(u, (K, problem.p))), dtype=float)
+        inside = problem.in_G(Y)
+        if settings.beyond_grid == "zero":
+            inside &= np.all((Y >= grid.lower) & (Y <= grid.upper), axis=1)
+        b, f = locate(grid, Y)
+        cell = (b[:, None] // gs) % np.asarray(grid.shape)
+        up = f[:, axis] >= 0.5
+        level = cell[:, axis] + up
+        if np.any(inside & (np.abs(f[:, axis] - up) > 1e-6)):
+            raise ValueError(f"control {u.tolist()} lands between the levels of state {axis}: "
+                             "stage_axis does not apply")
+        drop = top - level
+        if np.any(inside & (drop < 1)):
+            raise ValueError(f"control {u.tolist()} does not lower state {axis} by a whole level: "
+                             "stage_axis does not apply")
+        rows[inside, j] = (drop[inside] - 1) * size + cell[inside][:, others] @ sstr
+        fr[:, j] = f[:, others]
+    hit = rows.reshape(-1) >= 0
+    owner = np.repeat(np.arange(X.shape[0]), np.diff(tp))
+    per_start = np.bincount(np.repeat(owner, M)[hit], minlength=X.shape[0])
+    return (per_start, rows.reshape(-1)[hit], np.repeat(tsteps + 1.0, M)[hit].astype(np.float32),
+            fr.reshape(-1, len(others))[hit], V0)
+
+
 class SharedSuccessors:
     """The base trajectories' switching successors of one level's start states, stored once for every level
     (settings ``shared_successors``): per start, its successors in G as a cell of the lower levels' value window
     W (row r - 1: the level r below; ``base`` = (r - 1) x slice size + the lower corner's index among the other
     axes), their fractions along the other axes (float32, as the stored sweeps keep them), q0 = k + 1 for the
     k-th base step, and the base exit time L; ``flat`` the starts' flat grid indices at level 0, ``sidx`` their
-    indices in the slice."""
+    indices in the slice. Built by the backend's compiled ``shared_successors`` where it has one and the problem
+    compiled dynamics, else by the NumPy step."""
 
-    def __init__(self, problem: Problem, grid: Grid, axis: int, base_control, U_switch, settings):
+    def __init__(self, problem: Problem, grid: Grid, axis: int, base_control, U_switch, settings, backend=None):
         levels = grid.axes[axis]
         top = len(levels) - 1
         self.axis, self.top = axis, top
@@ -370,38 +409,18 @@ class SharedSuccessors:
             idx, X = idx[keep], np.ascontiguousarray(X[keep])
             if idx.size == 0:
                 continue
-            tp, pts, tsteps, V0 = _base_trajectories(problem, X, base_control, settings.max_steps)
-            K, M = pts.shape[0], U_switch.shape[0]
-            rows = np.full((K, M), -1, dtype=np.int64)
-            fr = np.zeros((K, M, len(others)), dtype=np.float32)
-            for j, u in enumerate(U_switch):
-                Y = np.asarray(problem.step(pts, np.broadcast_to(u, (K, problem.p))), dtype=float)
-                inside = problem.in_G(Y)
-                if settings.beyond_grid == "zero":
-                    inside &= np.all((Y >= grid.lower) & (Y <= grid.upper), axis=1)
-                b, f = locate(grid, Y)
-                cell = (b[:, None] // gs) % np.asarray(grid.shape)
-                up = f[:, axis] >= 0.5
-                level = cell[:, axis] + up
-                if np.any(inside & (np.abs(f[:, axis] - up) > 1e-6)):
-                    raise ValueError(f"control {u.tolist()} lands between the levels of state {axis}: "
-                                     "stage_axis does not apply")
-                drop = top - level
-                if np.any(inside & (drop < 1)):
-                    raise ValueError(f"control {u.tolist()} does not lower state {axis} by a whole level: "
-                                     "stage_axis does not apply")
-                rows[inside, j] = (drop[inside] - 1) * size + cell[inside][:, others] @ sstr
-                fr[:, j] = f[:, others]
-                if inside.any():
-                    self.drop = max(self.drop, int(drop[inside].max()))
-            hit = rows.reshape(-1) >= 0
-            owner = np.repeat(np.arange(idx.size), np.diff(tp))
-            per_start = np.bincount(np.repeat(owner, M)[hit], minlength=idx.size)
+            compiled = getattr(backend, "shared_successors", None)
+            made = None if compiled is None else compiled(problem, X, U_switch, base_control, grid,
+                                                          settings.beyond_grid, settings.max_steps, axis)
+            per_start, rows, tq, fr, V0 = made if made is not None else _shared_numpy(
+                problem, grid, axis, X, base_control, U_switch, settings)
+            if rows.size:
+                self.drop = max(self.drop, int(rows.max()) // size + 1)
             ptr.append(count + np.cumsum(per_start))
-            count += int(hit.sum())
-            base.append(rows.reshape(-1)[hit].astype(index))
-            q0.append(np.repeat(tsteps + 1.0, M)[hit].astype(np.float32))
-            frac.append(fr.reshape(-1, len(others))[hit])
+            count += int(rows.size)
+            base.append(rows.astype(index))
+            q0.append(tq)
+            frac.append(fr)
             L.append(V0)
             flat.append(idx - top * gs[axis])
             sidx.append(c0 + np.flatnonzero(keep))
@@ -515,7 +534,8 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
     shared, why_not = _shared_plan(problem, grid, axis, np.asarray(base_control, dtype=float), U_switch, settings,
                                    backend, V)
     if shared:
-        succ = SharedSuccessors(problem, grid, axis, np.asarray(base_control, dtype=float), U_switch, settings)
+        succ = SharedSuccessors(problem, grid, axis, np.asarray(base_control, dtype=float), U_switch, settings,
+                                backend)
         if succ.L.size:
             state["longest"] = max(state["longest"], int(succ.L.max()))
     t_plan = time.perf_counter() - t_plan

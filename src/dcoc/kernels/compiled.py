@@ -70,26 +70,72 @@ class NumbaBackend:
 
         return isinstance(G, (Box, Polytope)) or (isinstance(G, Predicate) and G.jit_fn is not None)
 
-    def staged_level(self, problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps):
-        """The compiled form of :meth:`dcoc.kernels.reference.ReferenceBackend.staged_level` (one compiled loop
-        per base trajectory, successors interpolated on the fly) when the problem has ``jit_dynamics`` and G a
-        compiled membership test; the NumPy form otherwise."""
+    def _memberships(self, problem, grid, beyond_grid):
+        """The compiled tests (x in G, successor counted) of the staged pass, or None where the problem has no
+        compiled dynamics or G no compiled test."""
         from ..sets import Predicate, polytope_form
 
         G = problem.G
         if problem.jit_dynamics is None or not self.can_compile_set(G):
-            return lockstep_level(problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps,
-                                  self.interpolate)
+            return None
         if isinstance(G, Predicate):
             if beyond_grid == "zero":
                 raise ValueError("beyond_grid='zero' with a Predicate G is not compiled; use 'clamp'")
-            g_inside = v_inside = G.jit_fn
-        else:
-            C, b = polytope_form(G)
-            g_inside = v_inside = _membership(C, b)
-            if beyond_grid == "zero":
-                eye = np.eye(problem.n)
-                v_inside = _membership(np.vstack([C, eye, -eye]), np.concatenate([b, grid.upper, -grid.lower]))
+            return G.jit_fn, G.jit_fn
+        C, b = polytope_form(G)
+        g_inside = v_inside = _membership(C, b)
+        if beyond_grid == "zero":
+            eye = np.eye(problem.n)
+            v_inside = _membership(np.vstack([C, eye, -eye]), np.concatenate([b, grid.upper, -grid.lower]))
+        return g_inside, v_inside
+
+    def shared_successors(self, problem, X, U_switch, base_control, grid, beyond_grid, max_steps, axis):
+        """The compiled form of the NumPy construction of :class:`dcoc.dp.base_trajectory.SharedSuccessors` for
+        the start states X (at the top level of state ``axis``): (successors per start, window index, q0,
+        fractions of the other axes, base exit time), or None where the problem has no compiled dynamics."""
+        from . import shared_build
+
+        tests = self._memberships(problem, grid, beyond_grid)
+        if tests is None:
+            return None
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        U_switch = np.ascontiguousarray(U_switch, dtype=np.float64)
+        u_base = np.ascontiguousarray(base_control, dtype=np.float64)
+        S, threads = X.shape[0], numba.get_num_threads()
+        counts, length = np.zeros(S, dtype=np.int64), np.zeros(S, dtype=np.int64)
+        shared_build.count(problem.jit_dynamics, tests[0], tests[1], X, U_switch, u_base, int(max_steps), counts,
+                           length, threads)
+        if np.any(length < 0):
+            raise ValueError(f"{int(np.sum(length < 0))} base trajectories are still in G after max_steps = "
+                             f"{max_steps} (Assumption 2.4 needs a finite exit time)")
+        ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        E, others = int(ptr[-1]), [i for i in range(grid.ndim) if i != axis]
+        sshape = [grid.shape[i] for i in others]
+        sstr = np.zeros(grid.ndim, dtype=np.int64)
+        sstr[others] = [int(np.prod(sshape[k + 1:])) for k in range(len(others))]
+        base, q0 = np.empty(E, dtype=np.int64), np.empty(E, dtype=np.float32)
+        frac, bad = np.empty((E, len(others)), dtype=np.float32), np.zeros(2, dtype=np.int64)
+        ga = GridArrays.from_grid(grid)
+        shared_build.fill(problem.jit_dynamics, tests[1], X, U_switch, u_base, int(max_steps), ptr, ga.axes,
+                          ga.starts, ga.lens, ga.uniform, ga.spacing, int(axis), grid.shape[axis] - 1, sstr,
+                          int(np.prod(sshape)), base, q0, frac, bad, threads)
+        if bad[0]:
+            raise ValueError(f"a switching control lands between the levels of state {axis}: stage_axis does not "
+                             "apply")
+        if bad[1]:
+            raise ValueError(f"a switching control does not lower state {axis} by a whole level: stage_axis does "
+                             "not apply")
+        return counts, base, q0, frac, length.astype(np.float64)
+
+    def staged_level(self, problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps):
+        """The compiled form of :meth:`dcoc.kernels.reference.ReferenceBackend.staged_level` (one compiled loop
+        per base trajectory, successors interpolated on the fly) when the problem has ``jit_dynamics`` and G a
+        compiled membership test; the NumPy form otherwise."""
+        tests = self._memberships(problem, grid, beyond_grid)
+        if tests is None:
+            return lockstep_level(problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps,
+                                  self.interpolate)
+        g_inside, v_inside = tests
         ga = GridArrays.from_grid(grid)
         best = np.zeros(pts.shape[0])
         length = np.zeros(pts.shape[0], dtype=np.int64)
