@@ -102,23 +102,29 @@ class NumbaBackend:
         U_switch = np.ascontiguousarray(U_switch, dtype=np.float64)
         u_base = np.ascontiguousarray(base_control, dtype=np.float64)
         S, threads = X.shape[0], numba.get_num_threads()
-        counts, length = np.zeros(S, dtype=np.int64), np.zeros(S, dtype=np.int64)
-        shared_build.count(problem.jit_dynamics, tests[0], tests[1], X, U_switch, u_base, int(max_steps), counts,
-                           length, threads)
+        counts, length = np.zeros(S, dtype=np.int64), np.full(S, -1, dtype=np.int64)
+        ga = GridArrays.from_grid(grid)
+        others = [i for i in range(grid.ndim) if i != axis]
+        sshape = [grid.shape[i] for i in others]
+        sstr = np.zeros(grid.ndim, dtype=np.int64)
+        sstr[others] = [int(np.prod(sshape[k + 1:])) for k in range(len(others))]
+        bad = np.zeros(2, dtype=np.int64)
+
+        def walk(fill, ptr, base, q0, frac):
+            shared_build.walk(problem.jit_dynamics, tests[0], tests[1], X, U_switch, u_base, int(max_steps), fill,
+                              counts, length, ptr, ga.axes, ga.starts, ga.lens, ga.uniform, ga.spacing, int(axis),
+                              grid.shape[axis] - 1, sstr, int(np.prod(sshape)), base, q0, frac, bad, threads)
+
+        walk(False, np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.float32),
+             np.zeros((0, len(others)), dtype=np.float32))
         if np.any(length < 0):
             raise ValueError(f"{int(np.sum(length < 0))} base trajectories are still in G after max_steps = "
                              f"{max_steps} (Assumption 2.4 needs a finite exit time)")
         ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-        E, others = int(ptr[-1]), [i for i in range(grid.ndim) if i != axis]
-        sshape = [grid.shape[i] for i in others]
-        sstr = np.zeros(grid.ndim, dtype=np.int64)
-        sstr[others] = [int(np.prod(sshape[k + 1:])) for k in range(len(others))]
+        E = int(ptr[-1])
         base, q0 = np.empty(E, dtype=np.int64), np.empty(E, dtype=np.float32)
-        frac, bad = np.empty((E, len(others)), dtype=np.float32), np.zeros(2, dtype=np.int64)
-        ga = GridArrays.from_grid(grid)
-        shared_build.fill(problem.jit_dynamics, tests[1], X, U_switch, u_base, int(max_steps), ptr, ga.axes,
-                          ga.starts, ga.lens, ga.uniform, ga.spacing, int(axis), grid.shape[axis] - 1, sstr,
-                          int(np.prod(sshape)), base, q0, frac, bad, threads)
+        frac = np.empty((E, len(others)), dtype=np.float32)
+        walk(True, ptr, base, q0, frac)
         if bad[0]:
             raise ValueError(f"a switching control lands between the levels of state {axis}: stage_axis does not "
                              "apply")
