@@ -386,8 +386,9 @@ class SharedSuccessors:
     W (row r - 1: the level r below; ``base`` = (r - 1) x slice size + the lower corner's index among the other
     axes), their fractions along the other axes (float32, as the stored sweeps keep them), q0 = k + 1 for the
     k-th base step, and the base exit time L; ``flat`` the starts' flat grid indices at level 0, ``sidx`` their
-    indices in the slice. Built by the backend's compiled ``shared_successors`` where it has one and the problem
-    compiled dynamics, else by the NumPy step."""
+    indices in the slice. Built by ``backend``'s compiled ``shared_successors`` where it has one and the problem
+    compiled dynamics (the per-level pass gives it the backend on grids of SHARED_MIN_STATES states and more),
+    else by the NumPy step."""
 
     def __init__(self, problem: Problem, grid: Grid, axis: int, base_control, U_switch, settings, backend=None):
         levels = grid.axes[axis]
@@ -534,8 +535,9 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
     shared, why_not = _shared_plan(problem, grid, axis, np.asarray(base_control, dtype=float), U_switch, settings,
                                    backend, V)
     if shared:
+        # the compiled construction where its compile (per model and process) is small beside the solve
         succ = SharedSuccessors(problem, grid, axis, np.asarray(base_control, dtype=float), U_switch, settings,
-                                backend)
+                                backend if grid.size >= SHARED_MIN_STATES else None)
         if succ.L.size:
             state["longest"] = max(state["longest"], int(succ.L.max()))
     t_plan = time.perf_counter() - t_plan
