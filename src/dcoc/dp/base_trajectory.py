@@ -342,14 +342,13 @@ def level_points(grid: Grid, axis: int, m: int, ix: np.ndarray):
     return np.asarray(flat, dtype=np.int64), pts
 
 
-def _shared_numpy(problem: Problem, grid: Grid, axis: int, X: np.ndarray, base_control, U_switch, settings):
+def _shared_numpy(problem: Problem, grid: Grid, axis: int, X: np.ndarray, base_control, U_switch, settings,
+                  size: int, sstr: np.ndarray):
     """:class:`SharedSuccessors`' arrays for the start states X (at the top level), by the NumPy step: (successors
-    in G per start, window index, q0, fractions of the other axes, base exit time)."""
+    in G per start, window index, q0, fractions of the other axes, base exit time); ``size`` and ``sstr`` the
+    slice's size and strides over the other axes."""
     top = grid.shape[axis] - 1
     others = [i for i in range(grid.ndim) if i != axis]
-    sshape = tuple(grid.shape[i] for i in others)
-    size = int(np.prod(sshape))
-    sstr = np.array([int(np.prod(sshape[k + 1:])) for k in range(len(sshape))], dtype=np.int64)
     gs = grid.strides.astype(np.int64)
     tp, pts, tsteps, V0 = _base_trajectories(problem, X, base_control, settings.max_steps)
     K, M = pts.shape[0], U_switch.shape[0]
@@ -391,11 +390,10 @@ class SharedSuccessors:
     else by the NumPy step."""
 
     def __init__(self, problem: Problem, grid: Grid, axis: int, base_control, U_switch, settings, backend=None):
-        levels = grid.axes[axis]
-        top = len(levels) - 1
-        self.axis, self.top = axis, top
-        self.others = others = [i for i in range(grid.ndim) if i != axis]
-        self.slice_shape = sshape = tuple(grid.shape[i] for i in others)
+        top = grid.shape[axis] - 1
+        self.axis = axis
+        others = [i for i in range(grid.ndim) if i != axis]
+        sshape = tuple(grid.shape[i] for i in others)
         self.slice_size = size = int(np.prod(sshape))
         sstr = np.array([int(np.prod(sshape[k + 1:])) for k in range(len(sshape))], dtype=np.int64)
         self.offsets = corner_offsets(sstr, sshape)
@@ -404,17 +402,17 @@ class SharedSuccessors:
         count = 0
         self.drop = 1
         gs = grid.strides.astype(np.int64)
+        compiled = getattr(backend, "shared_successors", None)
         for c0 in range(0, size, settings.chunk):
             idx, X = level_points(grid, axis, top, np.arange(c0, min(size, c0 + settings.chunk)))
             keep = problem.in_G(X)
             idx, X = idx[keep], np.ascontiguousarray(X[keep])
             if idx.size == 0:
                 continue
-            compiled = getattr(backend, "shared_successors", None)
             made = None if compiled is None else compiled(problem, X, U_switch, base_control, grid,
                                                           settings.beyond_grid, settings.max_steps, axis)
             per_start, rows, tq, fr, V0 = made if made is not None else _shared_numpy(
-                problem, grid, axis, X, base_control, U_switch, settings)
+                problem, grid, axis, X, base_control, U_switch, settings, size, sstr)
             if rows.size:
                 self.drop = max(self.drop, int(rows.max()) // size + 1)
             ptr.append(count + np.cumsum(per_start))
