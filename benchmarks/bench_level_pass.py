@@ -17,7 +17,10 @@ The whole solve is about the level's time times the number of levels (the lowest
 Where the other axes move alike at every level (rocket-attitude; ``shared_successors``), the base trajectories and
 switches of the level's starts are also stored once and the level evaluated from them, beside the pass above in the
 same process: the time to store them (once for all levels), a level's time, the ratio and the largest difference
-of the values (float32 fractions).
+of the values (float32 fractions); and the same level with the bounds that skip the successors that cannot raise a
+start's maximum (the previous level's best successors evaluated first), which give the same values. For these, the
+levels below the one timed are first solved by the shared pass, so that every form meets the values of the solve
+(the skipping depends on them; on random values it skips far less).
 """
 
 from __future__ import annotations
@@ -103,6 +106,16 @@ def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_st
     U_switch = np.ascontiguousarray(U[np.any(U != 0, axis=1)])
     pts = level_points(problem, grid, axis, level)
     V = np.random.default_rng(0).uniform(0.0, 100.0, grid.size)
+    succ = None
+    if shared:  # the levels below computed by the shared pass: every form is timed on the values the solve meets
+        t0 = time.perf_counter()
+        succ = SharedSuccessors(problem, grid, axis, np.zeros(U.shape[1]), U_switch,
+                                BaseTrajectorySettings(stage_axis=axis, max_steps=max_steps), backend)
+        t_build = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for m in range(level):
+            succ.level(backend, V, grid, m)
+        print(f"{name}: levels 0 .. {level - 1} solved by the shared pass in {time.perf_counter() - t0:.0f} s")
     stride = max(1, len(pts) // count_starts)
     c = count(problem, grid, pts[::stride], U_switch, max_steps)  # per start state: a strided subsample suffices
     run = lambda: backend.staged_level(problem, pts, U_switch, np.zeros(U.shape[1]), V, grid, "clamp", max_steps)
@@ -133,19 +146,22 @@ def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_st
               f"in 1 MiB (cache resident, the upper bound): the pass reaches {100 * best / rate:.0f} % of that rate")
     print(f"  whole pass: about {t * (grid.shape[axis] - 1):.0f} s ({grid.shape[axis] - 1} levels with switching)")
     if shared:
-        t0 = time.perf_counter()
-        succ = SharedSuccessors(problem, grid, axis, np.zeros(U.shape[1]), U_switch,
-                                BaseTrajectorySettings(stage_axis=axis, max_steps=max_steps), backend)
-        t_build = time.perf_counter() - t0
-        t_sh = median_time(lambda: succ.level(backend, V, grid, level), repeats)
-        gap = np.max(np.abs(succ.level(backend, V, grid, level) - run()[0]))
+        args, bounded = succ.inputs(backend, V, grid, level)
+        lead = bounded["lead"].copy()  # the previous level's best successors, as the solve has them
+        t_sh = median_time(lambda: backend.shared_level(*args), repeats)
+        t_b = median_time(lambda: backend.shared_level(*args, bound=bounded["bound"], lead=lead.copy()), repeats)
+        got = backend.shared_level(*args)
+        same = np.array_equal(backend.shared_level(*args, bound=bounded["bound"], lead=lead.copy()), got)
+        gap = np.max(np.abs(got - run()[0]))
         gathers = succ.base.size * succ.offsets.size  # every corner of the other axes, exact or not
         print(f"  shared successors (stored once for every level, {succ.nbytes / 2**30:.2f} GiB, in {t_build:.1f} s): "
               f"{t_sh:.3f} s a level, {t / t_sh:.1f}x faster than the pass above; {succ.base.size / S:.1f} stored "
               f"successors a start, {succ.offsets.size} gathers each: {t_sh / gathers * 1e9:.2f} ns a gather"
               + (f" ({100 * best / (t_sh / gathers * 1e9):.0f} % of the cache-resident rate)" if peaks else "")
-              + f"; max |difference| {gap:.1e} steps (float32 fractions); whole pass about "
-              f"{t_build + t_sh * (grid.shape[axis] - 1):.0f} s")
+              + f"; max |difference| {gap:.1e} steps (float32 fractions)")
+        print(f"  with the bounds (skipping successors that cannot raise a start's maximum): {t_b:.3f} s a level, "
+              f"{t_sh / t_b:.2f}x faster than without, the same values bit for bit: {same}; whole pass about "
+              f"{t_build + t_b * (grid.shape[axis] - 1):.0f} s at this level's rate")
         del succ
 
 

@@ -472,20 +472,15 @@ def test_the_direct_staged_pass_gives_the_first_class_numbers_bit_for_bit(monkey
     np.testing.assert_array_equal(again[0], first_class[0])
 
 
-@pytest.mark.parametrize("d", [1, 3, 5, 7])
-def test_shared_level_is_the_maximum_of_interpolated_successors(d):
-    """``shared_level`` of every backend that has it (the NumPy form and the compiled one, unrolled up to 6 axes,
-    generic beyond) against SciPy's multilinear interpolation of each row of the window W at each stored
-    successor's point: per start the larger of its base exit time and the best q0 + F; a start without successors
-    keeps its exit time."""
-    from scipy.interpolate import RegularGridInterpolator
-
+def _shared_case(d, seed, plateaus=False):
+    """Random stored successors over a window W of 2 rows of a d-axis slice (a fifth of the fractions on a node);
+    with ``plateaus`` W takes a few whole values only, so that many successors tie and bounds are attained."""
     from dcoc.kernels import corner_offsets
 
-    rng = np.random.default_rng(d)
+    rng = np.random.default_rng(seed)
     shape = tuple(int(n) for n in rng.integers(2, 5, d))
     D = 2
-    W = rng.uniform(0, 50, (D,) + shape)
+    W = (rng.integers(0, 4, (D,) + shape) * 10.0) if plateaus else rng.uniform(0, 50, (D,) + shape)
     size = int(np.prod(shape))
     strides = np.array([int(np.prod(shape[k + 1:])) for k in range(d)], dtype=np.int64)
     S = 40
@@ -499,14 +494,25 @@ def test_shared_level_is_the_maximum_of_interpolated_successors(d):
     base = (row * size + cell @ strides).astype(np.int32)
     q0 = rng.integers(1, 9, E).astype(np.float32)
     L = rng.uniform(0, 60, S)
-    offsets = corner_offsets(strides, shape)
-    F = np.empty(E)
-    for r in range(D):
+    return W, shape, ptr, base, q0, frac, L, corner_offsets(strides, shape), row, cell
+
+
+@pytest.mark.parametrize("d", [1, 3, 5, 7])
+def test_shared_level_is_the_maximum_of_interpolated_successors(d):
+    """``shared_level`` of every backend that has it (the NumPy form and the compiled one, unrolled up to 6 axes,
+    generic beyond) against SciPy's multilinear interpolation of each row of the window W at each stored
+    successor's point: per start the larger of its base exit time and the best q0 + F; a start without successors
+    keeps its exit time."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    W, shape, ptr, base, q0, frac, L, offsets, row, cell = _shared_case(d, d)
+    F = np.empty(base.size)
+    for r in range(W.shape[0]):
         interp = RegularGridInterpolator([np.arange(n, dtype=float) for n in shape], W[r])
         on = row == r
         F[on] = interp(cell[on] + frac[on].astype(np.float64))
     expect = L.copy()
-    for s in range(S):
+    for s in range(L.size):
         for e in range(ptr[s], ptr[s + 1]):
             expect[s] = max(expect[s], q0[e] + F[e])
     for name in ["numpy"] + BACKENDS:
@@ -515,6 +521,67 @@ def test_shared_level_is_the_maximum_of_interpolated_successors(d):
             continue
         got = be.shared_level(W.reshape(-1), ptr, base, q0, frac, L, offsets)
         np.testing.assert_allclose(got, expect, rtol=0, atol=1e-11)
+
+
+@pytest.mark.parametrize("d", [1, 2, 5, 7])
+def test_cell_maxima_is_the_largest_corner_value(d):
+    """``cell_maxima`` of every backend that has it against the maximum over the cell's corners taken directly
+    (clamped to the grid; an axis of one node included), row by row, along every axis and along all but the
+    last; a row of the wrong size is refused."""
+    import itertools
+
+    rng = np.random.default_rng(10 + d)
+    shape = tuple(int(n) for n in rng.integers(1, 5, d))
+    values = rng.normal(size=(3,) + shape)
+    nodes = np.indices(shape).reshape(d, -1).T
+    for axes in (None, range(d - 1)):
+        along = list(range(d)) if axes is None else list(axes)
+        expect = np.full(values.shape, -np.inf)
+        for bits in itertools.product((0, 1), repeat=len(along)):
+            step = np.zeros(d, dtype=int)
+            step[along] = bits
+            corner = np.minimum(nodes + step, np.array(shape) - 1)
+            expect = np.maximum(expect, values[(slice(None),) + tuple(corner.T)].reshape(values.shape))
+        for name in ["numpy"] + BACKENDS:
+            be = get_backend(name)
+            if not callable(getattr(be, "cell_maxima", None)):
+                continue
+            got = be.cell_maxima(values.reshape(-1), shape, axes).reshape(values.shape)
+            np.testing.assert_array_equal(got, expect)
+            with pytest.raises(ValueError, match="whole rows"):
+                be.cell_maxima(np.zeros(7), (2, 2), axes)
+
+
+@pytest.mark.parametrize("plateaus", [False, True])
+@pytest.mark.parametrize("d", [1, 3, 5, 7])
+def test_shared_level_with_bounds_skips_nothing_that_counts(d, plateaus):
+    """``shared_level`` given the cells' largest corner values and leads (the successors to evaluate first) gives
+    the unbounded level's numbers bit for bit: on a first level (no leads), again with the leads it returned, and
+    with leads that are out of range; on values with plateaus (ties, attained bounds) too. The leads returned
+    name a maximizing successor wherever one beats the base exit time."""
+    W, shape, ptr, base, q0, frac, L, offsets, row, cell = _shared_case(d, 20 + d, plateaus)
+    for name in BACKENDS:
+        be = get_backend(name)
+        if not callable(getattr(be, "cell_maxima", None)):
+            continue
+        flat = W.reshape(-1)
+        plain = be.shared_level(flat, ptr, base, q0, frac, L, offsets)
+        bound = be.cell_maxima(flat, shape, range(d - 1))  # the faces across the last axis
+        lead = np.full(L.size, -1, dtype=np.int32)
+        first = be.shared_level(flat, ptr, base, q0, frac, L, offsets, bound=bound, lead=lead)
+        np.testing.assert_array_equal(first, plain)
+        counts = np.diff(ptr)
+        assert np.all((lead >= 0) == (counts > 0))
+        for s in np.flatnonzero(plain > L):
+            e = ptr[s] + lead[s]
+            one = be.shared_level(flat, np.array([0, 1]), base[[e]], q0[[e]], frac[[e]],
+                                  np.full(1, -1.0), offsets)
+            assert one[0] == plain[s]
+        np.testing.assert_array_equal(be.shared_level(flat, ptr, base, q0, frac, L, offsets, bound=bound, lead=lead),
+                                      plain)
+        wild = np.random.default_rng(d).integers(-3, 9, L.size).astype(np.int32)
+        np.testing.assert_array_equal(be.shared_level(flat, ptr, base, q0, frac, L, offsets, bound=bound, lead=wild),
+                                      plain)
 
 
 def test_shared_successors_compiled_as_by_the_numpy_step():

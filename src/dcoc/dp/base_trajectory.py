@@ -395,6 +395,7 @@ class SharedSuccessors:
         others = [i for i in range(grid.ndim) if i != axis]
         sshape = tuple(grid.shape[i] for i in others)
         self.slice_size = size = int(np.prod(sshape))
+        self.slice_shape = sshape
         sstr = np.array([int(np.prod(sshape[k + 1:])) for k in range(len(sshape))], dtype=np.int64)
         self.offsets = corner_offsets(sstr, sshape)
         index = np.int32 if grid.size < 2**31 else np.int64
@@ -430,18 +431,29 @@ class SharedSuccessors:
         self.flat = np.concatenate(flat) if flat else np.zeros(0, dtype=np.int64)
         self.sidx = np.concatenate(sidx) if sidx else np.zeros(0, dtype=np.int64)
         self.nbytes = sum(a.nbytes for a in (self.ptr, self.base, self.q0, self.frac, self.L, self.flat, self.sidx))
-        self._window, self._ready_for, self._last = None, None, None
+        self._window, self._bounds, self._lead = None, None, None
+        self._window_for, self._ready_for, self._last = None, None, None
 
-    def level(self, backend, V, grid: Grid, m: int) -> np.ndarray:
-        """The values of level m's starts from the final values V of the levels below, written into V too. The
-        window of the lower levels is kept from the previous level and shifted by one (level m - 1 from the
+    def inputs(self, backend, V, grid: Grid, m: int) -> tuple:
+        """(args, keywords) of ``backend.shared_level`` at level m, from the final values V of the levels below.
+        The window of the lower levels is kept from the previous level and shifted by one (level m - 1 from the
         values just computed) when that was level m - 1; otherwise it is read from V (the first level of a pass or
-        of a resumed one)."""
+        of a resumed one). Where the backend has ``cell_maxima``, the window's cell maxima along every axis but
+        the last are kept beside it (shifted alike, only the new row computed) and given as the ``bound``, with
+        each start's best successor of the previous level as its ``lead``."""
+        if self._window_for != m:
+            self._prepare(backend, V, grid, m)
+        args = (self._window.reshape(-1), self.ptr, self.base, self.q0, self.frac, self.L, self.offsets)
+        return args, ({} if self._bounds is None else {"bound": self._bounds.reshape(-1), "lead": self._lead})
+
+    def _prepare(self, backend, V, grid: Grid, m: int) -> None:
         W = self._window
         if W is None:
             W = self._window = np.zeros((self.drop, self.slice_size), dtype=V.dtype)
-        if self._ready_for == m - 1 and self._last is not None:
-            W[1:] = W[:-1].copy()
+        shift = self._window_for == m - 1 and self._ready_for == m - 1
+        if shift:
+            for r in range(self.drop - 1, 0, -1):
+                W[r] = W[r - 1]
             W[0] = 0.0
             W[0][self.sidx] = self._last
         else:
@@ -451,7 +463,25 @@ class SharedSuccessors:
                     W[r - 1] = np.take(Vg, m - r, axis=self.axis).reshape(-1)
                 else:
                     W[r - 1] = 0.0  # below the lowest level: outside G, F = 0
-        best = backend.shared_level(W.reshape(-1), self.ptr, self.base, self.q0, self.frac, self.L, self.offsets)
+        maxima = getattr(backend, "cell_maxima", None)
+        if callable(maxima) and self.slice_shape:
+            along = range(len(self.slice_shape) - 1)
+            if shift and self._bounds is not None:
+                for r in range(self.drop - 1, 0, -1):
+                    self._bounds[r] = self._bounds[r - 1]
+                self._bounds[0] = maxima(W[0], self.slice_shape, along)
+            else:
+                self._bounds = maxima(W, self.slice_shape, along).reshape(W.shape)
+                self._lead = np.full(self.L.size, -1, dtype=np.int32)
+        else:
+            self._bounds = None
+        self._window_for = m
+
+    def level(self, backend, V, grid: Grid, m: int) -> np.ndarray:
+        """The values of level m's starts from the final values V of the levels below (:meth:`inputs`), written
+        into V too."""
+        args, keywords = self.inputs(backend, V, grid, m)
+        best = backend.shared_level(*args, **keywords)
         V[self.flat + m * grid.strides[self.axis]] = best
         self._ready_for, self._last = m, best
         return best

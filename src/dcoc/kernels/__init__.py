@@ -13,8 +13,11 @@ The interface every backend provides (arrays are NumPy arrays; V flat, in grid o
   serves): every column of a (S, k) value matrix at located points, the value F(x, w') of a stochastic policy;
 - ``simulate_greedy(...)``: the closed-loop step loop of a greedy policy with compiled dynamics;
 - ``base_trajectory_sweep(...)`` and ``staged_level(...)``: base-trajectory VI (2.57), stored and per exact level;
-- ``shared_level(W, ptr, base, q0, frac, L, offsets)`` (optional; where a backend lacks it the per-level pass
-  simulates every level with ``staged_level``): one exact level over successors stored once for every level;
+- ``shared_level(W, ptr, base, q0, frac, L, offsets, bound=None, lead=None)`` (optional; where a backend lacks it
+  the per-level pass simulates every level with ``staged_level``): one exact level over successors stored once for
+  every level; where the backend has ``cell_maxima(values, shape, axes=None)`` (optional) the pass gives it each
+  cell's largest corner value along every axis but the last, so that it may skip successors that cannot raise a
+  maximum;
 - ``set_threads(n)``, ``threads()``.
 
 Backends: ``"numba"`` (:mod:`dcoc.kernels.compiled`, the default, compiled and parallel) and ``"numpy"``

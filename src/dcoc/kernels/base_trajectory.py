@@ -134,20 +134,57 @@ def _linear_at(V, y, axes, starts, lens, strides, uni, spacing, wbuf, obuf, ypre
 
 @functools.lru_cache(maxsize=None)
 def _shared_kernel(d: int):
-    """:mod:`dcoc.kernels.shared_source`'s level kernel with the stencil unrolled for d axes (generic beyond
-    MAX_UNROLLED_AXES), kept on disk."""
+    """:mod:`dcoc.kernels.shared_source`'s level kernels with the stencil unrolled for d axes (generic beyond
+    MAX_UNROLLED_AXES), kept on disk (the module)."""
     from .codecache import specialize
     from .cpu import MAX_UNROLLED_AXES, _stencil_source
 
     lines = "" if d > MAX_UNROLLED_AXES else (_stencil_source(d) + "\nstencil_value = njit(inline='always')("
                                                "stencil_value)\n")
-    return specialize("shared_source.py", lines).shared_level
+    return specialize("shared_source.py", lines)
 
 
-def shared_level(W, ptr, base, q0, frac, L, offsets, best) -> None:
+def shared_level(W, ptr, base, q0, frac, L, offsets, best, bound=None, lead=None) -> None:
     """One level over stored successors shared by every level (:mod:`dcoc.kernels.shared_source`): best[s] =
-    max(L[s], max_e q0[e] + F(W at base[e], frac[e])) for the successors e = ptr[s] .. ptr[s + 1] - 1."""
-    _shared_kernel(frac.shape[1])(W, ptr, base, q0, frac, L, offsets, best)
+    max(L[s], max_e q0[e] + F(W at base[e], frac[e])) for the successors e = ptr[s] .. ptr[s + 1] - 1; with
+    ``bound`` (the cells' largest corner values along every axis but the last, :func:`cell_maxima`) and ``lead``,
+    skipping those that cannot raise it (``shared_level_bounded``, the same numbers)."""
+    module = _shared_kernel(frac.shape[1])
+    if bound is None:
+        module.shared_level(W, ptr, base, q0, frac, L, offsets, best)
+    else:
+        module.shared_level_bounded(W, ptr, base, q0, frac, L, offsets, bound, lead, best)
+
+
+@njit(parallel=True, cache=True)
+def _neighbour_max(A, B, n, inner):
+    """B[o, j, k] = max(A[o, j, k], A[o, min(j + 1, n - 1), k]) over the flat arrays A, B (axis j of n nodes)."""
+    rows = A.shape[0] // inner
+    for r in prange(rows):
+        j = r % n
+        a = r * inner
+        c = a + inner if j + 1 < n else a
+        for k in range(inner):
+            x, y = A[a + k], A[c + k]
+            B[a + k] = x if x >= y else y
+
+
+def cell_maxima(values: np.ndarray, shape, axes=None) -> np.ndarray:
+    """M[x] = the largest of ``values`` at the corners along ``axes`` (default: all) of the cell whose lower
+    corner is node x (corners clamped to the grid ``shape``; rows of prod(shape) values each, flat), by one pass
+    of neighbour maxima per axis. The multilinear interpolant in that cell, restricted to a line along the other
+    axes, is at most the interpolation of M along it; with every axis, it is at most M[x]."""
+    values = np.ascontiguousarray(values).reshape(-1)
+    size = int(np.prod(shape))
+    if values.size % max(size, 1):
+        raise ValueError(f"values must hold whole rows of {size} entries, got {values.size}")
+    axes = range(len(shape)) if axes is None else axes
+    A, B = values.copy(), np.empty_like(values)
+    for i in axes:
+        if shape[i] > 1:
+            _neighbour_max(A, B, int(shape[i]), int(np.prod(shape[i + 1:])))
+            A, B = B, A
+    return A
 
 
 # grids of this many states and more use the pass with the model's dynamics compiled in: its compile (10 to 20 s for

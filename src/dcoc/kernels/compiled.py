@@ -155,11 +155,21 @@ class NumbaBackend:
         return best, int(length.max()) if length.size else 0
 
     @staticmethod
-    def shared_level(W, ptr, base, q0, frac, L, offsets):
-        """The compiled form of :meth:`dcoc.kernels.reference.ReferenceBackend.shared_level`."""
+    def shared_level(W, ptr, base, q0, frac, L, offsets, bound=None, lead=None):
+        """The compiled form of :meth:`dcoc.kernels.reference.ReferenceBackend.shared_level`; with ``bound``
+        (:meth:`cell_maxima` of W along every axis but the last) and ``lead`` (int32 per start, -1 at first;
+        updated) it skips the successors whose q0 + bound cannot raise a start's maximum (the same numbers, bit
+        for bit; :mod:`dcoc.kernels.shared_source`)."""
         best = np.empty(ptr.size - 1)
-        _bt.shared_level(W, ptr, base, q0, frac, L, offsets, best)
+        _bt.shared_level(W, ptr, base, q0, frac, L, offsets, best, bound, lead)
         return best
+
+    @staticmethod
+    def cell_maxima(values, shape, axes=None):
+        """Each cell's largest corner value along ``axes`` (default all;
+        :func:`dcoc.kernels.base_trajectory.cell_maxima`), with every axis but the last the ``bound`` of
+        :meth:`shared_level`."""
+        return _bt.cell_maxima(values, shape, axes)
 
     @staticmethod
     def set_threads(n: int) -> None:

@@ -338,10 +338,13 @@ class ReferenceBackend:
                               self.interpolate)
 
     @staticmethod
-    def shared_level(W, ptr, base, q0, frac, L, offsets):
+    def shared_level(W, ptr, base, q0, frac, L, offsets, bound=None, lead=None):
         """One level over successors shared by every resource level (:mod:`dcoc.kernels.shared_source`): per start
         s, max(L[s], max over e = ptr[s] .. ptr[s + 1] - 1 of q0[e] + F(e)), F(e) the multilinear interpolant of
-        W at the cell with lower corner base[e] and fractions frac[e] (corner c at base[e] + offsets[c])."""
+        W at the cell with lower corner base[e] and fractions frac[e] (corner c at base[e] + offsets[c]). ``bound``
+        and ``lead`` (the cells' largest corner values and the successors evaluated first, with which a compiled
+        backend skips successors that cannot raise the maximum) change nothing here: every successor is
+        evaluated."""
         best = np.asarray(L, dtype=np.float64).copy()
         E, d = frac.shape
         if E == 0:
