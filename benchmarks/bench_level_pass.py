@@ -105,8 +105,9 @@ def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_st
     U = problem.U.points
     U_switch = np.ascontiguousarray(U[np.any(U != 0, axis=1)])
     pts = level_points(problem, grid, axis, level)
-    V = np.random.default_rng(0).uniform(0.0, 100.0, grid.size)
     succ = None
+    # random values, or, where the levels below are solved by the shared pass, zeros (outside G, as in the solve)
+    V = np.zeros(grid.size) if shared else np.random.default_rng(0).uniform(0.0, 100.0, grid.size)
     if shared:  # the levels below computed by the shared pass: every form is timed on the values the solve meets
         t0 = time.perf_counter()
         succ = SharedSuccessors(problem, grid, axis, np.zeros(U.shape[1]), U_switch,

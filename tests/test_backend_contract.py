@@ -552,14 +552,16 @@ def test_cell_maxima_is_the_largest_corner_value(d):
                 be.cell_maxima(np.zeros(7), (2, 2), axes)
 
 
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
 @pytest.mark.parametrize("plateaus", [False, True])
 @pytest.mark.parametrize("d", [1, 3, 5, 7])
-def test_shared_level_with_bounds_skips_nothing_that_counts(d, plateaus):
+def test_shared_level_with_bounds_skips_nothing_that_counts(d, plateaus, dtype):
     """``shared_level`` given the cells' largest corner values and leads (the successors to evaluate first) gives
     the unbounded level's numbers bit for bit: on a first level (no leads), again with the leads it returned, and
-    with leads that are out of range; on values with plateaus (ties, attained bounds) too. The leads returned
-    name a maximizing successor wherever one beats the base exit time."""
+    with leads that are out of range; on values with plateaus (ties, attained bounds) too, and on float32 values.
+    The leads returned name a maximizing successor wherever one beats the base exit time."""
     W, shape, ptr, base, q0, frac, L, offsets, row, cell = _shared_case(d, 20 + d, plateaus)
+    W = W.astype(dtype)
     for name in BACKENDS:
         be = get_backend(name)
         if not callable(getattr(be, "cell_maxima", None)):

@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 
 from dcoc.dp.base_trajectory import base_trajectory_vi
 from dcoc.interpolation import ValueFunction
+from dcoc.kernels import get_backend
 from dcoc.policy import GreedyPolicy
 from dcoc.grid import Grid, gd
 from dcoc.models.rocket_attitude import (DT, M_PROP0, THETA_LIMIT, RocketAttitudeModel, RocketParameters,
@@ -176,3 +177,19 @@ def test_shared_successors_equal_the_per_level_simulation(model, backend):
     auto = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=700)
     assert not auto.info["shared_successors"] and "fewer than" in auto.info["shared_successors_reason"]
     np.testing.assert_array_equal(auto.values, exact.values)
+    if hasattr(get_backend(backend), "cell_maxima"):  # the bounds (skipping successors) change no value
+        unbounded = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=700, shared_successors=True,
+                                       backend=_WithoutCellMaxima(get_backend(backend)))
+        np.testing.assert_array_equal(unbounded.values, shared.values)
+
+
+class _WithoutCellMaxima:
+    """A backend as ``inner`` but without ``cell_maxima``: its shared levels evaluate every successor."""
+
+    def __init__(self, inner):
+        self._inner = inner
+
+    def __getattr__(self, name):
+        if name == "cell_maxima":
+            raise AttributeError(name)
+        return getattr(self._inner, name)

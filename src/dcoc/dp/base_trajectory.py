@@ -283,6 +283,9 @@ def _check_levels(problem: Problem, x: np.ndarray, axis: int, lower, base_contro
 # many states and more; a smaller grid's pass is fast anyway, and keeps the exact float64 successors
 SHARED_MIN_STATES = 10_000_000
 SHARED_SAMPLE = 2000  # start states on which the level invariance is checked
+# ... and where the stored successors, the per-start arrays of the pass and the values fit in this share of the
+# machine's memory (rocket-attitude's dense grid: estimated 19.0 GB, peak 19.2 GB of 24 GB)
+SHARED_MEMORY_SHARE = 0.85
 
 
 def _invariance_failure(problem: Problem, grid: Grid, axis: int, base_control, U_switch, X_top, levels_checked,
@@ -509,8 +512,10 @@ def _shared_plan(problem: Problem, grid: Grid, axis: int, base_control, U_switch
         if want is None and X.shape[0]:  # the memory first: one simulation of the sample, not four
             per_start = _successors_per_start(problem, X, base_control, U_switch, settings.max_steps)
             starts = X.shape[0] / pick.size * size
-            need = starts * (24 + per_start * (12 + 4 * (grid.ndim - 1)))
-            if need > settings.memory_limit or need + V.nbytes > 0.7 * available_memory(total=True):
+            # per successor: base, q0, fractions; per start: ptr, L, flat and slice index, lead, the level's values
+            # and its flat indices; per slice node: two rows of the window and of its bounds
+            need = starts * (52 + per_start * (12 + 4 * (grid.ndim - 1))) + 4 * size * V.dtype.itemsize
+            if need > settings.memory_limit or need + V.nbytes > SHARED_MEMORY_SHARE * available_memory(total=True):
                 reason = (f"the shared successors would need about {need / 1e9:.1f} GB (memory_limit "
                           f"{settings.memory_limit / 1e9:.1f} GB, values {V.nbytes / 1e9:.1f} GB)")
         if reason is None:

@@ -210,7 +210,7 @@ class BaseTrajectorySettings(_Iterative):
     levels 0, 1, the middle and the top): True computes them once, stores them (float32 fractions, as the stored
     sweeps do) and evaluates each level from them; False simulates them again at every level and stores nothing;
     None chooses True where that holds, the grid has at least 10 million states, the backend has ``shared_level``,
-    and the stored successors fit in ``memory_limit`` and, with the values, in 70 % of the machine's memory."""
+    and the stored successors fit in ``memory_limit`` and, with the values, in 85 % of the machine's memory."""
 
     RESUMABLE = _Iterative.RESUMABLE + ("chunk", "memory_limit")
 
