@@ -208,7 +208,9 @@ class BaseTrajectorySettings(_Iterative):
     """The per-level pass (``stage_axis``) where the base trajectories and their switching successors are the same
     at every level (the dynamics of the other axes do not depend on the resource; checked on sampled starts at
     levels 0, 1, the middle and the top): True computes them once, stores them (float32 fractions, as the stored
-    sweeps do) and evaluates each level from them; False simulates them again at every level and stores nothing;
+    sweeps do) and evaluates each level from them (with a compiled backend skipping the successors that an upper
+    bound shows cannot raise a start's maximum: the same values); False simulates them again at every level and
+    stores nothing;
     None chooses True where that holds, the grid has at least 10 million states, the backend has ``shared_level``,
     and the stored successors fit in ``memory_limit`` and, with the values, in 85 % of the machine's memory."""
 

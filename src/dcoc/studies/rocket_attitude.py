@@ -52,7 +52,8 @@ def run(ctx: StudyRun) -> None:
     ctx.settings.update(x0=X0.tolist(), dt_s=DT, burn_s=T_BURN, theta_limit=THETA_LIMIT, interpolation="linear",
                         solver="base-trajectory VI, exact per propellant level (stage_axis=4); on grids of 1e7 "
                                "states and more the base trajectories and switches stored once for every level "
-                               "(shared_successors) where they fit in memory",
+                               "(shared_successors) where they fit in memory, each level skipping the "
+                               "successors whose bound cannot raise a start's maximum (the same values)",
                         i_th="8 for m >= 0.77 kg (no effect: every level is exact when computed)",
                         c_m=model.params.c_m)
     names = list(cfg["grids"])  # the nominal grid last: its values stay for Table 2.10
