@@ -284,7 +284,7 @@ def _check_levels(problem: Problem, x: np.ndarray, axis: int, lower, base_contro
 SHARED_MIN_STATES = 10_000_000
 SHARED_SAMPLE = 2000  # start states on which the level invariance is checked
 # ... and where the stored successors, the per-start arrays of the pass and the values fit in this share of the
-# machine's memory (rocket-attitude's dense grid: estimated 19.0 GB, peak 19.2 GB of 24 GB)
+# machine's memory (rocket-attitude's dense grid: estimated 19.5 GB, peak RSS 19.6 GB of 25.3 GB)
 SHARED_MEMORY_SHARE = 0.85
 
 
