@@ -455,8 +455,7 @@ class SharedSuccessors:
             W = self._window = np.zeros((self.drop, self.slice_size), dtype=V.dtype)
         shift = self._window_for == m - 1 and self._ready_for == m - 1
         if shift:
-            for r in range(self.drop - 1, 0, -1):
-                W[r] = W[r - 1]
+            _rows_down(W)
             W[0] = 0.0
             W[0][self.sidx] = self._last
         else:
@@ -470,8 +469,7 @@ class SharedSuccessors:
         if callable(maxima) and self.slice_shape:
             along = range(len(self.slice_shape) - 1)
             if shift and self._bounds is not None:
-                for r in range(self.drop - 1, 0, -1):
-                    self._bounds[r] = self._bounds[r - 1]
+                _rows_down(self._bounds)
                 self._bounds[0] = maxima(W[0], self.slice_shape, along)
             else:
                 self._bounds = maxima(W, self.slice_shape, along).reshape(W.shape)
@@ -488,6 +486,12 @@ class SharedSuccessors:
         V[self.flat + m * grid.strides[self.axis]] = best
         self._ready_for, self._last = m, best
         return best
+
+
+def _rows_down(A: np.ndarray) -> None:
+    """Every row of A moved one row down in place (the last one dropped; the first one left as it was)."""
+    for r in range(A.shape[0] - 1, 0, -1):
+        A[r] = A[r - 1]
 
 
 def _shared_plan(problem: Problem, grid: Grid, axis: int, base_control, U_switch, settings, backend, V):
@@ -555,14 +559,7 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
     longest = int(restored["longest"][0])
     mapped = V
     V = np.asarray(V)  # the kernels take a plain array (a view of the mapped file where there is one)
-    others = [i for i in range(grid.ndim) if i != axis]
-    slice_shape = tuple(grid.shape[i] for i in others)
-    slice_size = int(np.prod(slice_shape))
-
-    def slice_points(m, lo, hi):
-        """Flat indices and points of the level-m slice's states lo .. hi - 1 (in grid order)."""
-        return level_points(grid, axis, m, np.arange(lo, hi))
-
+    slice_size = grid.size // grid.shape[axis]  # the states of one level
     state = {"m": n0, "longest": longest}
     t_plan = time.perf_counter()
     shared, why_not = _shared_plan(problem, grid, axis, np.asarray(base_control, dtype=float), U_switch, settings,
@@ -584,7 +581,7 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
         Um = U_switch if m else U_switch[:0]  # at the lowest level every switch leaves G: the base exit time
         checked = False
         for c0 in range(0, slice_size, settings.chunk):
-            flat, pts = slice_points(m, c0, min(slice_size, c0 + settings.chunk))
+            flat, pts = level_points(grid, axis, m, np.arange(c0, min(slice_size, c0 + settings.chunk)))
             keep = problem.in_G(pts)
             idx, pts = flat[keep], np.ascontiguousarray(pts[keep])
             if idx.size == 0:
