@@ -10,9 +10,13 @@ for the same gathers: a compiled loop that sums random entries of an array as la
 (the two lower levels and one, the worst case), and of a 1 MiB one (cache resident, the best case). The NumPy
 lockstep pass (the reference backend) runs a subsample of the same starts in the same process.
 
-    python benchmarks/bench_level_pass.py [--model rocket|geo|both] [--repeats 3] [--level L]
+    python benchmarks/bench_level_pass.py [--model rocket|geo|both] [--repeats 3] [--level L] [--solved]
 
 The whole solve is about the level's time times the number of levels (the lowest level has no switching).
+
+With ``--solved``, geo-ns's levels up to the one timed are first solved by the per-level pass and the level is timed
+on those values, also with the bound the solve uses (the level below's cell maxima over blocks of cells, which
+skips the successors that cannot raise a start's maximum): its time, the ratio, the same values bit for bit.
 
 Where the other axes move alike at every level (rocket-attitude; ``shared_successors``), the base trajectories and
 switches of the level's starts are also stored once and the level evaluated from them, beside the pass above in the
@@ -32,7 +36,7 @@ import numba
 import numpy as np
 from _timing import median_time
 
-from dcoc.dp.base_trajectory import SharedSuccessors
+from dcoc.dp.base_trajectory import SharedSuccessors, base_trajectory_vi, level_bound
 from dcoc.dp.settings import BaseTrajectorySettings
 from dcoc.grid import Grid
 from dcoc.interpolation import locate
@@ -100,7 +104,7 @@ def count(problem, grid: Grid, pts: np.ndarray, U_switch: np.ndarray, max_steps:
 
 
 def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_starts, reference_starts,
-           shared=False):
+           shared=False, solved=False):
     backend, reference = get_backend("numba"), get_backend("numpy")
     U = problem.U.points
     U_switch = np.ascontiguousarray(U[np.any(U != 0, axis=1)])
@@ -108,6 +112,14 @@ def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_st
     succ = None
     # random values, or, where the levels below are solved by the shared pass, zeros (outside G, as in the solve)
     V = np.zeros(grid.size) if shared else np.random.default_rng(0).uniform(0.0, 100.0, grid.size)
+    if solved:  # the levels below solved by the per-level pass itself (on the grid cut above the level)
+        t0 = time.perf_counter()
+        below = Grid([ax if i != axis else ax[:level + 1] for i, ax in enumerate(grid.axes)])
+        Vb = np.asarray(base_trajectory_vi(problem, below, stage_axis=axis, max_steps=max_steps).values)
+        V = np.zeros(grid.shape)
+        V[(slice(None),) * axis + (slice(0, level + 1),)] = Vb.reshape(below.shape)
+        V = V.reshape(-1)
+        print(f"{name}: levels 0 .. {level} solved by the per-level pass in {time.perf_counter() - t0:.0f} s")
     if shared:  # the levels below computed by the shared pass: every form is timed on the values the solve meets
         t0 = time.perf_counter()
         succ = SharedSuccessors(problem, grid, axis, np.zeros(U.shape[1]), U_switch,
@@ -146,6 +158,19 @@ def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_st
               f"{footprint * 8 / 2**20:.0f} MiB (the levels read; the pass does better by locality) and {best:.2f} ns "
               f"in 1 MiB (cache resident, the upper bound): the pass reaches {100 * best / rate:.0f} % of that rate")
     print(f"  whole pass: about {t * (grid.shape[axis] - 1):.0f} s ({grid.shape[axis] - 1} levels with switching)")
+    if solved:  # the level again, skipping by the level below's cell maxima over blocks (as the solve runs it)
+        shape = [q for i, q in enumerate(grid.shape) if i != axis]
+        maxima = backend.cell_maxima(np.take(V.reshape(grid.shape), level - 1, axis=axis).reshape(-1), shape,
+                                     range(len(shape) - 1))
+        bound, block = level_bound(maxima, shape)
+        keywords = {"bound": bound, "stage": (axis, level - 1), "block": block}
+        bounded = lambda: backend.staged_level(problem, pts, U_switch, np.zeros(U.shape[1]), V, grid, "clamp",
+                                               max_steps, **keywords)
+        t_b = median_time(bounded, repeats)
+        same = np.array_equal(bounded()[0], run()[0])
+        print(f"  with the bound (the level below's cell maxima over blocks of {block} cells, "
+              f"{bound.nbytes / 2**20:.1f} MiB; skipping the successors that cannot raise a start's maximum): "
+              f"{t_b:.3f} s, {t / t_b:.2f}x faster than without, the same values bit for bit: {same}")
     if shared:
         args, bounded = succ.inputs(backend, V, grid, level)
         lead = bounded["lead"].copy()  # the previous level's best successors, as the solve has them
@@ -172,6 +197,8 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--level", type=int, default=None, help="the resource level (default: the middle one)")
     ap.add_argument("--no-peaks", action="store_true")
+    ap.add_argument("--solved", action="store_true", help="geo-ns: time the level on the solve's values (the levels "
+                    "below solved first, about 10 minutes), with and without the bound")
     args = ap.parse_args()
     if args.model in ("rocket", "both"):
         grid = rocket_grid()
@@ -182,7 +209,7 @@ def main():
         model = GeoNSModel(coast_steps=60_000)  # as the study builds it
         grid = geo_ns_grid("nominal")
         report("geo-ns", model.problem(), grid, 2, args.level if args.level is not None else 5,
-               2 * model.horizon // STEPS, args.repeats, not args.no_peaks, 5_000, 2_000)
+               2 * model.horizon // STEPS, args.repeats, not args.no_peaks, 5_000, 2_000, solved=args.solved)
 
 
 if __name__ == "__main__":

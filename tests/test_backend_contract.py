@@ -332,6 +332,111 @@ def test_staged_level_skips_only_exact_axes(backend, seed):
     assert a[1] == b[1]
 
 
+class _WithoutCellMaxima:
+    """A backend as ``be`` but without ``cell_maxima``: the passes run without skipping."""
+
+    def __init__(self, be):
+        self._be = be
+
+    def __getattr__(self, name):
+        if name == "cell_maxima":
+            raise AttributeError(name)
+        return getattr(self._be, name)
+
+
+def _level_bound(be, V, g, axis, level, block=1):
+    """``cell_maxima`` of one level's slice of V along every axis of the slice but the last, over blocks of
+    ``block`` cells."""
+    from dcoc.kernels.common import block_maxima
+
+    shape = [q for i, q in enumerate(g.shape) if i != axis]
+    below = np.take(V.reshape(g.shape), level, axis=axis).reshape(-1)
+    return block_maxima(be.cell_maxima(below, shape, range(len(shape) - 1)), shape, block)
+
+
+def test_block_maxima_is_the_largest_value_of_each_block():
+    """Against the blocks' maxima taken directly, on shapes that blocks do not divide; block 1 is the identity."""
+    from dcoc.kernels.common import block_maxima, block_shape
+
+    rng = np.random.default_rng(5)
+    for shape in [(5,), (7, 3), (4, 9, 6), (3, 1, 5, 2)]:
+        M = rng.random(shape)
+        np.testing.assert_array_equal(block_maxima(M.reshape(-1), shape, 1), M.reshape(-1))
+        for block in (2, 4):
+            got = block_maxima(M.reshape(-1), shape, block).reshape(block_shape(shape, block))
+            for idx in np.ndindex(*got.shape):
+                sel = tuple(slice(b * block, (b + 1) * block) for b in idx[:-1]) + (idx[-1],)
+                assert got[idx] == M[sel].max()
+
+
+@pytest.mark.skipif("numba" not in BACKENDS, reason="the compiled backend")
+@pytest.mark.parametrize("values", ["float64", "float32"])
+@pytest.mark.parametrize("plateaus", [False, True])
+@pytest.mark.parametrize("seed,block", [(0, 1), (1, 1), (2, 1), (0, 2), (1, 4)])
+def test_staged_level_with_bounds_skips_nothing_that_counts(seed, block, plateaus, values):
+    """The per-level pass given level 2's cell maxima, over blocks of ``block`` cells (successors on level 2 that
+    cannot raise a start's maximum skipped; the switch [1, -1] lands on level 1, never skipped), gives the plain
+    pass's numbers bit for bit, on values with plateaus (ties, attained bounds) too, and on float32 values; and
+    where the bound is lowered below every value (no longer a bound), it does not."""
+    p, g, V, pts = _exact_axes_case(seed)
+    if plateaus:
+        V = np.floor(4.0 * V)
+    V = V.astype(values)
+    be = get_backend("numba")
+    U_switch = p.U.points[1:]
+    plain = be.staged_level(p, pts, U_switch, np.zeros(2), V, g, "clamp", 1000)
+    bound = _level_bound(be, V, g, 2, 2, block)
+    got = be.staged_level(p, pts, U_switch, np.zeros(2), V, g, "clamp", 1000, bound=bound, stage=(2, 2), block=block)
+    np.testing.assert_array_equal(got[0], plain[0])
+    assert got[1] == plain[1]
+    low = be.staged_level(p, pts, U_switch, np.zeros(2), V, g, "clamp", 1000, bound=bound - float(V.max()) - 1.0,
+                          stage=(2, 2), block=block)
+    assert np.any(low[0] < plain[0])
+
+
+@pytest.mark.skipif("numba" not in BACKENDS, reason="the compiled backend")
+def test_staged_level_refuses_a_bound_it_cannot_place():
+    p, g, V, pts = _exact_axes_case(0)
+    be = get_backend("numba")
+    bound = _level_bound(be, V, g, 2, 2)
+    args = (p, pts, p.U.points[1:], np.zeros(2), V, g, "clamp", 1000)
+    with pytest.raises(ValueError, match="stage"):
+        be.staged_level(*args, bound=bound)
+    with pytest.raises(ValueError, match="bound must hold one value per block of 1 cells of a level of state 2"):
+        be.staged_level(*args, bound=bound[:-1], stage=(2, 2))
+    with pytest.raises(ValueError, match="bound must hold one value per block of 2 cells"):
+        be.staged_level(*args, bound=bound, stage=(2, 2), block=2)
+    with pytest.raises(ValueError, match="block must be a power of 2, got 3"):
+        be.staged_level(*args, bound=bound, stage=(2, 2), block=3)
+
+
+@pytest.mark.skipif("numba" not in BACKENDS, reason="the compiled backend")
+def test_the_per_level_pass_with_bounds_gives_every_value_of_the_plain_one(monkeypatch):
+    """A whole per-level solve (four fuel levels, a switch that drops two) through the compiled backend, which
+    skips by the level below's cell maxima (per cell, and over blocks of 4 cells), equals the one through the same
+    backend without ``cell_maxima``, bit for bit."""
+    from dcoc.dp import base_trajectory as bt
+
+    p, g, _, _ = _exact_axes_case(1)
+    be = get_backend("numba")
+    b = bt.base_trajectory_vi(p, g, stage_axis=2, backend=_WithoutCellMaxima(be), shared_successors=False)
+    assert b.success and np.asarray(b.values).max() > 3
+    for limit in (bt.LEVEL_BOUND_BYTES, 8 * 36):  # cells; blocks of 4 cells (a level's 9 x 5 x 6 nodes: 3 x 2 x 6)
+        monkeypatch.setattr(bt, "LEVEL_BOUND_BYTES", limit)
+        a = bt.base_trajectory_vi(p, g, stage_axis=2, backend=be, shared_successors=False)
+        assert a.success
+        np.testing.assert_array_equal(np.asarray(a.values), np.asarray(b.values))
+
+
+def test_level_bound_takes_the_smallest_block_that_fits():
+    from dcoc.dp.base_trajectory import level_bound
+
+    maxima = np.arange(9 * 5 * 6, dtype=float)
+    for limit, block, size in [(8 * 270, 1, 270), (8 * 269, 2, 5 * 3 * 6), (8 * 36, 4, 3 * 2 * 6), (8, 16, 6)]:
+        bound, got = level_bound(maxima, (9, 5, 6), limit)
+        assert (got, bound.size) == (block, size)
+
+
 def _simulate_case(returns: bool = False):
     """A greedy closed loop of the problem (1.1) on a fine grid, its compiled step made anew at each call (returning
     1.0 where ``returns``, which the first-class signature does not fit); the arguments of ``simulate_greedy``."""

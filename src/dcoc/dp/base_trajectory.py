@@ -54,6 +54,7 @@ from ..grid import Grid
 from ..interpolation import locate
 from ..io import SolutionFileError
 from ..kernels import corner_offsets
+from ..kernels.common import block_maxima, block_shape
 from ..operator import available_memory
 from ..problem import Problem
 from ..result import Status
@@ -571,6 +572,11 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
         if succ.L.size:
             state["longest"] = max(state["longest"], int(succ.L.max()))
     t_plan = time.perf_counter() - t_plan
+    # where the backend computes cell maxima, each level skips the successors on the level below that cannot raise
+    # a start's maximum (the same values)
+    maxima = getattr(backend, "cell_maxima", None)
+    bounded = callable(maxima) and not shared and grid.ndim > 1
+    slice_shape = [q for i, q in enumerate(grid.shape) if i != axis]
 
     def step():
         m = state["m"]
@@ -579,6 +585,11 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
             state["m"] += 1
             return 0.0, 0.0
         Um = U_switch if m else U_switch[:0]  # at the lowest level every switch leaves G: the base exit time
+        keywords = {}
+        if bounded and m:
+            below = np.take(V.reshape(grid.shape), m - 1, axis=axis).reshape(-1)
+            bound, block = level_bound(maxima(below, slice_shape, range(len(slice_shape) - 1)), slice_shape)
+            keywords = {"bound": bound, "stage": (axis, m - 1), "block": block}
         checked = False
         for c0 in range(0, slice_size, settings.chunk):
             flat, pts = level_points(grid, axis, m, np.arange(c0, min(slice_size, c0 + settings.chunk)))
@@ -591,7 +602,7 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
                               base_control, U_switch)
                 checked = True
             best, longest = backend.staged_level(problem, pts, Um, base_control, V, grid, settings.beyond_grid,
-                                                 settings.max_steps)
+                                                 settings.max_steps, **keywords)
             state["longest"] = max(state["longest"], int(longest))
             V[idx] = best
         state["m"] += 1
@@ -620,6 +631,25 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
     return VIResult(problem=problem, grid=grid, values=mapped, status=status, message=message, nit=n,
                     max_error=np.zeros(n), delta_v=np.zeros(n), wall_time=time.perf_counter() - t_start,
                     settings=settings.record(), info=info)
+
+
+# the per-level pass's bound (the level below's cell maxima) is taken over blocks of cells, the smallest power of 2
+# along every axis but the last that keeps it within this many bytes: its look-ups then stay in cache, where a bound
+# as large as the level costs about as much as the interpolation it saves (geo-ns nominal, level 5: 22 MB, 95 % of
+# the interpolations skipped, no faster; blocks of 2 x 2, 5.6 MB, 93 % skipped, 1.6x faster)
+LEVEL_BOUND_BYTES = 8 * 2**20
+
+
+def level_bound(maxima: np.ndarray, shape, limit: int | None = None) -> tuple:
+    """(bound, block) for the per-level pass: ``maxima`` (cell maxima of a level's slice of ``shape`` along every
+    axis but the last) reduced over blocks of ``block`` cells, the smallest power of 2 that fits ``limit`` bytes
+    (default LEVEL_BOUND_BYTES) or covers every axis but the last."""
+    limit = LEVEL_BOUND_BYTES if limit is None else limit
+    block = 1
+    widest = max([int(q) for q in shape[:-1]], default=1)
+    while block < widest and np.prod(block_shape(shape, block)) * maxima.itemsize > limit:
+        block *= 2
+    return block_maxima(maxima, shape, block), block
 
 
 def _pair_values(V, idx, local, pairs, tsteps, base, frac, offsets, layer: int) -> np.ndarray:

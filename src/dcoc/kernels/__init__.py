@@ -12,7 +12,10 @@ The interface every backend provides (arrays are NumPy arrays; V flat, in grid o
 - ``interpolate_rows(values, base, frac, offsets)`` (optional; where a backend lacks it the NumPy reference
   serves): every column of a (S, k) value matrix at located points, the value F(x, w') of a stochastic policy;
 - ``simulate_greedy(...)``: the closed-loop step loop of a greedy policy with compiled dynamics;
-- ``base_trajectory_sweep(...)`` and ``staged_level(...)``: base-trajectory VI (2.57), stored and per exact level;
+- ``base_trajectory_sweep(...)`` and ``staged_level(..., bound=None, stage=None, block=1)``: base-trajectory VI
+  (2.57), stored and per exact level; where the backend has ``cell_maxima`` the per-level pass gives
+  ``staged_level`` the level below's cell maxima over blocks of cells (``stage`` = (axis, level)), with which it
+  may skip successors that cannot raise a maximum;
 - ``shared_level(W, ptr, base, q0, frac, L, offsets, bound=None, lead=None)`` (optional; where a backend lacks it
   the per-level pass simulates every level with ``staged_level``): one exact level over successors stored once for
   every level; where the backend has ``cell_maxima(values, shape, axes=None)`` (optional) the pass gives it each

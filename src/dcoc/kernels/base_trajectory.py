@@ -90,30 +90,52 @@ def polytope_membership(C, b):
     return inside
 
 
-@njit(inline="always")
-def _linear_at(V, y, axes, starts, lens, strides, uni, spacing, wbuf, obuf, yprev, cell, frac):
-    """Multilinear interpolation at y, skipping the corners of axes where y lies on a grid node (within EXACT_TOL of
-    the cell width, the sweeps' rule, so that resource levels reached by rounding still count as exact).
+# relative widening of a bound q0 + the largest corner values (the lerps' rounding is below 1e-14 relative for any d)
+BOUND_TOL = 1e-9
 
-    The weights and flat offsets of the 2^k corners of the k axes that are not on a node are built as a tensor
-    product, one axis at a time (2^(k+1) - 2 multiplications instead of 2^d d), in the corner order of
-    ``corner_offsets`` and with each weight's factors multiplied in axis order, so the sum is the one of the
-    plain 2^d-corner loop. ``wbuf`` / ``obuf``: scratch of 2^d entries."""
+
+@njit(inline="always")
+def _upper(q0, bound, b, f, step):
+    """q0 + the bound of a multilinear interpolant in a cell: the largest values of the faces across one axis
+    (bound[b], bound[b + step]) interpolated along it with the fraction f."""
+    lo = np.float64(bound[b])
+    return q0 + lo + f * (np.float64(bound[b + step]) - lo)
+
+
+@njit(inline="always")
+def _cell_at(y, axes, starts, lens, strides, uni, spacing, yprev, cell, cix, frac):
+    """The flat index of the lower corner of y's cell; per axis, ``cix`` its node, ``cell`` that node times the
+    axis's stride and ``frac`` the fraction, a fraction within EXACT_TOL of 1 taken as the next node (the sweeps'
+    rule, so that resource levels reached by rounding still count as exact). The three are a cache kept by the
+    caller across calls: an axis whose coordinate equals ``yprev``'s is not located again."""
     b = 0
-    n = 1
-    wbuf[0] = 1.0
-    obuf[0] = 0
-    d = y.shape[0]
-    for i in range(d):
+    for i in range(y.shape[0]):
         if y[i] != yprev[i]:
             c, f = _locate(y[i], axes, starts[i], lens[i], uni[i], spacing[i])
             if f >= 1.0 - EXACT_TOL and c < lens[i] - 2:
                 c += 1
                 f = 0.0
             yprev[i] = y[i]
+            cix[i] = c
             cell[i] = c * strides[i]
             frac[i] = f
         b += cell[i]
+    return b
+
+
+@njit(inline="always")
+def _linear_in_cell(V, b, strides, frac, wbuf, obuf):
+    """The multilinear interpolant of V in the cell of lower corner b with the fractions ``frac`` (from
+    :func:`_cell_at`), skipping the corners of axes where the fraction is within EXACT_TOL of 0.
+
+    The weights and flat offsets of the 2^k corners of the k axes that are not on a node are built as a tensor
+    product, one axis at a time (2^(k+1) - 2 multiplications instead of 2^d d), in the corner order of
+    ``corner_offsets`` and with each weight's factors multiplied in axis order, so the sum is the one of the
+    plain 2^d-corner loop. ``wbuf`` / ``obuf``: scratch of 2^d entries."""
+    n = 1
+    wbuf[0] = 1.0
+    obuf[0] = 0
+    for i in range(frac.shape[0]):
         f = frac[i]
         if f <= EXACT_TOL:
             continue
@@ -206,15 +228,19 @@ def _first_class_pass(values: str):
 
 
 def staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, strides, uni, spacing, offsets,
-                max_steps, best, length, direct: bool | None = None):
-    """Run the matrix-free pass of :mod:`dcoc.kernels.staged_source` (arguments as its ``staged_pass``): with the
-    dynamics compiled in where ``direct`` (default: V has at least DIRECT_MIN_STATES entries), else through the
-    first-class form. That form needs ``step`` and the tests to fit its signature (float64 vectors, an int64 time, a
-    bool result) and V writable; where they do not, the direct form runs."""
+                max_steps, best, length, bound=None, bstr=None, shift: int = 0, axis: int = 0, level: int = -1,
+                direct: bool | None = None):
+    """Run the matrix-free pass of :mod:`dcoc.kernels.staged_source` (arguments as its ``staged_pass``; ``bound``
+    and ``bstr`` None: no skipping): with the dynamics compiled in where ``direct`` (default: V has at least
+    DIRECT_MIN_STATES entries), else through the first-class form. That form needs ``step`` and the tests to fit
+    its signature (float64 vectors, an int64 time, a bool result) and V writable; where they do not, the direct
+    form runs."""
     from . import staged_source
 
+    bound = np.zeros(0, dtype=V.dtype) if bound is None else np.ascontiguousarray(bound, dtype=V.dtype)
+    bstr = np.zeros(X.shape[1], dtype=np.int64) if bstr is None else np.ascontiguousarray(bstr, dtype=np.int64)
     args = (step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, strides, uni, spacing, offsets,
-            max_steps, best, length, get_num_threads())
+            max_steps, best, length, bound, bstr, int(shift), int(axis), int(level), get_num_threads())
     if direct is None:
         direct = V.size >= DIRECT_MIN_STATES
     if not direct and V.dtype.name in ("float32", "float64"):

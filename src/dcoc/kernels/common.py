@@ -14,6 +14,31 @@ METHOD_LINEAR, METHOD_NEAREST, METHOD_CUBIC = 0, 1, 2
 GAIN_CONSTANT, GAIN_ADAPTIVE, GAIN_DAMPED = 0, 1, 2
 
 
+def block_shape(shape, block: int) -> list:
+    """The shape of :func:`block_maxima`'s result: ceil(q / block) nodes along every axis but the last."""
+    return [-(-int(q) // block) for q in shape[:-1]] + [int(q) for q in shape[-1:]]
+
+
+def block_maxima(maxima: np.ndarray, shape, block: int) -> np.ndarray:
+    """The largest of ``maxima`` (flat over ``shape``: cell maxima along every axis but the last,
+    :func:`dcoc.kernels.base_trajectory.cell_maxima`) over blocks of ``block`` cells along every axis but the last,
+    flat over :func:`block_shape`; ``block`` = 1 gives ``maxima`` itself."""
+    A = np.asarray(maxima).reshape(shape)
+    if block > 1:
+        for i in range(len(shape) - 1):
+            A = np.maximum.reduceat(A, np.arange(0, shape[i], block), axis=i)
+    return np.ascontiguousarray(A).reshape(-1)
+
+
+def slice_strides(shape, axis: int) -> np.ndarray:
+    """The strides (in entries) of the other axes over one level of state ``axis`` stored flat, C order; 0 for
+    ``axis`` itself."""
+    others = [i for i in range(len(shape)) if i != axis]
+    out = np.zeros(len(shape), dtype=np.int64)
+    out[others] = [int(np.prod([shape[j] for j in others[k + 1:]])) for k in range(len(others))]
+    return out
+
+
 def corner_offsets(strides: np.ndarray, shape) -> np.ndarray:
     """Flat-index offsets of the 2^d cell corners; bit i of the corner number selects the upper node on axis i.
 

@@ -10,7 +10,7 @@ import numpy as np
 from . import base_trajectory as _bt
 from . import cpu as _cpu
 from . import stochastic as _st
-from .common import GridArrays
+from .common import GridArrays, block_shape, slice_strides
 from .reference import lockstep_level
 
 __all__ = ["NumbaBackend", "BACKEND", "jit"]
@@ -106,8 +106,7 @@ class NumbaBackend:
         ga = GridArrays.from_grid(grid)
         others = [i for i in range(grid.ndim) if i != axis]
         sshape = [grid.shape[i] for i in others]
-        sstr = np.zeros(grid.ndim, dtype=np.int64)
-        sstr[others] = [int(np.prod(sshape[k + 1:])) for k in range(len(others))]
+        sstr = slice_strides(grid.shape, axis)
         bad = np.zeros(2, dtype=np.int64)
 
         def walk(fill, ptr, base, q0, frac):
@@ -133,10 +132,15 @@ class NumbaBackend:
                              "not apply")
         return counts, base, q0, frac, length.astype(np.float64)
 
-    def staged_level(self, problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps):
+    def staged_level(self, problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps, bound=None,
+                     stage=None, block=1):
         """The compiled form of :meth:`dcoc.kernels.reference.ReferenceBackend.staged_level` (one compiled loop
         per base trajectory, successors interpolated on the fly) when the problem has ``jit_dynamics`` and G a
-        compiled membership test; the NumPy form otherwise."""
+        compiled membership test; the NumPy form otherwise. With ``stage`` = (axis, level) and ``bound`` (that
+        level's slice of V: its :meth:`cell_maxima` along every axis of the slice but the last, reduced over
+        blocks of ``block`` cells, a power of 2, by :func:`dcoc.kernels.common.block_maxima`) it skips
+        the successors on that level that cannot raise a start's maximum: the same numbers, bit for bit
+        (:mod:`dcoc.kernels.staged_source`)."""
         tests = self._memberships(problem, grid, beyond_grid)
         if tests is None:
             return lockstep_level(problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps,
@@ -145,10 +149,28 @@ class NumbaBackend:
         ga = GridArrays.from_grid(grid)
         best = np.zeros(pts.shape[0])
         length = np.zeros(pts.shape[0], dtype=np.int64)
+        axis, level, bstr, shift = 0, -1, None, 0
+        if bound is not None:
+            if stage is None:
+                raise ValueError("bound needs stage = (axis, level): the level whose cell maxima it holds")
+            axis, level = int(stage[0]), int(stage[1])
+            block = int(block)
+            if block < 1 or block & (block - 1):
+                raise ValueError(f"block must be a power of 2, got {block}")
+            shift = block.bit_length() - 1
+            blocks = block_shape([q for i, q in enumerate(grid.shape) if i != axis], block)
+            if np.size(bound) != int(np.prod(blocks)):
+                raise ValueError(f"bound must hold one value per block of {block} cells of a level of state {axis} "
+                                 f"({int(np.prod(blocks))}), got {np.size(bound)}")
+            full = list(blocks)
+            full.insert(axis, 1)
+            bstr = slice_strides(full, axis)
         _bt.staged_pass(problem.jit_dynamics, g_inside, v_inside, np.ascontiguousarray(pts, dtype=np.float64),
                         np.ascontiguousarray(U_switch, dtype=np.float64),
                         np.ascontiguousarray(base_control, dtype=np.float64), V, ga.axes, ga.starts, ga.lens,
-                        ga.strides, ga.uniform, ga.spacing, ga.offsets, int(max_steps), best, length)
+                        ga.strides, ga.uniform, ga.spacing, ga.offsets, int(max_steps), best, length,
+                        bound=None if bound is None else np.ravel(bound), bstr=bstr, shift=shift, axis=axis,
+                        level=level)
         if np.any(length < 0):
             raise ValueError(f"{int(np.sum(length < 0))} base trajectories are still in G after max_steps = "
                              f"{max_steps} (Assumption 2.4 needs a finite exit time)")

@@ -332,8 +332,11 @@ class ReferenceBackend:
         best[s] = ptr[s] * M + i
         return q[i]
 
-    def staged_level(self, problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps):
-        """One level of the exact per-level base-trajectory pass (see :func:`lockstep_level`)."""
+    def staged_level(self, problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps, bound=None,
+                     stage=None, block=1):
+        """One level of the exact per-level base-trajectory pass (see :func:`lockstep_level`). ``bound``, ``stage``
+        and ``block`` (with which a compiled backend skips successors that cannot raise a start's maximum) change
+        nothing here: every successor is evaluated."""
         return lockstep_level(problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps,
                               self.interpolate)
 

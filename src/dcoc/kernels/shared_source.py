@@ -21,6 +21,7 @@ the largest bound; ``lead`` is updated with this level's.
 import numpy as np
 from numba import njit, prange
 
+from dcoc.kernels.base_trajectory import BOUND_TOL, _upper
 from dcoc.kernels.cpu import _stencil_value
 
 stencil_value = _stencil_value
@@ -37,17 +38,6 @@ def shared_level(W, ptr, base, q0, frac, L, offsets, best):
             if q > v:
                 v = q
         best[s] = v
-
-
-# relative widening of the bound q0 + max corner value (the lerps' rounding is below 1e-14 relative for any d)
-BOUND_TOL = 1e-9
-
-
-@njit(inline="always")
-def _upper(q0, bound, b, f, step):
-    """q0 + the bound of F at a successor: the faces' largest values interpolated along the last axis."""
-    lo = np.float64(bound[b])
-    return q0 + lo + f * (np.float64(bound[b + step]) - lo)
 
 
 @njit(parallel=True, cache=True)

@@ -16,31 +16,62 @@ Imported as it is, the file gives ``staged_pass``.
 import numpy as np
 from numba import njit, prange, types
 
-from dcoc.kernels.base_trajectory import _linear_at
-from dcoc.kernels.cpu import first_class_step
+from dcoc.kernels.base_trajectory import BOUND_TOL, _cell_at, _linear_in_cell, _upper
+from dcoc.kernels.cpu import EXACT_TOL, first_class_step
 
 VALUES = "float64"
 
 
 def first_class_signature(values: str):
     """The pass's signature with ``step(x, u, t, out)`` and ``inside(x)`` as first-class functions and the values
-    V of dtype ``values``."""
+    V (and their bound) of dtype ``values``."""
     vec, mat, ints = types.float64[::1], types.float64[:, ::1], types.int64[::1]
     inside = types.FunctionType(types.boolean(vec))
-    return types.void(first_class_step(), inside, inside, mat, mat, vec, getattr(types, values)[::1], vec, ints, ints,
-                      ints, types.boolean[::1], vec, ints, types.int64, vec, ints, types.int64)
+    vals = getattr(types, values)[::1]
+    return types.void(first_class_step(), inside, inside, mat, mat, vec, vals, vec, ints, ints, ints,
+                      types.boolean[::1], vec, ints, types.int64, vec, ints, vals, ints, types.int64, types.int64,
+                      types.int64, types.int64)
+
+
+@njit(inline="always")
+def _slice_upper(q, bound, bstr, shift, axis, level, last, cix, frac):
+    """q + the bound of the interpolant at a successor on level ``level`` of the stage axis (its cell from
+    :func:`_cell_at`); inf where the successor is not on that level. ``bound`` holds, flat with strides ``bstr``,
+    that level's largest corner values over blocks of 2^shift cells along every other axis but ``last``, per node
+    of ``last``: interpolated along ``last``, an upper bound of the interpolant in every cell of the block."""
+    if cix[axis] != level or frac[axis] > EXACT_TOL:
+        return np.inf
+    sb = 0
+    for i in range(cix.shape[0]):
+        if i != axis and i != last:
+            sb += (cix[i] >> shift) * bstr[i]
+    if last < 0:
+        return q + np.float64(bound[sb])
+    sb += cix[last] * bstr[last]
+    if frac[last] <= EXACT_TOL:
+        return q + np.float64(bound[sb])
+    return _upper(q, bound, sb, frac[last], bstr[last])
 
 
 def _staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, strides, uni, spacing, offsets,
-                 max_steps, best, length, threads):
+                 max_steps, best, length, bound, bstr, shift, axis, level, threads):
     """Matrix-free base-trajectory pass with compiled dynamics ``step(x, u, t, out)``: for every start X[s],
     best[s] = max over the base trajectory's states x_k and switching controls u_j of k + 1 + F(f(x_k, u_j))
     (F = the linear interpolant of V where in_v(y), 0 elsewhere) and the base exit time; length[s] = that exit
     time (-1 when the trajectory is still in G, in_g, after max_steps). The starts are dealt to ``threads``
-    threads (numba's get_num_threads(), an argument: called in here it would keep the pass off the disk)."""
+    threads (numba's get_num_threads(), an argument: called in here it would keep the pass off the disk).
+
+    With a non-empty ``bound`` (block maxima of level ``level`` of state ``axis``, see :func:`_slice_upper`) a
+    successor on that level whose k + 1 + bound, widened by BOUND_TOL for the rounding of the interpolation, is
+    not above the best so far cannot raise it: its interpolation is skipped, best[s] is the same bit for bit. (The
+    shared pass's lead, the best switch of the level below evaluated first, does not pay here: reaching it means
+    simulating its prefix of the base trajectory twice; geo-ns nominal, level 5: 97 % skipped instead of 93 %,
+    8 % slower.)"""
     S, n = X.shape
     M, nu = U_switch.shape
     size = 256
+    bounded = bound.shape[0] > 0
+    last = n - 1 if axis != n - 1 else n - 2
     for th in prange(threads):
         # chunks of starts dealt round-robin to the threads (neighbouring starts have similar trajectories, so
         # contiguous halves would not balance); scratch once per thread (an allocation costs about as much as a
@@ -51,14 +82,15 @@ def _staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, s
         uj = np.empty(nu)
         wbuf = np.empty(offsets.shape[0])
         obuf = np.empty(offsets.shape[0], dtype=np.int64)
-        yprev = np.full(n, np.nan)  # the per-axis cell cache of _linear_at: valid across starts
+        yprev = np.full(n, np.nan)  # the per-axis cell cache of _cell_at: valid across starts
         cell = np.zeros(n, dtype=np.int64)
+        cix = np.zeros(n, dtype=np.int64)
         frac = np.zeros(n)
         for s0 in range(th * size, S, threads * size):
             for s in range(s0, min(S, s0 + size)):
+                v = 0.0
                 for i in range(n):
                     x[i] = X[s, i]
-                v = 0.0
                 length[s] = -1
                 for k in range(max_steps):
                     for j in range(M):
@@ -67,8 +99,12 @@ def _staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, s
                         step(x, uj, 0, y)
                         q = k + 1.0
                         if in_v(y):
-                            q += _linear_at(V, y, axes, starts, lens, strides, uni, spacing, wbuf, obuf, yprev, cell,
-                                            frac)
+                            b = _cell_at(y, axes, starts, lens, strides, uni, spacing, yprev, cell, cix, frac)
+                            if bounded:
+                                ub = _slice_upper(q, bound, bstr, shift, axis, level, last, cix, frac)
+                                if not ub + BOUND_TOL * (1.0 + abs(ub)) > v:
+                                    continue
+                            q += _linear_in_cell(V, b, strides, frac, wbuf, obuf)
                         if q > v:
                             v = q
                     for i in range(nu):
