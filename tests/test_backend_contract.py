@@ -16,6 +16,8 @@ from dcoc.operator import StencilOperator
 from dcoc.sets import polytope_form
 from dcoc.stochastic_operator import StochasticOperator
 
+from backend_wrappers import WithoutCellMaxima
+
 REF = get_backend("numpy")
 BACKENDS = [b for b in kernels.available_backends() if b != "numpy"]
 RULES = [GainRule(1.0), GainRule(1.3), GainRule(0.8, 0.05, bounds=(0.5, 1.6)), GainRule(1.1, 0.02, 0.9)]
@@ -332,18 +334,6 @@ def test_staged_level_skips_only_exact_axes(backend, seed):
     assert a[1] == b[1]
 
 
-class _WithoutCellMaxima:
-    """A backend as ``be`` but without ``cell_maxima``: the passes run without skipping."""
-
-    def __init__(self, be):
-        self._be = be
-
-    def __getattr__(self, name):
-        if name == "cell_maxima":
-            raise AttributeError(name)
-        return getattr(self._be, name)
-
-
 def _level_bound(be, V, g, axis, level, block=1):
     """``cell_maxima`` of one level's slice of V along every axis of the slice but the last, over blocks of
     ``block`` cells."""
@@ -419,7 +409,7 @@ def test_the_per_level_pass_with_bounds_gives_every_value_of_the_plain_one(monke
 
     p, g, _, _ = _exact_axes_case(1)
     be = get_backend("numba")
-    b = bt.base_trajectory_vi(p, g, stage_axis=2, backend=_WithoutCellMaxima(be), shared_successors=False)
+    b = bt.base_trajectory_vi(p, g, stage_axis=2, backend=WithoutCellMaxima(be), shared_successors=False)
     assert b.success and np.asarray(b.values).max() > 3
     for limit in (bt.LEVEL_BOUND_BYTES, 8 * 36):  # cells; blocks of 4 cells (a level's 9 x 5 x 6 nodes: 3 x 2 x 6)
         monkeypatch.setattr(bt, "LEVEL_BOUND_BYTES", limit)

@@ -14,6 +14,8 @@ from dcoc.grid import Grid, gd
 from dcoc.models.rocket_attitude import (DT, M_PROP0, THETA_LIMIT, RocketAttitudeModel, RocketParameters,
                                          mass_properties)
 
+from backend_wrappers import WithoutCellMaxima
+
 
 @pytest.fixture(scope="module")
 def model():
@@ -179,17 +181,5 @@ def test_shared_successors_equal_the_per_level_simulation(model, backend):
     np.testing.assert_array_equal(auto.values, exact.values)
     if hasattr(get_backend(backend), "cell_maxima"):  # the bounds (skipping successors) change no value
         unbounded = base_trajectory_vi(problem, grid, stage_axis=4, max_steps=700, shared_successors=True,
-                                       backend=_WithoutCellMaxima(get_backend(backend)))
+                                       backend=WithoutCellMaxima(get_backend(backend)))
         np.testing.assert_array_equal(unbounded.values, shared.values)
-
-
-class _WithoutCellMaxima:
-    """A backend as ``inner`` but without ``cell_maxima``: its shared levels evaluate every successor."""
-
-    def __init__(self, inner):
-        self._inner = inner
-
-    def __getattr__(self, name):
-        if name == "cell_maxima":
-            raise AttributeError(name)
-        return getattr(self._inner, name)
