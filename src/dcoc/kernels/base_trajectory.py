@@ -8,7 +8,9 @@ index (-1 outside G) and d fractions. V_new[s] = max over (k, j) of F(f(x_k, u_j
 ``staged_pass`` is the matrix-free form for exact resource levels: it simulates each base trajectory with the
 problem's compiled dynamics and interpolates the successors on the fly, storing nothing but the values. Its source
 is :mod:`dcoc.kernels.staged_source`, compiled in one of two forms (the dynamics compiled in, or called as a
-first-class function and kept on disk), which give the same numbers bit for bit.
+first-class function and kept on disk), which give the same numbers bit for bit. Given the level below's cell
+maxima (over blocks of cells, :func:`dcoc.kernels.common.block_maxima`) it skips the interpolation of the successors
+that cannot raise a start's maximum, with the same numbers.
 """
 
 from __future__ import annotations
