@@ -36,7 +36,7 @@ import numba
 import numpy as np
 from _timing import median_time
 
-from dcoc.dp.base_trajectory import SharedSuccessors, base_trajectory_vi, level_bound
+from dcoc.dp.base_trajectory import SharedSuccessors, base_trajectory_vi, staged_bound
 from dcoc.dp.settings import BaseTrajectorySettings
 from dcoc.grid import Grid
 from dcoc.interpolation import locate
@@ -159,11 +159,8 @@ def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_st
               f"in 1 MiB (cache resident, the upper bound): the pass reaches {100 * best / rate:.0f} % of that rate")
     print(f"  whole pass: about {t * (grid.shape[axis] - 1):.0f} s ({grid.shape[axis] - 1} levels with switching)")
     if solved:  # the level again, skipping by the level below's cell maxima over blocks (as the solve runs it)
-        shape = [q for i, q in enumerate(grid.shape) if i != axis]
-        maxima = backend.cell_maxima(np.take(V.reshape(grid.shape), level - 1, axis=axis).reshape(-1), shape,
-                                     range(len(shape) - 1))
-        bound, block = level_bound(maxima, shape)
-        keywords = {"bound": bound, "stage": (axis, level - 1), "block": block}
+        keywords = staged_bound(backend, V, grid, axis, level - 1)
+        bound, block = keywords["bound"], keywords["block"]
         bounded = lambda: backend.staged_level(problem, pts, U_switch, np.zeros(U.shape[1]), V, grid, "clamp",
                                                max_steps, **keywords)
         t_b = median_time(bounded, repeats)

@@ -572,11 +572,6 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
         if succ.L.size:
             state["longest"] = max(state["longest"], int(succ.L.max()))
     t_plan = time.perf_counter() - t_plan
-    # where the backend computes cell maxima, each level skips the successors on the level below that cannot raise
-    # a start's maximum (the same values)
-    maxima = getattr(backend, "cell_maxima", None)
-    bounded = callable(maxima) and not shared and grid.ndim > 1
-    slice_shape = [q for i, q in enumerate(grid.shape) if i != axis]
 
     def step():
         m = state["m"]
@@ -585,11 +580,9 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
             state["m"] += 1
             return 0.0, 0.0
         Um = U_switch if m else U_switch[:0]  # at the lowest level every switch leaves G: the base exit time
-        keywords = {}
-        if bounded and m:
-            below = np.take(V.reshape(grid.shape), m - 1, axis=axis).reshape(-1)
-            bound, block = level_bound(maxima(below, slice_shape, range(len(slice_shape) - 1)), slice_shape)
-            keywords = {"bound": bound, "stage": (axis, m - 1), "block": block}
+        # where the backend computes cell maxima, the successors on the level below that cannot raise a start's
+        # maximum are skipped (the same values)
+        keywords = staged_bound(backend, V, grid, axis, m - 1) if m else {}
         checked = False
         for c0 in range(0, slice_size, settings.chunk):
             flat, pts = level_points(grid, axis, m, np.arange(c0, min(slice_size, c0 + settings.chunk)))
@@ -650,6 +643,19 @@ def level_bound(maxima: np.ndarray, shape, limit: int | None = None) -> tuple:
     while block < widest and np.prod(block_shape(shape, block)) * maxima.itemsize > limit:
         block *= 2
     return block_maxima(maxima, shape, block), block
+
+
+def staged_bound(backend, V, grid: Grid, axis: int, level: int) -> dict:
+    """The keywords of ``backend.staged_level`` that let it skip the successors on ``level`` of state ``axis``
+    that cannot raise a start's maximum: that level's cell maxima of V (final) along every axis of its slice but the
+    last, over blocks (:func:`level_bound`); {} where the backend has no ``cell_maxima`` or the grid no other axis."""
+    maxima = getattr(backend, "cell_maxima", None)
+    if not callable(maxima) or grid.ndim < 2:
+        return {}
+    shape = [q for i, q in enumerate(grid.shape) if i != axis]
+    below = np.take(np.asarray(V).reshape(grid.shape), level, axis=axis).reshape(-1)
+    bound, block = level_bound(maxima(below, shape, range(len(shape) - 1)), shape)
+    return {"bound": bound, "stage": (axis, level), "block": block}
 
 
 def _pair_values(V, idx, local, pairs, tsteps, base, frac, offsets, layer: int) -> np.ndarray:

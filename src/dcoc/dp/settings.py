@@ -211,7 +211,7 @@ class BaseTrajectorySettings(_Iterative):
     sweeps do) and evaluates each level from them (with a compiled backend skipping the successors that an upper
     bound shows cannot raise a start's maximum: the same values); False simulates them again at every level and
     stores nothing (with a compiled backend skipping alike the interpolation of the successors on the level below
-    that cannot raise it, each start's best switch of that level evaluated first: the same values);
+    that cannot raise it: the same values);
     None chooses True where that holds, the grid has at least 10 million states, the backend has ``shared_level``,
     and the stored successors fit in ``memory_limit`` and, with the values, in 85 % of the machine's memory."""
 

@@ -97,6 +97,13 @@ BOUND_TOL = 1e-9
 
 
 @njit(inline="always")
+def _may_raise(upper, best):
+    """Whether a candidate with the bound ``upper`` may raise the maximum ``best`` (the bound widened by
+    BOUND_TOL); where not, it is skipped."""
+    return upper + BOUND_TOL * (1.0 + abs(upper)) > best
+
+
+@njit(inline="always")
 def _upper(q0, bound, b, f, step):
     """q0 + the bound of a multilinear interpolant in a cell: the largest values of the faces across one axis
     (bound[b], bound[b + step]) interpolated along it with the fraction f."""

@@ -21,7 +21,7 @@ the largest bound; ``lead`` is updated with this level's.
 import numpy as np
 from numba import njit, prange
 
-from dcoc.kernels.base_trajectory import BOUND_TOL, _upper
+from dcoc.kernels.base_trajectory import _may_raise, _upper
 from dcoc.kernels.cpu import _stencil_value
 
 stencil_value = _stencil_value
@@ -71,7 +71,7 @@ def shared_level_bounded(W, ptr, base, q0, frac, L, offsets, bound, lead, best):
             if e - e0 == first:
                 continue
             b = _upper(q0[e], bound, base[e], np.float64(frac[e, last]), step)
-            if b + BOUND_TOL * (1.0 + abs(b)) > v:
+            if _may_raise(b, v):
                 q = q0[e] + stencil_value(W, base[e], frac[e], offsets)
                 if q > v:
                     v = q

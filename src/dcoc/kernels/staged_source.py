@@ -16,7 +16,7 @@ Imported as it is, the file gives ``staged_pass``.
 import numpy as np
 from numba import njit, prange, types
 
-from dcoc.kernels.base_trajectory import BOUND_TOL, _cell_at, _linear_in_cell, _upper
+from dcoc.kernels.base_trajectory import _cell_at, _linear_in_cell, _may_raise, _upper
 from dcoc.kernels.cpu import EXACT_TOL, first_class_step
 
 VALUES = "float64"
@@ -102,7 +102,7 @@ def _staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, s
                             b = _cell_at(y, axes, starts, lens, strides, uni, spacing, yprev, cell, cix, frac)
                             if bounded:
                                 ub = _slice_upper(q, bound, bstr, shift, axis, level, last, cix, frac)
-                                if not ub + BOUND_TOL * (1.0 + abs(ub)) > v:
+                                if not _may_raise(ub, v):
                                     continue
                             q += _linear_in_cell(V, b, strides, frac, wbuf, obuf)
                         if q > v:
