@@ -75,7 +75,9 @@ def _stencil_source(d: int, exact=(), name: str = "stencil_value") -> str:
     lines += [f"    f{i} = fr[{i}]" for i in free]
     corners = [sum(((c >> m) & 1) << a for m, a in enumerate(free)) for c in range(2 ** len(free))]
     # np.float64: with float32 values the lerps still run in float64 (numba's float() keeps float32)
-    lines += [f"    a{c} = np.float64(V[b + off[{full}]])" for c, full in enumerate(corners)]
+    # the corner index unsigned: numba then leaves out the negative-index wrap-around of every load
+    lines.append("    ub = np.uint64(b)")
+    lines += [f"    a{c} = np.float64(V[ub + np.uint64(off[{full}])])" for c, full in enumerate(corners)]
     level = [f"a{c}" for c in range(len(corners))]
     for i in free:
         nxt = []

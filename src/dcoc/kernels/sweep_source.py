@@ -36,8 +36,10 @@ def sweep_range(V_read, V_write, lo, hi, s0, base, frac, gy, use_gy, gconst, off
     emax = 0.0
     dvabs = -1.0
     dvs = 0.0
-    for s in range(lo, hi):
-        sv = s0 + s
+    for si in range(lo, hi):
+        # unsigned indices: numba leaves out the negative-index wrap-around of every array access
+        s = np.uint64(si)
+        sv = np.uint64(s0 + si)
         if not active[sv]:
             V_write[sv] = V_read[sv]
             continue
@@ -64,7 +66,11 @@ def sweep_parallel(V_read, V_write, s0, base, frac, gy, use_gy, gconst, offsets,
                                                offsets, active, K, e_prev, delta, zeta, kmin, kmax)
 
 
-@njit(cache=True)
+# compiled without numba's reference counting (the loop allocates nothing): in this serial loop numba counted
+# references to the arrays handed to the inlined helpers, six atomic operations a state that doubled the in-place
+# sweep's time (LEO 1, 540,000 states: 22.4 ms with them, 9.6 ms without; benchmarks/bench_vi_sweep.py). The
+# parallel kernel's loop body (a parfor) has none.
+@njit(cache=True, _nrt=False)
 def sweep_serial(V_read, V_write, s0, base, frac, gy, use_gy, gconst, offsets, active, K, e_prev,
                  delta, zeta, kmin, kmax):
     """Jacobi when V_write is another array, Gauss-Seidel in lexicographic order when it is V_read."""
