@@ -385,6 +385,21 @@ def test_staged_level_with_bounds_skips_nothing_that_counts(seed, block, plateau
 
 
 @pytest.mark.skipif("numba" not in BACKENDS, reason="the compiled backend")
+@pytest.mark.parametrize("block", [1, 2])
+def test_staged_level_slice_bound_follows_the_values_along_the_last_axis(block):
+    """Values that rise steeply along the last axis (the bound's line of slice maxima between two nodes is well
+    above the lower node's): the pass that skips by the line, and then by the cells, still gives the plain pass's
+    numbers bit for bit (a line taken at the lower node only would skip successors that count)."""
+    p, g, V, pts = _exact_axes_case(3)
+    V = (10.0 * np.indices(g.shape)[3] + 0.01 * V.reshape(g.shape)).reshape(-1)
+    be = get_backend("numba")
+    args = (p, pts, p.U.points[1:], np.zeros(2), V, g, "clamp", 1000)
+    plain = be.staged_level(*args)
+    got = be.staged_level(*args, bound=_level_bound(be, V, g, 2, 2, block), stage=(2, 2), block=block)
+    np.testing.assert_array_equal(got[0], plain[0])
+
+
+@pytest.mark.skipif("numba" not in BACKENDS, reason="the compiled backend")
 def test_staged_level_refuses_a_bound_it_cannot_place():
     p, g, V, pts = _exact_axes_case(0)
     be = get_backend("numba")

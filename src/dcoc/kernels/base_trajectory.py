@@ -112,22 +112,29 @@ def _upper(q0, bound, b, f, step):
 
 
 @njit(inline="always")
+def _axis_at(i, y, axes, starts, lens, strides, uni, spacing, yprev, cell, cix, frac):
+    """Locate y[i] on axis i into the cache of :func:`_cell_at` (``cix``, ``cell``, ``frac`` at i), unless y[i]
+    equals ``yprev[i]``, whose cell the cache holds."""
+    if y[i] != yprev[i]:
+        c, f = _locate(y[i], axes, starts[i], lens[i], uni[i], spacing[i])
+        if f >= 1.0 - EXACT_TOL and c < lens[i] - 2:
+            c += 1
+            f = 0.0
+        yprev[i] = y[i]
+        cix[i] = c
+        cell[i] = c * strides[i]
+        frac[i] = f
+
+
+@njit(inline="always")
 def _cell_at(y, axes, starts, lens, strides, uni, spacing, yprev, cell, cix, frac):
     """The flat index of the lower corner of y's cell; per axis, ``cix`` its node, ``cell`` that node times the
     axis's stride and ``frac`` the fraction, a fraction within EXACT_TOL of 1 taken as the next node (the sweeps'
     rule, so that resource levels reached by rounding still count as exact). The three are a cache kept by the
-    caller across calls: an axis whose coordinate equals ``yprev``'s is not located again."""
+    caller across calls: an axis whose coordinate equals ``yprev``'s is not located again (:func:`_axis_at`)."""
     b = 0
     for i in range(y.shape[0]):
-        if y[i] != yprev[i]:
-            c, f = _locate(y[i], axes, starts[i], lens[i], uni[i], spacing[i])
-            if f >= 1.0 - EXACT_TOL and c < lens[i] - 2:
-                c += 1
-                f = 0.0
-            yprev[i] = y[i]
-            cix[i] = c
-            cell[i] = c * strides[i]
-            frac[i] = f
+        _axis_at(i, y, axes, starts, lens, strides, uni, spacing, yprev, cell, cix, frac)
         b += cell[i]
     return b
 
@@ -248,8 +255,12 @@ def staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, st
 
     bound = np.zeros(0, dtype=V.dtype) if bound is None else np.ascontiguousarray(bound, dtype=V.dtype)
     bstr = np.zeros(X.shape[1], dtype=np.int64) if bstr is None else np.ascontiguousarray(bstr, dtype=np.int64)
+    n = X.shape[1]
+    last = n - 1 if axis != n - 1 else n - 2
+    # the bound's largest value per node of the last axis (its innermost): the level's maximum over each slice
+    line = bound.reshape(-1, int(lens[last]) if last >= 0 else 1).max(axis=0) if bound.size else bound
     args = (step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, strides, uni, spacing, offsets,
-            max_steps, best, length, bound, bstr, int(shift), int(axis), int(level), get_num_threads())
+            max_steps, best, length, bound, line, bstr, int(shift), int(axis), int(level), get_num_threads())
     if direct is None:
         direct = V.size >= DIRECT_MIN_STATES
     if not direct and V.dtype.name in ("float32", "float64"):

@@ -16,7 +16,7 @@ Imported as it is, the file gives ``staged_pass``.
 import numpy as np
 from numba import njit, prange, types
 
-from dcoc.kernels.base_trajectory import _cell_at, _linear_in_cell, _may_raise, _upper
+from dcoc.kernels.base_trajectory import _axis_at, _cell_at, _linear_in_cell, _may_raise, _upper
 from dcoc.kernels.cpu import EXACT_TOL, first_class_step
 
 VALUES = "float64"
@@ -29,8 +29,8 @@ def first_class_signature(values: str):
     inside = types.FunctionType(types.boolean(vec))
     vals = getattr(types, values)[::1]
     return types.void(first_class_step(), inside, inside, mat, mat, vec, vals, vec, ints, ints, ints,
-                      types.boolean[::1], vec, ints, types.int64, vec, ints, vals, ints, types.int64, types.int64,
-                      types.int64, types.int64)
+                      types.boolean[::1], vec, ints, types.int64, vec, ints, vals, vals, ints, types.int64,
+                      types.int64, types.int64, types.int64)
 
 
 @njit(inline="always")
@@ -53,8 +53,23 @@ def _slice_upper(q, bound, bstr, shift, axis, level, last, cix, frac):
     return _upper(q, bound, sb, frac[last], bstr[last])
 
 
+@njit(inline="always")
+def _line_upper(q, line, last, cix, frac):
+    """q + the bound of the interpolant at a successor on the bounded level from ``line``, the level's largest
+    value per node of ``last`` (over the whole slice), interpolated along ``last``. It needs only the successor's
+    cells on the stage axis and on ``last``, so it is checked before in_v: a successor outside V's domain, worth q =
+    k + 1, may then be skipped too, which never changes best[s] (the base exit time, at least k + 1, is in it)."""
+    if last < 0:
+        u = np.float64(line[0])
+    elif frac[last] <= EXACT_TOL:
+        u = np.float64(line[cix[last]])
+    else:
+        u = _upper(0.0, line, cix[last], frac[last], 1)
+    return q + u
+
+
 def _staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, strides, uni, spacing, offsets,
-                 max_steps, best, length, bound, bstr, shift, axis, level, threads):
+                 max_steps, best, length, bound, line, bstr, shift, axis, level, threads):
     """Matrix-free base-trajectory pass with compiled dynamics ``step(x, u, t, out)``: for every start X[s],
     best[s] = max over the base trajectory's states x_k and switching controls u_j of k + 1 + F(f(x_k, u_j))
     (F = the linear interpolant of V where in_v(y), 0 elsewhere) and the base exit time; length[s] = that exit
@@ -63,7 +78,9 @@ def _staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, s
 
     With a non-empty ``bound`` (block maxima of level ``level`` of state ``axis``, see :func:`_slice_upper`) a
     successor on that level whose k + 1 + bound, widened by BOUND_TOL for the rounding of the interpolation, is
-    not above the best so far cannot raise it: its interpolation is skipped, best[s] is the same bit for bit. (The
+    not above the best so far cannot raise it: its interpolation is skipped, best[s] is the same bit for bit. It is
+    checked first against ``line``, the bound's maxima per node of the last axis (:func:`_line_upper`: two axes
+    located, no membership test, no look-up outside the cache), then against the bound of its block. (The
     shared pass's lead, the best switch of the level below evaluated first, does not pay here: reaching it means
     simulating its prefix of the base trajectory twice; geo-ns nominal, level 5: 97 % skipped instead of 93 %,
     8 % slower.)"""
@@ -98,6 +115,13 @@ def _staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, s
                             uj[i] = U_switch[j, i]
                         step(x, uj, 0, y)
                         q = k + 1.0
+                        if bounded:  # first the slice's bound: from the cells of two axes, without in_v
+                            _axis_at(axis, y, axes, starts, lens, strides, uni, spacing, yprev, cell, cix, frac)
+                            if last >= 0:
+                                _axis_at(last, y, axes, starts, lens, strides, uni, spacing, yprev, cell, cix, frac)
+                            if cix[axis] == level and frac[axis] <= EXACT_TOL:
+                                if not _may_raise(_line_upper(q, line, last, cix, frac), v):
+                                    continue
                         if in_v(y):
                             b = _cell_at(y, axes, starts, lens, strides, uni, spacing, yprev, cell, cix, frac)
                             if bounded:
