@@ -298,3 +298,30 @@ def test_shared_successors_only_where_every_level_moves_alike():
     assert shared_auto.info["shared_successors"]
     with pytest.raises(TypeError, match="shared_successors must be True, False or None"):
         base_trajectory_vi(p, g, stage_axis=1, shared_successors="yes")
+
+
+@pytest.mark.parametrize("lower,upper", [([-1.0, 0.0, -2.0], [1.0, np.inf, 3.0]), ([0.5], [np.inf]),
+                                         ([-np.inf, -1.0], [2.0, 1.0]), ([-1.0], [1.0])])
+def test_the_box_membership_is_the_polytope_test(lower, upper):
+    """The staged pass's compiled membership of a Box (each row a bound on one coordinate, compared directly)
+    against the row sums of the general polytope test, on points inside, outside, on the faces and with inf and
+    nan coordinates; and a polytope that is not a box keeps the general test."""
+    from dcoc.kernels.base_trajectory import polytope_membership
+    from dcoc.kernels.cpu import _in_poly
+    from dcoc.sets import polytope_form
+
+    C, b = polytope_form(Box(lower, upper))
+    fast = polytope_membership(C, b)
+    assert fast.py_func.__name__ == "inside_box"
+    rng = np.random.default_rng(0)
+    n = len(lower)
+    special = np.array([np.inf, -np.inf, np.nan, 0.0, -0.0, *np.nan_to_num(lower), *np.nan_to_num(upper)])
+    pts = np.concatenate([rng.uniform(-3.0, 4.0, (300, n)), rng.choice(special, (300, n)),
+                          np.where(rng.random((300, n)) < 0.5, rng.choice(special, (300, n)),
+                                   rng.uniform(-3.0, 4.0, (300, n)))])
+    got = [fast(p) for p in pts]
+    want = [_in_poly(p, C, b) for p in pts]
+    assert got == want
+    assert any(got) and not all(got)
+    skew = polytope_membership(np.vstack([C, np.full((1, n), 2.0)]), np.append(b, 1.0))
+    assert skew.py_func.__name__ == "inside"

@@ -81,9 +81,30 @@ def base_trajectory_sweep_inplace(V, ptr, tsteps, base, frac, offsets, active, b
 
 
 def polytope_membership(C, b):
-    """A compiled x -> (C x <= b) for the staged pass."""
+    """A compiled x -> (C x <= b) for the staged pass. Where every row of C is a bound on one coordinate (one
+    entry +1 or -1, the others 0: a Box), the test compares each such coordinate with its bound instead of forming
+    the row's sum: the same result for every x (the sum is the signed coordinate exactly, the zero terms add +-0),
+    including non-finite ones (a zero coefficient times inf or nan makes the sum nan, the test false: so a
+    coordinate with a zero coefficient in some row must be finite)."""
     C = np.ascontiguousarray(C, dtype=np.float64)
     b = np.ascontiguousarray(b, dtype=np.float64)
+    nonzero = C != 0.0
+    if C.ndim == 2 and C.shape[0] > 0 and np.all(nonzero.sum(axis=1) == 1) and np.all(np.abs(C[nonzero]) == 1.0):
+        col = np.ascontiguousarray(np.argmax(nonzero, axis=1), dtype=np.int64)
+        sign = np.ascontiguousarray(C[np.arange(C.shape[0]), col])
+        finite = np.ascontiguousarray(np.nonzero(~nonzero.all(axis=0))[0], dtype=np.int64)
+
+        @njit
+        def inside_box(x):
+            for i in finite:
+                if not x[i] - x[i] == 0.0:
+                    return False
+            for r in range(col.shape[0]):
+                if not sign[r] * x[col[r]] <= b[r]:
+                    return False
+            return True
+
+        return inside_box
 
     @njit
     def inside(x):
