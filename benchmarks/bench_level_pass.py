@@ -15,8 +15,9 @@ lockstep pass (the reference backend) runs a subsample of the same starts in the
 The whole solve is about the level's time times the number of levels (the lowest level has no switching).
 
 With ``--solved``, geo-ns's levels up to the one timed are first solved by the per-level pass and the level is timed
-on those values, also with the bound the solve uses (the level below's cell maxima over blocks of cells, which
-skips the successors that cannot raise a start's maximum): its time, the ratio, the same values bit for bit.
+on those values, also with the bound the solve uses (the level below's cell maxima over blocks of cells, and
+first their largest value per node of the last axis, which skip the successors that cannot raise a start's
+maximum): its time, the ratio, the same values bit for bit.
 
 Where the other axes move alike at every level (rocket-attitude; ``shared_successors``), the base trajectories and
 switches of the level's starts are also stored once and the level evaluated from them, beside the pass above in the
