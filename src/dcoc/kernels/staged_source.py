@@ -34,6 +34,18 @@ def first_class_signature(values: str):
 
 
 @njit(inline="always")
+def _along_last(q, bound, sb, stride, last, cix, frac):
+    """q + ``bound`` at the successor's node of ``last`` (from :func:`_cell_at`; entries ``stride`` apart from the
+    flat position ``sb``), interpolated along ``last``; bound[sb] where there is no such axis (``last`` < 0)."""
+    if last < 0:
+        return q + np.float64(bound[sb])
+    sb += cix[last] * stride
+    if frac[last] <= EXACT_TOL:
+        return q + np.float64(bound[sb])
+    return _upper(q, bound, sb, frac[last], stride)
+
+
+@njit(inline="always")
 def _slice_upper(q, bound, bstr, shift, axis, level, last, cix, frac):
     """q + the bound of the interpolant at a successor on level ``level`` of the stage axis (its cell from
     :func:`_cell_at`); inf where the successor is not on that level. ``bound`` holds, flat with strides ``bstr``,
@@ -45,27 +57,7 @@ def _slice_upper(q, bound, bstr, shift, axis, level, last, cix, frac):
     for i in range(cix.shape[0]):
         if i != axis and i != last:
             sb += (cix[i] >> shift) * bstr[i]
-    if last < 0:
-        return q + np.float64(bound[sb])
-    sb += cix[last] * bstr[last]
-    if frac[last] <= EXACT_TOL:
-        return q + np.float64(bound[sb])
-    return _upper(q, bound, sb, frac[last], bstr[last])
-
-
-@njit(inline="always")
-def _line_upper(q, line, last, cix, frac):
-    """q + the bound of the interpolant at a successor on the bounded level from ``line``, the level's largest
-    value per node of ``last`` (over the whole slice), interpolated along ``last``. It needs only the successor's
-    cells on the stage axis and on ``last``, so it is checked before in_v: a successor outside V's domain, worth q =
-    k + 1, may then be skipped too, which never changes best[s] (the base exit time, at least k + 1, is in it)."""
-    if last < 0:
-        u = np.float64(line[0])
-    elif frac[last] <= EXACT_TOL:
-        u = np.float64(line[cix[last]])
-    else:
-        u = _upper(0.0, line, cix[last], frac[last], 1)
-    return q + u
+    return _along_last(q, bound, sb, bstr[last] if last >= 0 else 0, last, cix, frac)
 
 
 def _staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, strides, uni, spacing, offsets,
@@ -79,7 +71,7 @@ def _staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, s
     With a non-empty ``bound`` (block maxima of level ``level`` of state ``axis``, see :func:`_slice_upper`) a
     successor on that level whose k + 1 + bound, widened by BOUND_TOL for the rounding of the interpolation, is
     not above the best so far cannot raise it: its interpolation is skipped, best[s] is the same bit for bit. It is
-    checked first against ``line``, the bound's maxima per node of the last axis (:func:`_line_upper`: two axes
+    checked first against ``line``, the bound's maxima per node of the last axis (:func:`_along_last`: two axes
     located, no membership test, no look-up outside the cache), then against the bound of its block. (The
     shared pass's lead, the best switch of the level below evaluated first, does not pay here: reaching it means
     simulating its prefix of the base trajectory twice; geo-ns nominal, level 5: 97 % skipped instead of 93 %,
@@ -115,12 +107,16 @@ def _staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, s
                             uj[i] = U_switch[j, i]
                         step(x, uj, 0, y)
                         q = k + 1.0
-                        if bounded:  # first the slice's bound: from the cells of two axes, without in_v
+                        # first ``line``, the level's largest value per node of ``last`` (over the whole slice),
+                        # from the cells of two axes and before in_v: a successor outside V's domain, worth k + 1,
+                        # may then be skipped too, which never changes best[s] (the base exit time, at least
+                        # k + 1, is in it)
+                        if bounded:
                             _axis_at(axis, y, axes, starts, lens, strides, uni, spacing, yprev, cell, cix, frac)
                             if last >= 0:
                                 _axis_at(last, y, axes, starts, lens, strides, uni, spacing, yprev, cell, cix, frac)
                             if cix[axis] == level and frac[axis] <= EXACT_TOL:
-                                if not _may_raise(_line_upper(q, line, last, cix, frac), v):
+                                if not _may_raise(_along_last(q, line, 0, 1, last, cix, frac), v):
                                     continue
                         if in_v(y):
                             b = _cell_at(y, axes, starts, lens, strides, uni, spacing, yprev, cell, cix, frac)
