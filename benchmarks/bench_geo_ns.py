@@ -6,9 +6,9 @@ conventional 959 s.
     python benchmarks/bench_geo_ns.py [--grid reduced|nominal] [--repeats 3]
     python benchmarks/bench_geo_ns.py --levels [--grid reduced|nominal]
 
-The nominal grid takes about 7.5 minutes per base-trajectory solve on 2 idle cores (445 s in ``--levels``: 26-30 s a
-level for levels 1-7, 90-97 s for levels 9-10, whose values tie the skipping bound at the horizon) and about 2 GB for
-the layer pass's operator; its global sweeps (about 2000 of 31 M states) are not run, only
+The nominal grid takes about 3 minutes per base-trajectory solve on 2 idle cores (181 s in ``--levels`` on the
+machine of 2026-12-24, 256 s before ties with the bound were skipped: 16-19 s a level for levels 1-10; levels 9-10,
+whose values saturate at the horizon, had taken 43-54 s) and about 2 GB for the layer pass's operator; its global sweeps (about 2000 of 31 M states) are not run, only
 the reduced grid's. ``--levels`` runs only the base-trajectory solve as ``dcoc run geo-ns`` calls it (the coast past
 the horizon, i_th = 30, max_steps), once, and prints the wall time of every fuel level (level 0 has no switching
 and includes the compilation).

@@ -17,13 +17,15 @@ The whole solve is about the level's time times the number of levels (the lowest
 With ``--solved``, geo-ns's levels up to the one timed are first solved by the per-level pass and the level is timed
 on those values, also with the bound the solve uses (the level below's cell maxima over blocks of cells, and
 first their largest value per node of the last axis, which skip the successors that cannot raise a start's
-maximum): its time, the ratio, the same values bit for bit.
+maximum beyond the rounding of their interpolation): its time, the ratio, and the largest relative amount by
+which its values lie below the plain pass's (never above; a few units in the last place at most).
 
 Where the other axes move alike at every level (rocket-attitude; ``shared_successors``), the base trajectories and
 switches of the level's starts are also stored once and the level evaluated from them, beside the pass above in the
 same process: the time to store them (once for all levels), a level's time, the ratio and the largest difference
 of the values (float32 fractions); and the same level with the bounds that skip the successors that cannot raise a
-start's maximum (the previous level's best successors evaluated first), which give the same values. For these, the
+start's maximum (the previous level's best successors evaluated first), which give the same values to within
+rounding. For these, the
 levels below the one timed are first solved by the shared pass, so that every form meets the values of the solve
 (the skipping depends on them; on random values it skips far less).
 """
@@ -48,6 +50,15 @@ from dcoc.models.rocket_attitude import DT, T_BURN, RocketAttitudeModel, rocket_
 
 
 @numba.njit(parallel=True)
+def _below_by(got, plain) -> str:
+    """How far a bounded pass's values lie below the plain pass's: the largest relative amount, and whether any lies
+    above (it never should)."""
+    got, plain = np.asarray(got, dtype=float), np.asarray(plain, dtype=float)
+    gap = float(np.max((plain - got) / np.maximum(np.abs(plain), 1.0))) if plain.size else 0.0
+    return f"at most {gap:.1e} relative ({int(np.sum(got != plain))} of {plain.size} differ, " \
+           f"{int(np.sum(got > plain))} above)"
+
+
 def _gather_sum(V, idx, nthreads):
     part = np.zeros(nthreads)
     size = (idx.shape[0] + nthreads - 1) // nthreads
@@ -165,17 +176,17 @@ def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_st
         bounded = lambda: backend.staged_level(problem, pts, U_switch, np.zeros(U.shape[1]), V, grid, "clamp",
                                                max_steps, **keywords)
         t_b = median_time(bounded, repeats)
-        same = np.array_equal(bounded()[0], run()[0])
+        same = _below_by(bounded()[0], run()[0])
         print(f"  with the bound (the level below's cell maxima over blocks of {block} cells, "
               f"{bound.nbytes / 2**20:.1f} MiB; skipping the successors that cannot raise a start's maximum): "
-              f"{t_b:.3f} s, {t / t_b:.2f}x faster than without, the same values bit for bit: {same}")
+              f"{t_b:.3f} s, {t / t_b:.2f}x faster than without; values below the plain pass's by {same}")
     if shared:
         args, bounded = succ.inputs(backend, V, grid, level)
         lead = bounded["lead"].copy()  # the previous level's best successors, as the solve has them
         t_sh = median_time(lambda: backend.shared_level(*args), repeats)
         t_b = median_time(lambda: backend.shared_level(*args, bound=bounded["bound"], lead=lead.copy()), repeats)
         got = backend.shared_level(*args)
-        same = np.array_equal(backend.shared_level(*args, bound=bounded["bound"], lead=lead.copy()), got)
+        same = _below_by(backend.shared_level(*args, bound=bounded["bound"], lead=lead.copy()), got)
         gap = np.max(np.abs(got - run()[0]))
         gathers = succ.base.size * succ.offsets.size  # every corner of the other axes, exact or not
         print(f"  shared successors (stored once for every level, {succ.nbytes / 2**30:.2f} GiB, in {t_build:.1f} s): "
@@ -184,7 +195,7 @@ def report(name, problem, grid, axis, level, max_steps, repeats, peaks, count_st
               + (f" ({100 * best / (t_sh / gathers * 1e9):.0f} % of the cache-resident rate)" if peaks else "")
               + f"; max |difference| {gap:.1e} steps (float32 fractions)")
         print(f"  with the bounds (skipping successors that cannot raise a start's maximum): {t_b:.3f} s a level, "
-              f"{t_sh / t_b:.2f}x faster than without, the same values bit for bit: {same}; whole pass about "
+              f"{t_sh / t_b:.2f}x faster than without; values below the unbounded ones by {same}; whole pass about "
               f"{t_build + t_b * (grid.shape[axis] - 1):.0f} s at this level's rate")
         del succ
 

@@ -19,6 +19,17 @@ from dcoc.stochastic_operator import StochasticOperator
 from backend_wrappers import WithoutCellMaxima
 
 REF = get_backend("numpy")
+
+
+def _assert_rounding_below(got, plain, d, levels=1):
+    """``got`` (a bounded pass's maxima) is ``plain`` (the plain pass's) or below it by at most the rounding of an
+    interpolation over d axes per level, (2^d + 2d + 5) u |plain| (dcoc.kernels.base_trajectory._may_raise): a
+    skipped candidate is never worth more than that above the best."""
+    got, plain = np.asarray(got, dtype=float), np.asarray(plain, dtype=float)
+    assert np.all(got <= plain)
+    tol = levels * (2.0**d + 2 * d + 5) * 2.0**-53 * np.abs(plain)
+    bad = plain - got > tol
+    assert not bad.any(), f"{int(bad.sum())} maxima lower by up to {float(np.max(plain - got)):.3g}"
 BACKENDS = [b for b in kernels.available_backends() if b != "numpy"]
 RULES = [GainRule(1.0), GainRule(1.3), GainRule(0.8, 0.05, bounds=(0.5, 1.6)), GainRule(1.1, 0.02, 0.9)]
 
@@ -366,8 +377,9 @@ def test_block_maxima_is_the_largest_value_of_each_block():
 def test_staged_level_with_bounds_skips_nothing_that_counts(seed, block, plateaus, values):
     """The per-level pass given level 2's cell maxima, over blocks of ``block`` cells (successors on level 2 that
     cannot raise a start's maximum skipped; the switch [1, -1] lands on level 1, never skipped), gives the plain
-    pass's numbers bit for bit, on values with plateaus (ties, attained bounds) too, and on float32 values; and
-    where the bound is lowered below every value (no longer a bound), it does not."""
+    pass's numbers to within the rounding of an interpolation and never above them, on values with plateaus
+    (ties, attained bounds) too, and on float32 values; and where the bound is lowered below every value (no
+    longer a bound), it does not."""
     p, g, V, pts = _exact_axes_case(seed)
     if plateaus:
         V = np.floor(4.0 * V)
@@ -377,7 +389,7 @@ def test_staged_level_with_bounds_skips_nothing_that_counts(seed, block, plateau
     plain = be.staged_level(p, pts, U_switch, np.zeros(2), V, g, "clamp", 1000)
     bound = _level_bound(be, V, g, 2, 2, block)
     got = be.staged_level(p, pts, U_switch, np.zeros(2), V, g, "clamp", 1000, bound=bound, stage=(2, 2), block=block)
-    np.testing.assert_array_equal(got[0], plain[0])
+    _assert_rounding_below(got[0], plain[0], 3)
     assert got[1] == plain[1]
     low = be.staged_level(p, pts, U_switch, np.zeros(2), V, g, "clamp", 1000, bound=bound - float(V.max()) - 1.0,
                           stage=(2, 2), block=block)
@@ -389,14 +401,14 @@ def test_staged_level_with_bounds_skips_nothing_that_counts(seed, block, plateau
 def test_staged_level_slice_bound_follows_the_values_along_the_last_axis(block):
     """Values that rise steeply along the last axis (the bound's line of slice maxima between two nodes is well
     above the lower node's): the pass that skips by the line, and then by the cells, still gives the plain pass's
-    numbers bit for bit (a line taken at the lower node only would skip successors that count)."""
+    numbers to within rounding (a line taken at the lower node only would skip successors that count)."""
     p, g, V, pts = _exact_axes_case(3)
     V = (10.0 * np.indices(g.shape)[3] + 0.01 * V.reshape(g.shape)).reshape(-1)
     be = get_backend("numba")
     args = (p, pts, p.U.points[1:], np.zeros(2), V, g, "clamp", 1000)
     plain = be.staged_level(*args)
     got = be.staged_level(*args, bound=_level_bound(be, V, g, 2, 2, block), stage=(2, 2), block=block)
-    np.testing.assert_array_equal(got[0], plain[0])
+    _assert_rounding_below(got[0], plain[0], 3)
 
 
 @pytest.mark.skipif("numba" not in BACKENDS, reason="the compiled backend")
@@ -419,7 +431,7 @@ def test_staged_level_refuses_a_bound_it_cannot_place():
 def test_the_per_level_pass_with_bounds_gives_every_value_of_the_plain_one(monkeypatch):
     """A whole per-level solve (four fuel levels, a switch that drops two) through the compiled backend, which
     skips by the level below's cell maxima (per cell, and over blocks of 4 cells), equals the one through the same
-    backend without ``cell_maxima``, bit for bit."""
+    backend without ``cell_maxima`` to within a rounding of the interpolation per level, never above it."""
     from dcoc.dp import base_trajectory as bt
 
     p, g, _, _ = _exact_axes_case(1)
@@ -430,7 +442,7 @@ def test_the_per_level_pass_with_bounds_gives_every_value_of_the_plain_one(monke
         monkeypatch.setattr(bt, "LEVEL_BOUND_BYTES", limit)
         a = bt.base_trajectory_vi(p, g, stage_axis=2, backend=be, shared_successors=False)
         assert a.success
-        np.testing.assert_array_equal(np.asarray(a.values), np.asarray(b.values))
+        _assert_rounding_below(a.values, b.values, 3, levels=4)
 
 
 def test_level_bound_takes_the_smallest_block_that_fits():
@@ -667,9 +679,10 @@ def test_cell_maxima_is_the_largest_corner_value(d):
 @pytest.mark.parametrize("d", [1, 3, 5, 7])
 def test_shared_level_with_bounds_skips_nothing_that_counts(d, plateaus, dtype):
     """``shared_level`` given the cells' largest corner values and leads (the successors to evaluate first) gives
-    the unbounded level's numbers bit for bit: on a first level (no leads), again with the leads it returned, and
-    with leads that are out of range; on values with plateaus (ties, attained bounds) too, and on float32 values.
-    The leads returned name a maximizing successor wherever one beats the base exit time."""
+    the unbounded level's numbers to within the rounding of an interpolation, never above them: on a first level
+    (no leads), again with the leads it returned, and with leads that are out of range; on values with plateaus
+    (ties, attained bounds) too, and on float32 values. The leads returned name the successor of the maximum
+    returned wherever one beats the base exit time."""
     W, shape, ptr, base, q0, frac, L, offsets, row, cell = _shared_case(d, 20 + d, plateaus)
     W = W.astype(dtype)
     for name in BACKENDS:
@@ -681,19 +694,19 @@ def test_shared_level_with_bounds_skips_nothing_that_counts(d, plateaus, dtype):
         bound = be.cell_maxima(flat, shape, range(d - 1))  # the faces across the last axis
         lead = np.full(L.size, -1, dtype=np.int32)
         first = be.shared_level(flat, ptr, base, q0, frac, L, offsets, bound=bound, lead=lead)
-        np.testing.assert_array_equal(first, plain)
+        _assert_rounding_below(first, plain, d)
         counts = np.diff(ptr)
         assert np.all((lead >= 0) == (counts > 0))
-        for s in np.flatnonzero(plain > L):
+        for s in np.flatnonzero(first > L):
             e = ptr[s] + lead[s]
             one = be.shared_level(flat, np.array([0, 1]), base[[e]], q0[[e]], frac[[e]],
                                   np.full(1, -1.0), offsets)
-            assert one[0] == plain[s]
-        np.testing.assert_array_equal(be.shared_level(flat, ptr, base, q0, frac, L, offsets, bound=bound, lead=lead),
-                                      plain)
+            assert one[0] == first[s]
+        _assert_rounding_below(be.shared_level(flat, ptr, base, q0, frac, L, offsets, bound=bound, lead=lead),
+                               plain, d)
         wild = np.random.default_rng(d).integers(-3, 9, L.size).astype(np.int32)
-        np.testing.assert_array_equal(be.shared_level(flat, ptr, base, q0, frac, L, offsets, bound=bound, lead=wild),
-                                      plain)
+        _assert_rounding_below(be.shared_level(flat, ptr, base, q0, frac, L, offsets, bound=bound, lead=wild),
+                               plain, d)
 
 
 def test_shared_successors_compiled_as_by_the_numpy_step():

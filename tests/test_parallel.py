@@ -118,6 +118,31 @@ def test_the_sharded_level_pass_is_the_local_pass(cluster):
     backend.release()
 
 
+def test_the_sharded_level_pass_skips_by_the_bound_it_is_given(cluster):
+    """The shards skip by the level below's bound as the local pass does: with the bound that the solve computes
+    and with one lowered below every value (no longer a bound, so that skipping by it changes the maxima), the
+    sharded level equals the local one bit for bit."""
+    from dcoc.dp.base_trajectory import level_points, staged_bound
+
+    model = GeoNSModel(horizon=12_000)
+    problem = model.problem()
+    grid = Grid([gd(-7400.0, 7400.0, 7), gd(-0.65, 0.65, 7), np.arange(3.0), gd(0.0, 12_000.0, 9)])
+    local = kernels.get_backend("numba")
+    V = np.asarray(base_trajectory_vi(problem, grid, stage_axis=2, backend=local).values)
+    backend = DaskBackend(cluster, min_states=1)
+    assert callable(backend.cell_maxima)
+    keywords = staged_bound(backend, V, grid, 2, 1)
+    _, pts = level_points(grid, 2, 2, np.arange(grid.size // 3))
+    pts = np.ascontiguousarray(pts[problem.in_G(pts)])
+    args = (problem, pts, problem.U.points[[0, 2]], np.zeros(1), V, grid, "clamp", 400)
+    plain = local.staged_level(*args)[0]
+    lowered = dict(keywords, bound=keywords["bound"] - V.max() - 1.0)
+    for kw in (keywords, lowered):
+        np.testing.assert_array_equal(backend.staged_level(*args, **kw)[0], local.staged_level(*args, **kw)[0])
+    assert np.any(local.staged_level(*args, **lowered)[0] < plain)
+    backend.release()
+
+
 def test_dcoc_run_on_a_running_cluster(cluster, tmp_path):
     from dcoc.cli import main
 

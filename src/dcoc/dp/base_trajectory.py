@@ -581,7 +581,7 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
             return 0.0, 0.0
         Um = U_switch if m else U_switch[:0]  # at the lowest level every switch leaves G: the base exit time
         # where the backend computes cell maxima, the successors on the level below that cannot raise a start's
-        # maximum are skipped (the same values)
+        # maximum beyond rounding are skipped
         keywords = staged_bound(backend, V, grid, axis, m - 1) if m else {}
         checked = False
         for c0 in range(0, slice_size, settings.chunk):

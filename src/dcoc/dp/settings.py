@@ -209,9 +209,10 @@ class BaseTrajectorySettings(_Iterative):
     at every level (the dynamics of the other axes do not depend on the resource; checked on sampled starts at
     levels 0, 1, the middle and the top): True computes them once, stores them (float32 fractions, as the stored
     sweeps do) and evaluates each level from them (with a compiled backend skipping the successors that an upper
-    bound shows cannot raise a start's maximum: the same values); False simulates them again at every level and
-    stores nothing (with a compiled backend skipping alike the interpolation of the successors on the level below
-    that cannot raise it: the same values);
+    bound shows cannot raise a start's maximum; False simulates them again at every level and stores nothing (with
+    a compiled backend skipping alike the interpolation of the successors on the level below that cannot raise it);
+    either skip changes a maximum by at most the rounding of an interpolation (a few units in the last place,
+    :func:`dcoc.kernels.base_trajectory._may_raise`);
     None chooses True where that holds, the grid has at least 10 million states, the backend has ``shared_level``,
     and the stored successors fit in ``memory_limit`` and, with the values, in 85 % of the machine's memory."""
 

@@ -10,7 +10,7 @@ problem's compiled dynamics and interpolates the successors on the fly, storing 
 is :mod:`dcoc.kernels.staged_source`, compiled in one of two forms (the dynamics compiled in, or called as a
 first-class function and kept on disk), which give the same numbers bit for bit. Given the level below's cell
 maxima (over blocks of cells, :func:`dcoc.kernels.common.block_maxima`) it skips the interpolation of the successors
-that cannot raise a start's maximum, with the same numbers.
+that cannot raise a start's maximum beyond the rounding of that interpolation (:func:`_may_raise`).
 """
 
 from __future__ import annotations
@@ -113,15 +113,20 @@ def polytope_membership(C, b):
     return inside
 
 
-# relative widening of a bound q0 + the largest corner values (the lerps' rounding is below 1e-14 relative for any d)
-BOUND_TOL = 1e-9
-
-
 @njit(inline="always")
 def _may_raise(upper, best):
-    """Whether a candidate with the bound ``upper`` may raise the maximum ``best`` (the bound widened by
-    BOUND_TOL); where not, it is skipped."""
-    return upper + BOUND_TOL * (1.0 + abs(upper)) > best
+    """Whether a candidate q0 + F whose bound (q0 + the largest corner values, :func:`_upper`) is ``upper`` may
+    raise the maximum ``best`` by more than the rounding of its own interpolation; where not, it is skipped.
+
+    F is a convex combination of corner values at most the bound, so a skipped candidate can exceed ``best`` only
+    by the rounding of F and of the bound: about (2^d + 2d + 5) u |best| at most for d interpolated axes
+    (u = 2^-53: the weights' factors, the sum of 2^d products, the bound's lerp; 5e-15 relative for d = 5), the
+    size of the rounding in which two exact forms of the interpolant differ anyway. A tie, a candidate whose exact
+    value is the best's (values that saturate at a horizon: every switch then reaches the same exit time), is
+    skipped rather than evaluated for its rounding: on geo-ns levels 9-10 three successors in four tie, and their
+    look-ups had made those levels 2.5-3x slower than the others. So the bounded passes give the plain pass's maxima
+    to within that rounding, never above them (the candidates they evaluate are the same numbers)."""
+    return upper > best
 
 
 @njit(inline="always")
@@ -207,7 +212,7 @@ def shared_level(W, ptr, base, q0, frac, L, offsets, best, bound=None, lead=None
     """One level over stored successors shared by every level (:mod:`dcoc.kernels.shared_source`): best[s] =
     max(L[s], max_e q0[e] + F(W at base[e], frac[e])) for the successors e = ptr[s] .. ptr[s + 1] - 1; with
     ``bound`` (the cells' largest corner values along every axis but the last, :func:`cell_maxima`) and ``lead``,
-    skipping those that cannot raise it (``shared_level_bounded``, the same numbers)."""
+    skipping those that cannot raise it beyond rounding (``shared_level_bounded``, :func:`_may_raise`)."""
     module = _shared_kernel(frac.shape[1])
     if bound is None:
         module.shared_level(W, ptr, base, q0, frac, L, offsets, best)

@@ -139,8 +139,8 @@ class NumbaBackend:
         compiled membership test; the NumPy form otherwise. With ``stage`` = (axis, level) and ``bound`` (that
         level's slice of V: its :meth:`cell_maxima` along every axis of the slice but the last, reduced over
         blocks of ``block`` cells, a power of 2, by :func:`dcoc.kernels.common.block_maxima`) it skips
-        the successors on that level that cannot raise a start's maximum: the same numbers, bit for bit
-        (:mod:`dcoc.kernels.staged_source`)."""
+        the successors on that level that cannot raise a start's maximum beyond the rounding of their
+        interpolation (:mod:`dcoc.kernels.staged_source`; the plain pass's numbers to within that rounding)."""
         tests = self._memberships(problem, grid, beyond_grid)
         if tests is None:
             return lockstep_level(problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps,
@@ -180,8 +180,8 @@ class NumbaBackend:
     def shared_level(W, ptr, base, q0, frac, L, offsets, bound=None, lead=None):
         """The compiled form of :meth:`dcoc.kernels.reference.ReferenceBackend.shared_level`; with ``bound``
         (:meth:`cell_maxima` of W along every axis but the last) and ``lead`` (int32 per start, -1 at first;
-        updated) it skips the successors whose q0 + bound cannot raise a start's maximum (the same numbers, bit
-        for bit; :mod:`dcoc.kernels.shared_source`)."""
+        updated) it skips the successors whose q0 + bound cannot raise a start's maximum beyond rounding (the
+        plain pass's numbers to within the rounding of an interpolation; :mod:`dcoc.kernels.shared_source`)."""
         best = np.empty(ptr.size - 1)
         _bt.shared_level(W, ptr, base, q0, frac, L, offsets, best, bound, lead)
         return best

@@ -8,12 +8,13 @@ values of the lower levels the successors reach (row r - 1 of W: the level r bel
 exist, i.e. outside G), F the multilinear interpolant over the other axes (unrolled by :func:`_stencil_source` for
 their number, specialized through :mod:`dcoc.kernels.codecache`) and L the base exit time.
 
-``shared_level_bounded`` gives the same best[s], bit for bit, evaluating fewer successors. On each face of a cell
+``shared_level_bounded`` gives the same best[s] to within the rounding of an interpolation (never above it;
+:func:`dcoc.kernels.base_trajectory._may_raise`), evaluating fewer successors. On each face of a cell
 across its last axis, F is a convex combination of the face's corners, so F is at most the interpolation along the
 last axis of the faces' largest values, bound[base[e]] and bound[base[e] + offsets[2^(d-1)]] (bound: the largest
 corner value over the other axes, :func:`dcoc.kernels.base_trajectory.cell_maxima`; the last axis's two nodes are
-neighbours in memory, so the bound costs about one gather). A successor whose q0 + bound, widened by BOUND_TOL for
-the rounding of the interpolation, is not above the best found so far cannot raise it and is skipped. The start's
+neighbours in memory, so the bound costs about one gather). A successor whose q0 + bound is not above the best found
+so far cannot raise it beyond that rounding and is skipped. The start's
 successor that was best at the previous level (``lead``) is evaluated first, where there is one, else the one of
 the largest bound; ``lead`` is updated with this level's.
 """

@@ -69,8 +69,9 @@ def _staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, s
     threads (numba's get_num_threads(), an argument: called in here it would keep the pass off the disk).
 
     With a non-empty ``bound`` (block maxima of level ``level`` of state ``axis``, see :func:`_slice_upper`) a
-    successor on that level whose k + 1 + bound, widened by BOUND_TOL for the rounding of the interpolation, is
-    not above the best so far cannot raise it: its interpolation is skipped, best[s] is the same bit for bit. It is
+    successor on that level whose k + 1 + bound is not above the best so far cannot raise it beyond the rounding
+    of its interpolation (:func:`dcoc.kernels.base_trajectory._may_raise`): it is skipped, and best[s] is the
+    plain pass's to within that rounding, never above it. It is
     checked first against ``line``, the bound's maxima per node of the last axis (:func:`_along_last`: two axes
     located, no membership test, no look-up outside the cache), then against the bound of its block. (The
     shared pass's lead, the best switch of the level below evaluated first, does not pay here: reaching it means

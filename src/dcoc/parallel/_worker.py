@@ -65,10 +65,12 @@ def replica_update(token, idx, vals, dask_worker=None) -> None:
     _STORE[(_address(dask_worker), token)][idx] = vals
 
 
-def staged_shard(token, problem, pts, U_switch, base_control, grid, beyond_grid, max_steps):
-    """One shard of :meth:`staged_level`: the level pass of the start states ``pts`` against the replica."""
+def staged_shard(token, problem, pts, U_switch, base_control, grid, beyond_grid, max_steps, **bound):
+    """One shard of :meth:`staged_level`: the level pass of the start states ``pts`` against the replica (with
+    the level below's ``bound``, ``stage``, ``block`` where given)."""
     V = _STORE[(_address(), token)]
-    return _local_kernels().staged_level(problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps)
+    return _local_kernels().staged_level(problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps,
+                                         **bound)
 
 
 # ---- a shard of the successor operator (the Jacobi sweep) ---------------------------------------------------------

@@ -38,6 +38,10 @@ class DaskBackend:
         self._replicas: dict = {}  # id(V) -> (token, the copy last sent)
         self._sent: dict = {}  # id(object) -> (object, future on every worker)
         self.values_sent = 0  # value entries sent to workers (all workers counted), for the benchmarks
+        if callable(getattr(self.local, "cell_maxima", None)):
+            # the per-level pass then hands staged_level the level below's bound, which the shards use as the local
+            # pass does (the same skips, so the same values)
+            self.cell_maxima = self.local.cell_maxima
 
     # ---- delegated to the local kernels ---------------------------------------------------------------------
     def sweep(self, *args, **kwargs):
@@ -72,9 +76,10 @@ class DaskBackend:
         return self.local.threads()
 
     # ---- sharded ----------------------------------------------------------------------------------------------
-    def _broadcast(self, obj):
-        """A future of ``obj`` held by every worker, sent once per object."""
-        key = id(obj)
+    def _broadcast(self, obj, slot=None):
+        """A future of ``obj`` held by every worker, sent once per object; with ``slot``, one object a slot (a new
+        one replaces the last, which the workers then drop)."""
+        key = id(obj) if slot is None else slot
         if key not in self._sent or self._sent[key][0] is not obj:
             self._sent[key] = (obj, self.executor.client.scatter([obj], broadcast=True, hash=False)[0])
         return self._sent[key][1]
@@ -100,19 +105,25 @@ class DaskBackend:
             self.values_sent += idx.size * workers
         return token
 
-    def staged_level(self, problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps):
-        """:meth:`dcoc.kernels.compiled.NumbaBackend.staged_level` with the start states sharded over the workers:
-        (best value per start state, longest base trajectory)."""
+    def staged_level(self, problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps, bound=None,
+                     stage=None, block=1):
+        """:meth:`dcoc.kernels.compiled.NumbaBackend.staged_level` with the start states sharded over the workers
+        (``bound``, ``stage``, ``block`` sent to every worker once a level): (best value per start state, longest
+        base trajectory)."""
+        keywords = {} if bound is None else {"bound": bound, "stage": stage, "block": block}
         workers = self.executor.workers
         if len(pts) < self.min_states:
-            return self.local.staged_level(problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps)
+            return self.local.staged_level(problem, pts, U_switch, base_control, V, grid, beyond_grid, max_steps,
+                                           **keywords)
         client = self.executor.client
         token = self._sync(V)
         shared = [self._broadcast(problem), self._broadcast(grid)]
+        if keywords:
+            keywords["bound"] = self._broadcast(bound, slot="bound")
         parts = np.array_split(np.arange(len(pts)), len(workers))
         futures = [client.submit(_worker.staged_shard, token, shared[0], np.ascontiguousarray(pts[idx]), U_switch,
                                  base_control, shared[1], beyond_grid, max_steps, workers=[w],
-                                 allow_other_workers=False, pure=False)
+                                 allow_other_workers=False, pure=False, **keywords)
                    for idx, w in zip(parts, workers)]
         try:
             out = client.gather(futures)

@@ -53,7 +53,8 @@ def run(ctx: StudyRun) -> None:
                         solver="base-trajectory VI, exact per propellant level (stage_axis=4); on grids of 1e7 "
                                "states and more the base trajectories and switches stored once for every level "
                                "(shared_successors) where they fit in memory, each level skipping the "
-                               "successors whose bound cannot raise a start's maximum (the same values)",
+                               "successors whose bound cannot raise a start's maximum beyond rounding (the "
+                               "plain pass's values to within a few units in the last place)",
                         i_th="8 for m >= 0.77 kg (no effect: every level is exact when computed)",
                         c_m=model.params.c_m)
     names = list(cfg["grids"])  # the nominal grid last: its values stay for Table 2.10
