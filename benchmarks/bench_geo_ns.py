@@ -6,12 +6,13 @@ conventional 959 s.
     python benchmarks/bench_geo_ns.py [--grid reduced|nominal] [--repeats 3]
     python benchmarks/bench_geo_ns.py --levels [--grid reduced|nominal]
 
-The nominal grid takes about 3 minutes per base-trajectory solve on 2 idle cores (181 s in ``--levels`` on the
-machine of 2026-12-24, 256 s before ties with the bound were skipped: 16-19 s a level for levels 1-10; levels 9-10,
-whose values saturate at the horizon, had taken 43-54 s) and about 2 GB for the layer pass's operator; its global sweeps (about 2000 of 31 M states) are not run, only
+The nominal grid's base-trajectory solve takes about 1.5 minutes by the clock's nodes on 2 idle cores (95 s on the
+machine of 2026-12-24) and 3 minutes level by level (181 s: 16-19 s a level; 256 s before ties with the bound were
+skipped, when levels 9-10, whose values saturate at the horizon, took 43-54 s); the layer pass's operator needs
+about 2 GB; its global sweeps (about 2000 of 31 M states) are not run, only
 the reduced grid's. ``--levels`` runs only the base-trajectory solve as ``dcoc run geo-ns`` calls it (the coast past
-the horizon, i_th = 30, max_steps), once, and prints the wall time of every fuel level (level 0 has no switching
-and includes the compilation).
+the horizon, i_th = 30, max_steps, by the nodes of t), then level by level, printing the wall time of every fuel
+level (level 0 has no switching and includes the compilation), the ratio and whether the values agree.
 """
 
 from __future__ import annotations
@@ -47,9 +48,11 @@ def main():
     reps = args.repeats if args.grid == "reduced" else 1
     grid = reduced if args.grid == "reduced" else geo_ns_grid("nominal")
     bt = median_time(lambda: base_trajectory_vi(problem, grid, stage_axis=2), reps)
+    bt_clock = median_time(lambda: base_trajectory_vi(problem, grid, stage_axis=2, clock_axis=3), reps)
     lay = median_time(lambda: layered_value_iteration(problem, grid, 3, eps=1e-3), reps)
-    print(f"{args.grid} grid {grid.shape}: base-trajectory (compiled, per fuel level) {bt:.2f} s, conventional "
-          f"VI by the layer pass {lay:.2f} s (median of {reps}); dissertation nominal 1871 s and 959 s")
+    print(f"{args.grid} grid {grid.shape}: base-trajectory (compiled) level by level {bt:.2f} s, by the clock's "
+          f"nodes {bt_clock:.2f} s ({bt / bt_clock:.2f}x), conventional VI by the layer pass {lay:.2f} s (median of "
+          f"{reps}); dissertation nominal 1871 s and 959 s")
     print(f"  peak: base-trajectory {peak_mb(lambda: base_trajectory_vi(problem, reduced, stage_axis=2)):.1f} MB, "
           f"layer pass {peak_mb(lambda: layered_value_iteration(problem, reduced, 3, eps=1e-3)):.1f} MB "
           f"(reduced grid)")
@@ -66,19 +69,26 @@ def main():
 
 
 def time_levels(which: str) -> None:
-    """One base-trajectory solve with the study's settings, the wall time of each fuel level from the callback."""
+    """One base-trajectory solve with the study's settings (by the clock's nodes, ``clock_axis=3``), then the same
+    solve level by level, with the wall time of every fuel level from the callback: the two times, the ratio and
+    whether the values are the same bit for bit."""
     model = GeoNSModel(coast_steps=60_000)
     grid = geo_ns_grid("nominal") if which == "nominal" else _reduced_grid()
+    kw = dict(stage_axis=2, i_th=30, max_steps=2 * model.horizon // STEPS)
+    clocked = base_trajectory_vi(model.problem(), grid, clock_axis=3, **kw)
+    print(f"{which} grid {grid.shape}, by the clock's nodes (as the study runs it): {clocked.status} in "
+          f"{clocked.wall_time:.1f} s, V(x0) = {float(clocked.value_function()(X0)):.3f} steps", flush=True)
     marks = [time.perf_counter()]
 
     def level_done(n, _):
         marks.append(time.perf_counter())
         print(f"  level {n - 1}: {marks[-1] - marks[-2]:.1f} s", flush=True)
 
-    res = base_trajectory_vi(model.problem(), grid, stage_axis=2, i_th=30, max_steps=2 * model.horizon // STEPS,
-                             callback=level_done)
-    print(f"{which} grid {grid.shape}: {res.status} in {res.wall_time:.1f} s, V(x0) = "
-          f"{float(res.value_function()(X0)):.3f} steps; dissertation nominal 1871 s")
+    res = base_trajectory_vi(model.problem(), grid, callback=level_done, **kw)
+    same = np.array_equal(np.asarray(res.values), np.asarray(clocked.values))
+    print(f"level by level: {res.status} in {res.wall_time:.1f} s; the clock's nodes "
+          f"{res.wall_time / clocked.wall_time:.2f}x faster, the same values bit for bit: {same}; dissertation "
+          f"nominal 1871 s")
 
 
 if __name__ == "__main__":

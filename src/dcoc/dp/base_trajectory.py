@@ -31,6 +31,9 @@ attitude and the time do not depend on the propellant), the base trajectories an
 every level; ``shared_successors`` then computes and stores them once (Algorithm 2.3's stored successors, float32
 fractions, for one level's starts instead of the whole grid) and each level only reads the lower levels' values
 through them (:mod:`dcoc.kernels.shared_source`); chosen by itself on large grids where they fit in memory.
+Where moreover one state component is a clock that every step increases (geo-ns's t), ``clock_axis`` takes the
+starts one clock node at a time from the last, simulating each once and replaying its recorded successors for
+every level (:mod:`dcoc.dp.clocked`): the same values, one node's successors in memory.
 
 Time layers (``layer_axis``): where one state component is the time, which the base step and every switch
 increase (vdp2's t of Section 2.6.3.1), a layer's values depend on its own and on later layers only. The layers
@@ -531,6 +534,18 @@ def _shared_plan(problem: Problem, grid: Grid, axis: int, base_control, U_switch
     return reason is None, reason
 
 
+def _clock_invariance(problem: Problem, grid: Grid, axis: int, base_control, U_switch, settings) -> None:
+    """clock_axis applies only where the base trajectories and switches are the same at every level (checked, as
+    for shared_successors, on sampled starts at levels 0, 1, the middle and the top); raises where they are not."""
+    size = int(np.prod([grid.shape[i] for i in range(grid.ndim) if i != axis]))
+    top = len(grid.axes[axis]) - 1
+    X = level_points(grid, axis, top, np.unique(np.linspace(0, size - 1, min(size, SHARED_SAMPLE)).astype(np.int64)))[1]
+    reason = _invariance_failure(problem, grid, axis, base_control, U_switch, X[problem.in_G(X)],
+                                 sorted({top, top // 2, 1, 0}), settings.max_steps)
+    if reason is not None:
+        raise ValueError(f"clock_axis does not apply: {reason}")
+
+
 def _successors_per_start(problem: Problem, X: np.ndarray, base_control, U_switch, max_steps: int) -> float:
     """The mean number of switching successors in G per start state of X (its base trajectories simulated)."""
     ptr, pts, _, _ = _base_trajectories(problem, X, base_control, max_steps)
@@ -562,6 +577,23 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
     V = np.asarray(V)  # the kernels take a plain array (a view of the mapped file where there is one)
     slice_size = grid.size // grid.shape[axis]  # the states of one level
     state = {"m": n0, "longest": longest}
+
+    def saved():
+        """The checkpoint's arrays, once the levels (or clock nodes) it counts are on disk."""
+        mapped.flush()
+        return {"longest": np.array([state["longest"]], dtype=np.int64)}
+
+    if settings.clock_axis is not None:
+        from .clocked import clock_applies, clocked_pass, clocked_result
+
+        why_not = clock_applies(backend, grid, axis, int(settings.clock_axis))
+        if why_not is None:
+            _clock_invariance(problem, grid, axis, np.asarray(base_control, dtype=float), U_switch, settings)
+            status, message, n = clocked_pass(problem, grid, np.asarray(base_control, dtype=float), U_switch,
+                                              settings, options, backend, V, n0, state, saved, meta)
+            return clocked_result(problem, grid, mapped, status, message, n, state["longest"], settings, t_start,
+                                  U_switch)
+        warnings.warn(f"clock_axis: {why_not}; the pass runs level by level (the same values)", stacklevel=3)
     t_plan = time.perf_counter()
     shared, why_not = _shared_plan(problem, grid, axis, np.asarray(base_control, dtype=float), U_switch, settings,
                                    backend, V)
@@ -601,11 +633,6 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
         state["m"] += 1
         return 0.0, 0.0
 
-    def saved():
-        """The checkpoint's arrays, once the levels it counts are on disk."""
-        mapped.flush()
-        return {"longest": np.array([state["longest"]], dtype=np.int64)}
-
     n_levels = len(levels)
     monitor = Monitor(options, n_levels, n0, "base-trajectory VI levels", saved, meta, unit="level")
     monitor.errs, monitor.dvs = [0.0] * n0, [0.0] * n0
@@ -637,12 +664,19 @@ def level_bound(maxima: np.ndarray, shape, limit: int | None = None) -> tuple:
     """(bound, block) for the per-level pass: ``maxima`` (cell maxima of a level's slice of ``shape`` along every
     axis but the last) reduced over blocks of ``block`` cells, the smallest power of 2 that fits ``limit`` bytes
     (default LEVEL_BOUND_BYTES) or covers every axis but the last."""
+    block = level_block(shape, maxima.itemsize, limit)
+    return block_maxima(maxima, shape, block), block
+
+
+def level_block(shape, itemsize: int, limit: int | None = None) -> int:
+    """The block of :func:`level_bound`: the smallest power of 2 whose bound over ``shape`` fits ``limit`` bytes
+    (default LEVEL_BOUND_BYTES) at ``itemsize`` bytes a value, or that covers every axis but the last."""
     limit = LEVEL_BOUND_BYTES if limit is None else limit
     block = 1
     widest = max([int(q) for q in shape[:-1]], default=1)
-    while block < widest and np.prod(block_shape(shape, block)) * maxima.itemsize > limit:
+    while block < widest and np.prod(block_shape(shape, block)) * itemsize > limit:
         block *= 2
-    return block_maxima(maxima, shape, block), block
+    return block
 
 
 def staged_bound(backend, V, grid: Grid, axis: int, level: int) -> dict:

@@ -183,6 +183,14 @@ class BaseTrajectorySettings(_Iterative):
     """The longest base trajectory allowed (Assumption 2.4 needs a finite exit time)."""
     stage_axis: int | None = None
     """A state component on exact resource levels: one matrix-free pass per level (see the module docstring)."""
+    clock_axis: int | None = None
+    """With ``stage_axis``: a state component that every step increases (the time), the last one besides
+    ``stage_axis``, where the base trajectories and switches are the same at every level (checked on sampled
+    starts, as for ``shared_successors``). The pass then takes the starts one node of the clock at a time, from the
+    last, simulating each once and replaying its recorded successors for every level (:mod:`dcoc.dp.clocked`): the
+    level-by-level values bit for bit, the trajectories simulated once instead of once a level, one node's
+    successors in memory. Needs the problem's compiled dynamics; with a backend without the record and replay
+    kernels the pass runs level by level (a warning says so)."""
     layer_axis: int | None = None
     """A time component that the base step and every switching control increase (later times beyond the grid on
     its last layer): the layers are solved from the last to the first, each by its own sweeps (``sweep``, up to
@@ -232,6 +240,10 @@ class BaseTrajectorySettings(_Iterative):
         check_choice(self.sweep, "sweep", ("jacobi", "inplace"))
         if self.sweep_axis is not None:
             object.__setattr__(self, "sweep_axis", check_int(self.sweep_axis, "sweep_axis", 0))
+        if self.clock_axis is not None:
+            object.__setattr__(self, "clock_axis", check_int(self.clock_axis, "clock_axis", 0))
+            if self.stage_axis is None:
+                raise ValueError("clock_axis needs stage_axis (the per-level pass it reorders)")
         if self.layer_axis is not None:
             object.__setattr__(self, "layer_axis", check_int(self.layer_axis, "layer_axis", 0))
             if self.stage_axis is not None:

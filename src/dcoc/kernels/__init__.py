@@ -21,6 +21,8 @@ The interface every backend provides (arrays are NumPy arrays; V flat, in grid o
   every level; where the backend has ``cell_maxima(values, shape, axes=None)`` (optional) the pass gives it each
   cell's largest corner value along every axis but the last, so that it may skip successors that cannot raise a
   maximum;
+- ``clock_record(...)`` and ``clock_replay(...)`` (optional; where a backend lacks them, ``clock_axis`` runs the
+  per-level pass level by level): a clock node's successors recorded once and replayed for every level;
 - ``set_threads(n)``, ``threads()``.
 
 Backends: ``"numba"`` (:mod:`dcoc.kernels.compiled`, the default, compiled and parallel) and ``"numpy"``

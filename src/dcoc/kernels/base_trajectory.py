@@ -114,6 +114,17 @@ def polytope_membership(C, b):
 
 
 @njit(inline="always")
+def _base_step(step, in_g, x, y, uj, u_base):
+    """One step of a base trajectory in place, x <- f(x, u_base) (y, uj: scratch); whether x is still in G."""
+    for i in range(uj.shape[0]):
+        uj[i] = u_base[i]
+    step(x, uj, 0, y)
+    for i in range(x.shape[0]):
+        x[i] = y[i]
+    return in_g(x)
+
+
+@njit(inline="always")
 def _may_raise(upper, best):
     """Whether a candidate q0 + F whose bound (q0 + the largest corner values, :func:`_upper`) is ``upper`` may
     raise the maximum ``best`` by more than the rounding of its own interpolation; where not, it is skipped.

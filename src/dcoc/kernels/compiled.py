@@ -176,6 +176,66 @@ class NumbaBackend:
                              f"{max_steps} (Assumption 2.4 needs a finite exit time)")
         return best, int(length.max()) if length.size else 0
 
+    def clock_record(self, problem, pts, U_switch, base_control, grid, beyond_grid, max_steps, stage, clock,
+                     block):
+        """The successors of the start states ``pts`` (all on level ``stage`` = (axis, level)) recorded for
+        :meth:`clock_replay` (:mod:`dcoc.kernels.clock_source`), with the lowest position (node + fraction) on
+        state ``clock`` that each start's successors reach: a dict of arrays, or None where the problem has no
+        compiled dynamics or G no compiled test. ``block``: the cells of a block of the bound (a power of 2, as
+        ``staged_level`` takes it)."""
+        from . import clock_source as _clk
+
+        tests = self._memberships(problem, grid, beyond_grid)
+        if tests is None:
+            return None
+        g_inside, v_inside = tests
+        ga = GridArrays.from_grid(grid)
+        axis, level = int(stage[0]), int(stage[1])
+        n = grid.ndim
+        last = n - 1 if axis != n - 1 else n - 2
+        X = np.ascontiguousarray(pts, dtype=np.float64)
+        U_switch = np.ascontiguousarray(U_switch, dtype=np.float64)
+        u_base = np.ascontiguousarray(base_control, dtype=np.float64)
+        per = np.zeros(X.shape[0], dtype=np.int64)
+        _clk.count_successors(problem.jit_dynamics, g_inside, X, U_switch, u_base, int(max_steps), per)
+        ptr = np.zeros(X.shape[0] + 1, dtype=np.int64)
+        np.cumsum(per, out=ptr[1:])
+        E = int(ptr[-1])
+        blocks = block_shape([q for i, q in enumerate(grid.shape) if i != axis], block)
+        full = list(blocks)
+        full.insert(axis, 1)
+        rec = {"ptr": ptr, "length": np.zeros(X.shape[0], dtype=np.int64), "kk": np.empty(E, dtype=np.int32),
+               "ct": np.empty(E, dtype=np.int64), "ft": np.empty(E), "dr": np.empty(E, dtype=np.int64),
+               "inv": np.empty(E, dtype=np.bool_), "bb": np.zeros(E, dtype=np.int64),
+               "sbk": np.zeros(E, dtype=np.int64), "fr": np.zeros((E, n)), "clock_min": np.empty(X.shape[0]),
+               "bstr": slice_strides(full, axis), "level": level, "axis": axis, "last": last}
+        _clk.record(problem.jit_dynamics, g_inside, v_inside, X, U_switch, u_base, ga.axes, ga.starts, ga.lens,
+                    ga.strides, ga.uniform, ga.spacing, int(max_steps), ptr, rec["length"], rec["kk"], rec["ct"],
+                    rec["ft"], rec["dr"], rec["inv"], rec["bb"], rec["sbk"], rec["fr"], rec["bstr"],
+                    int(block).bit_length() - 1, axis, last, int(clock), level, rec["clock_min"],
+                    numba.get_num_threads())
+        if np.any(rec["length"] < 0):
+            raise ValueError(f"{int(np.sum(rec['length'] < 0))} base trajectories are still in G after max_steps = "
+                             f"{max_steps} (Assumption 2.4 needs a finite exit time)")
+        return rec
+
+    @staticmethod
+    def clock_replay(rec, V, grid, m, bound=None, line=None):
+        """The values of a record's starts at level m of its stage axis (:meth:`clock_record`), as ``staged_level``
+        gives them (bit for bit) with ``bound`` (level m - 1's, as ``staged_level`` takes it, over the record's
+        blocks) and ``line`` (its largest value per node of the last axis); without them nothing is skipped."""
+        from . import clock_source as _clk
+
+        ga = GridArrays.from_grid(grid)
+        best = np.empty(rec["length"].size)
+        bound = np.zeros(0, dtype=V.dtype) if bound is None else np.ascontiguousarray(bound, dtype=V.dtype)
+        line = np.zeros(0, dtype=V.dtype) if line is None else np.ascontiguousarray(line, dtype=V.dtype)
+        shift_to = (int(m) - rec["level"]) * int(grid.strides[rec["axis"]])
+        _clk.replay(V, rec["ptr"], rec["length"], rec["kk"], rec["ct"], rec["ft"], rec["dr"], rec["inv"], rec["bb"],
+                    rec["sbk"], rec["fr"], ga.strides, ga.offsets, shift_to, int(m), bound.reshape(-1),
+                    line.reshape(-1), rec["bstr"], rec["last"], numba.get_num_threads(), best)
+        return best
+
     @staticmethod
     def shared_level(W, ptr, base, q0, frac, L, offsets, bound=None, lead=None):
         """The compiled form of :meth:`dcoc.kernels.reference.ReferenceBackend.shared_level`; with ``bound``

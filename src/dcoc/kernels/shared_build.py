@@ -7,6 +7,7 @@ so it is compiled for each model and process, which only the large grids that us
 import numpy as np
 from numba import njit, prange
 
+from dcoc.kernels.base_trajectory import _base_step
 from dcoc.kernels.cpu import _locate
 
 
@@ -57,12 +58,7 @@ def walk(step, in_g, in_v, X, U_switch, u_base, max_steps, fill, counts, length,
                         base[e] = (drop - 1) * size + b
                         q0[e] = k + 1.0
                     e += 1
-                for i in range(nu):
-                    uj[i] = u_base[i]
-                step(x, uj, 0, y)
-                for i in range(n):
-                    x[i] = y[i]
-                if not in_g(x):
+                if not _base_step(step, in_g, x, y, uj, u_base):
                     if not fill:
                         length[s] = k + 1
                     break

@@ -16,7 +16,7 @@ Imported as it is, the file gives ``staged_pass``.
 import numpy as np
 from numba import njit, prange, types
 
-from dcoc.kernels.base_trajectory import _axis_at, _cell_at, _linear_in_cell, _may_raise, _upper
+from dcoc.kernels.base_trajectory import _axis_at, _base_step, _cell_at, _linear_in_cell, _may_raise, _upper
 from dcoc.kernels.cpu import EXACT_TOL, first_class_step
 
 VALUES = "float64"
@@ -53,11 +53,19 @@ def _slice_upper(q, bound, bstr, shift, axis, level, last, cix, frac):
     of ``last``: interpolated along ``last``, an upper bound of the interpolant in every cell of the block."""
     if cix[axis] != level or frac[axis] > EXACT_TOL:
         return np.inf
+    return _along_last(q, bound, _block_of(bstr, shift, axis, last, cix), bstr[last] if last >= 0 else 0, last, cix,
+                       frac)
+
+
+@njit(inline="always")
+def _block_of(bstr, shift, axis, last, cix):
+    """The flat position in ``bound`` (strides ``bstr``) of the block of 2^shift cells, along every axis but
+    ``axis`` and ``last``, that holds the cell of lower corner ``cix``; ``last``'s node not added."""
     sb = 0
     for i in range(cix.shape[0]):
         if i != axis and i != last:
             sb += (cix[i] >> shift) * bstr[i]
-    return _along_last(q, bound, sb, bstr[last] if last >= 0 else 0, last, cix, frac)
+    return sb
 
 
 def _staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, strides, uni, spacing, offsets,
@@ -128,12 +136,7 @@ def _staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, s
                             q += _linear_in_cell(V, b, strides, frac, wbuf, obuf)
                         if q > v:
                             v = q
-                    for i in range(nu):
-                        uj[i] = u_base[i]
-                    step(x, uj, 0, y)
-                    for i in range(n):
-                        x[i] = y[i]
-                    if not in_g(x):
+                    if not _base_step(step, in_g, x, y, uj, u_base):
                         if k + 1.0 > v:
                             v = k + 1.0
                         length[s] = k + 1

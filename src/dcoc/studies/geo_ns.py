@@ -58,8 +58,8 @@ def run(ctx: StudyRun) -> None:
                         horizon_steps=model.horizon, i_th=30, epoch_utc="2015-09-03 05:00:00",
                         ephemeris="astropy builtin", interpolation="linear")
     _perturbation_orders(ctx)
-    results = {"bt": base_trajectory_vi(problem, grid, stage_axis=2, i_th=30, max_steps=2 * model.horizon // STEPS,
-                                        **ctx.solve_options("values_bt")),
+    results = {"bt": base_trajectory_vi(problem, grid, stage_axis=2, clock_axis=3, i_th=30,
+                                        max_steps=2 * model.horizon // STEPS, **ctx.solve_options("values_bt")),
                "vi": layered_value_iteration(problem, grid, 3, eps=1e-3)}
     runs = {}
     for name, r in results.items():
@@ -70,7 +70,8 @@ def run(ctx: StudyRun) -> None:
         ctx.metric(f"exit_{name}_nominal_days", None if tau is None else round(tau * DT / DAY, 2))
         ctx.metric(f"delta_v_{name}_nominal", round(v0 / (steps / STEPS), 3))
         ctx.metric(f"tcomp_s_{name}_nominal", round(r.wall_time, 1))
-        ctx.metric(f"iterations_{name}_nominal", r.iterations)
+        # the base-trajectory pass counts one exact pass a fuel level (taken by the nodes of t, r.iterations)
+        ctx.metric(f"iterations_{name}_nominal", r.info.get("level_passes", r.iterations))
         ctx.metric(f"status_{name}_nominal", r.status)
         ctx.metric(f"fuel_used_{name}", round(float(X0[2] - states[-1, 2]), 3))
         if tau is None:

@@ -1,0 +1,122 @@
+"""The per-level base-trajectory pass run by the nodes of a clock (``clock_axis``, :mod:`dcoc.dp.clocked`): the
+level-by-level pass's values bit for bit, a checkpoint resumed, and the cases where it does not apply."""
+
+import numpy as np
+import pytest
+
+from dcoc import Box, FiniteControls, Grid, Problem
+from dcoc.dp.base_trajectory import base_trajectory_vi
+from dcoc.grid import gd
+from dcoc.kernels import get_backend, jit
+from dcoc.models.geo_ns import GeoNSModel
+
+
+def _geo(nodes=(9, 9, 4, 13)):
+    """geo-ns on a short horizon (12,000 steps, 120 decisions): r, v, fuel levels, t."""
+    model = GeoNSModel(horizon=12_000)
+    qr, qv, nf, qt = nodes
+    grid = Grid([gd(-7400.0, 7400.0, qr), gd(-0.65, 0.65, qv), np.arange(float(nf)), gd(0.0, 12_000.0, qt)])
+    return model.problem(), grid
+
+
+class _WithoutClock:
+    """The numba backend without its record and replay kernels (the level-by-level pass then runs)."""
+
+    def __init__(self):
+        self._be = get_backend("numba")
+
+    def __getattr__(self, name):
+        if name in ("clock_record", "clock_replay"):
+            raise AttributeError(name)
+        return getattr(self._be, name)
+
+
+@pytest.mark.parametrize("nodes", [(9, 9, 4, 13), (7, 11, 3, 20)])
+@pytest.mark.parametrize("values", ["float64", "float32"])
+def test_the_clocked_pass_gives_the_level_by_level_values(nodes, values):
+    """On two grids (the clock's nodes not multiples of the decision step: successors between nodes), in float64
+    and float32: every value of the level-by-level pass, bit for bit, and the same longest base trajectory."""
+    p, g = _geo(nodes)
+    plain = base_trajectory_vi(p, g, stage_axis=2, max_steps=400, values=values)
+    clocked = base_trajectory_vi(p, g, stage_axis=2, clock_axis=3, max_steps=400, values=values)
+    assert clocked.success and clocked.iterations == g.shape[3] and clocked.info["clock_axis"] == 3
+    assert clocked.info["level_passes"] == g.shape[2]
+    assert np.asarray(plain.values).max() > 10  # switching pays: the levels differ
+    np.testing.assert_array_equal(np.asarray(clocked.values), np.asarray(plain.values))
+    assert clocked.info["longest_base_trajectory"] == plain.info["longest_base_trajectory"]
+
+
+def test_an_interrupted_clocked_pass_resumes(tmp_path):
+    """Interrupted after 5 clock nodes, resumed from its checkpoint (the values memory-mapped beside it, the bounds
+    of the nodes already final rebuilt): the uninterrupted values bit for bit, the resumed run doing the nodes
+    left only."""
+    p, g = _geo()
+    kw = dict(stage_axis=2, clock_axis=3, max_steps=400)
+    whole = base_trajectory_vi(p, g, **kw)
+    ck, seen = tmp_path / "clock.npz", []
+
+    def stop_at_5(n, e):
+        seen.append(n)
+        if n == 5:
+            raise KeyboardInterrupt
+
+    cut = base_trajectory_vi(p, g, checkpoint=ck, checkpoint_every=1e9, callback=stop_at_5, **kw)
+    assert cut.status == "interrupted" and cut.iterations == 5
+    later = []
+    rest = base_trajectory_vi(p, g, checkpoint=ck, resume=True, callback=lambda n, e: later.append(n), **kw)
+    assert rest.success and later == list(range(6, g.shape[3] + 1))
+    np.testing.assert_array_equal(np.asarray(rest.values), np.asarray(whole.values))
+    with pytest.raises(ValueError, match="other settings"):  # a level-by-level checkpoint counts levels, not nodes
+        base_trajectory_vi(p, g, checkpoint=ck, resume=True, stage_axis=2, max_steps=400)
+
+
+def test_a_backend_without_the_kernels_runs_level_by_level():
+    p, g = _geo()
+    with pytest.warns(UserWarning, match="no clock_record; the pass runs level by level"):
+        res = base_trajectory_vi(p, g, stage_axis=2, clock_axis=3, max_steps=400, backend=_WithoutClock())
+    np.testing.assert_array_equal(np.asarray(res.values),
+                                  np.asarray(base_trajectory_vi(p, g, stage_axis=2, max_steps=400).values))
+
+
+def test_clock_axis_refuses_what_it_cannot_order():
+    p, g = _geo()
+    with pytest.raises(ValueError, match="clock_axis needs stage_axis"):
+        base_trajectory_vi(p, g, clock_axis=3)
+    with pytest.raises(ValueError, match="clock_axis must differ from stage_axis"):
+        base_trajectory_vi(p, g, stage_axis=2, clock_axis=2)
+    with pytest.raises(ValueError, match="clock_axis must be state 3, the last state besides stage_axis, got 1"):
+        base_trajectory_vi(p, g, stage_axis=2, clock_axis=1)
+    with pytest.raises(ValueError, match="clock_axis must be a state index in 0 .. 3, got 7"):
+        base_trajectory_vi(p, g, stage_axis=2, clock_axis=7)
+    with pytest.raises(ValueError, match="clock_axis"):
+        base_trajectory_vi(p, g, stage_axis=2, clock_axis=-1)
+
+
+def _drifting(clock_step, fuel_drag):
+    """x' = (x + 0.3 - 0.5 u (1 + fuel_drag b), b - |u|, t + clock_step): a drift out of [0, 4] in x, a budget b
+    of whole units, a clock t; the drift depends on the budget where fuel_drag."""
+    @jit
+    def step(x, u, t, out):
+        out[0] = x[0] + 0.3 - 0.5 * u[0] * (1.0 + fuel_drag * x[1])
+        out[1] = x[1] - abs(u[0])
+        out[2] = x[2] + clock_step
+
+    f = (lambda x, u: np.stack([x[..., 0] + 0.3 - 0.5 * u[..., 0] * (1.0 + fuel_drag * x[..., 1]),
+                                x[..., 1] - np.abs(u[..., 0]), x[..., 2] + clock_step + 0.0 * x[..., 0]], axis=-1))
+    p = Problem(f, Box([0.0, 0.0, -10.0], [4.0, 3.0, 10.0]), FiniteControls([[0.0], [1.0]]), jit_dynamics=step)
+    return p, Grid([np.linspace(0.0, 4.0, 9), np.arange(4.0), np.linspace(-10.0, 10.0, 11)])
+
+
+def test_the_clock_must_run_forward_and_the_levels_move_alike():
+    """A clock that runs backwards, and dynamics of the other axes that depend on the level, are refused; a forward
+    clock on the same problem gives the level-by-level values."""
+    p, g = _drifting(0.7, 0.0)
+    plain = base_trajectory_vi(p, g, stage_axis=1, max_steps=200)
+    clocked = base_trajectory_vi(p, g, stage_axis=1, clock_axis=2, max_steps=200)
+    np.testing.assert_array_equal(np.asarray(clocked.values), np.asarray(plain.values))
+    back, _ = _drifting(-0.7, 0.0)
+    with pytest.raises(ValueError, match="clock_axis=2 does not apply: a successor of a start at node"):
+        base_trajectory_vi(back, g, stage_axis=1, clock_axis=2, max_steps=200)
+    drag, _ = _drifting(0.7, 0.5)
+    with pytest.raises(ValueError, match="clock_axis does not apply: control"):
+        base_trajectory_vi(drag, g, stage_axis=1, clock_axis=2, max_steps=200)
