@@ -511,15 +511,12 @@ def _shared_plan(problem: Problem, grid: Grid, axis: int, base_control, U_switch
     elif U_switch.shape[0] == 0 or len(grid.axes[axis]) < 2:
         reason = "no switching control or a single level"
     if reason is None:
-        size = int(np.prod([grid.shape[i] for i in range(grid.ndim) if i != axis]))
         top = len(grid.axes[axis]) - 1
-        pick = np.unique(np.linspace(0, size - 1, min(size, SHARED_SAMPLE)).astype(np.int64))
-        X = level_points(grid, axis, top, pick)[1]
-        X = X[problem.in_G(X)]
+        X, picked, size = _sampled_starts(problem, grid, axis)
         _check_levels(problem, X, axis, grid.axes[axis][top - 1], base_control, U_switch)  # raises as the pass does
         if want is None and X.shape[0]:  # the memory first: one simulation of the sample, not four
             per_start = _successors_per_start(problem, X, base_control, U_switch, settings.max_steps)
-            starts = X.shape[0] / pick.size * size
+            starts = X.shape[0] / picked * size
             # per successor: base, q0, fractions; per start: ptr, L, flat and slice index, lead, the level's values
             # and its flat indices; per slice node: two rows of the window and of its bounds
             need = starts * (52 + per_start * (12 + 4 * (grid.ndim - 1))) + 4 * size * V.dtype.itemsize
@@ -527,21 +524,33 @@ def _shared_plan(problem: Problem, grid: Grid, axis: int, base_control, U_switch
                 reason = (f"the shared successors would need about {need / 1e9:.1f} GB (memory_limit "
                           f"{settings.memory_limit / 1e9:.1f} GB, values {V.nbytes / 1e9:.1f} GB)")
         if reason is None:
-            reason = _invariance_failure(problem, grid, axis, base_control, U_switch, X,
-                                         sorted({top, top // 2, 1, 0}), settings.max_steps)
+            reason = _invariance_failure(problem, grid, axis, base_control, U_switch, X, _levels_checked(top),
+                                         settings.max_steps)
     if reason is not None and want:
         raise ValueError(f"shared_successors=True does not apply: {reason}")
     return reason is None, reason
 
 
+def _sampled_starts(problem: Problem, grid: Grid, axis: int):
+    """(X, picked, size): the start states in G among ``picked`` ones spread evenly over the ``size`` states of
+    the top level of ``axis`` (at most SHARED_SAMPLE), on which the level invariance is checked."""
+    size = int(np.prod([grid.shape[i] for i in range(grid.ndim) if i != axis]))
+    pick = np.unique(np.linspace(0, size - 1, min(size, SHARED_SAMPLE)).astype(np.int64))
+    X = level_points(grid, axis, len(grid.axes[axis]) - 1, pick)[1]
+    return X[problem.in_G(X)], pick.size, size
+
+
+def _levels_checked(top: int) -> list:
+    """The levels at which the invariance is checked: 0, 1, the middle and the top."""
+    return sorted({top, top // 2, 1, 0})
+
+
 def _clock_invariance(problem: Problem, grid: Grid, axis: int, base_control, U_switch, settings) -> None:
     """clock_axis applies only where the base trajectories and switches are the same at every level (checked, as
     for shared_successors, on sampled starts at levels 0, 1, the middle and the top); raises where they are not."""
-    size = int(np.prod([grid.shape[i] for i in range(grid.ndim) if i != axis]))
-    top = len(grid.axes[axis]) - 1
-    X = level_points(grid, axis, top, np.unique(np.linspace(0, size - 1, min(size, SHARED_SAMPLE)).astype(np.int64)))[1]
-    reason = _invariance_failure(problem, grid, axis, base_control, U_switch, X[problem.in_G(X)],
-                                 sorted({top, top // 2, 1, 0}), settings.max_steps)
+    X = _sampled_starts(problem, grid, axis)[0]
+    reason = _invariance_failure(problem, grid, axis, base_control, U_switch, X,
+                                 _levels_checked(len(grid.axes[axis]) - 1), settings.max_steps)
     if reason is not None:
         raise ValueError(f"clock_axis does not apply: {reason}")
 
