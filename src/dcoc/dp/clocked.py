@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 from ..grid import Grid
-from ..kernels.common import block_maxima, block_shape
+from ..kernels.common import block_maxima, block_shape, line_axis
 from ..kernels.cpu import EXACT_TOL
 from ..problem import Problem
 from ..result import Status
@@ -38,7 +38,7 @@ def clock_applies(backend, grid: Grid, axis: int, clock: int):
     axis besides the stage axis (the last axis, or the one before it where the stage axis is last), so that the
     bounds of the skipping checks are kept per clock node."""
     n = grid.ndim
-    last = n - 1 if axis != n - 1 else n - 2
+    last = line_axis(n, axis)
     if clock == axis:
         raise ValueError(f"clock_axis must differ from stage_axis ({axis})")
     if not 0 <= clock < n:
@@ -59,7 +59,7 @@ def _node_bound(backend, V, grid: Grid, axis: int, m: int, i: int, block: int, b
     shape = [q for k, q in enumerate(grid.shape) if k != axis]
     slab_shape = shape[:-1] + [1]
     take = [slice(None)] * grid.ndim
-    take[axis], take[-1 if axis != grid.ndim - 1 else -2] = m, i
+    take[axis], take[line_axis(grid.ndim, axis)] = m, i
     slab = np.ascontiguousarray(np.asarray(V).reshape(grid.shape)[tuple(take)]).reshape(-1)
     got = block_maxima(backend.cell_maxima(slab, slab_shape, range(len(shape) - 1)), slab_shape, block)
     bound.reshape(-1, shape[-1])[:, i] = got
@@ -114,7 +114,7 @@ def clocked_pass(problem: Problem, grid: Grid, base_control, U_switch, settings,
                 if m == 0:  # no switch stays in G below the lowest level: the base exit time
                     best = rec["length"].astype(np.float64)
                 else:
-                    best = backend.clock_replay(rec, V, grid, m, bounds[m - 1], lines[m - 1])
+                    best = backend.clock_replay(rec, V, m, bounds[m - 1], lines[m - 1])
                 V[flat + (m - top) * stride] = best
                 _node_bound(backend, V, grid, axis, m, i, block, bounds[m], lines[m])
         # (a node without starts in G keeps its zeros, and their bounds, 0)

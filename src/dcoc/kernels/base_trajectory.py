@@ -20,6 +20,7 @@ import functools
 import numpy as np
 from numba import get_num_threads, njit, prange
 
+from .common import line_axis
 from .cpu import EXACT_TOL, _in_poly, _locate
 from .cpu import _stencil_value as _interp
 
@@ -292,8 +293,7 @@ def staged_pass(step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, st
 
     bound = np.zeros(0, dtype=V.dtype) if bound is None else np.ascontiguousarray(bound, dtype=V.dtype)
     bstr = np.zeros(X.shape[1], dtype=np.int64) if bstr is None else np.ascontiguousarray(bstr, dtype=np.int64)
-    n = X.shape[1]
-    last = n - 1 if axis != n - 1 else n - 2
+    last = line_axis(X.shape[1], axis)
     # the bound's largest value per node of the last axis (its innermost): the level's maximum over each slice
     line = bound.reshape(-1, int(lens[last]) if last >= 0 else 1).max(axis=0) if bound.size else bound
     args = (step, in_g, in_v, X, U_switch, u_base, V, axes, starts, lens, strides, uni, spacing, offsets,

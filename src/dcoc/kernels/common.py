@@ -30,6 +30,20 @@ def block_maxima(maxima: np.ndarray, shape, block: int) -> np.ndarray:
     return np.ascontiguousarray(A).reshape(-1)
 
 
+def line_axis(ndim: int, axis: int) -> int:
+    """The axis of a level's bound kept per node (not over blocks): the last state besides the stage ``axis``
+    (-1 where there is none)."""
+    return ndim - 1 if axis != ndim - 1 else ndim - 2
+
+
+def block_strides(shape, axis: int, block: int) -> np.ndarray:
+    """The strides (in entries) over one level of state ``axis`` of its bound over blocks of ``block`` cells
+    (:func:`block_shape`), flat, C order; 0 for ``axis`` itself."""
+    full = list(block_shape([q for i, q in enumerate(shape) if i != axis], block))
+    full.insert(axis, 1)
+    return slice_strides(full, axis)
+
+
 def slice_strides(shape, axis: int) -> np.ndarray:
     """The strides (in entries) of the other axes over one level of state ``axis`` stored flat, C order; 0 for
     ``axis`` itself."""

@@ -10,7 +10,7 @@ import numpy as np
 from . import base_trajectory as _bt
 from . import cpu as _cpu
 from . import stochastic as _st
-from .common import GridArrays, block_shape, slice_strides
+from .common import GridArrays, block_shape, block_strides, line_axis, slice_strides
 from .reference import lockstep_level
 
 __all__ = ["NumbaBackend", "BACKEND", "jit"]
@@ -162,9 +162,7 @@ class NumbaBackend:
             if np.size(bound) != int(np.prod(blocks)):
                 raise ValueError(f"bound must hold one value per block of {block} cells of a level of state {axis} "
                                  f"({int(np.prod(blocks))}), got {np.size(bound)}")
-            full = list(blocks)
-            full.insert(axis, 1)
-            bstr = slice_strides(full, axis)
+            bstr = block_strides(grid.shape, axis, block)
         _bt.staged_pass(problem.jit_dynamics, g_inside, v_inside, np.ascontiguousarray(pts, dtype=np.float64),
                         np.ascontiguousarray(U_switch, dtype=np.float64),
                         np.ascontiguousarray(base_control, dtype=np.float64), V, ga.axes, ga.starts, ga.lens,
@@ -191,8 +189,7 @@ class NumbaBackend:
         g_inside, v_inside = tests
         ga = GridArrays.from_grid(grid)
         axis, level = int(stage[0]), int(stage[1])
-        n = grid.ndim
-        last = n - 1 if axis != n - 1 else n - 2
+        last = line_axis(grid.ndim, axis)
         X = np.ascontiguousarray(pts, dtype=np.float64)
         U_switch = np.ascontiguousarray(U_switch, dtype=np.float64)
         u_base = np.ascontiguousarray(base_control, dtype=np.float64)
@@ -201,14 +198,12 @@ class NumbaBackend:
         ptr = np.zeros(X.shape[0] + 1, dtype=np.int64)
         np.cumsum(per, out=ptr[1:])
         E = int(ptr[-1])
-        blocks = block_shape([q for i, q in enumerate(grid.shape) if i != axis], block)
-        full = list(blocks)
-        full.insert(axis, 1)
         rec = {"ptr": ptr, "length": np.zeros(X.shape[0], dtype=np.int64), "kk": np.empty(E, dtype=np.int32),
                "ct": np.empty(E, dtype=np.int64), "ft": np.empty(E), "dr": np.empty(E, dtype=np.int64),
                "inv": np.empty(E, dtype=np.bool_), "bb": np.zeros(E, dtype=np.int64),
-               "sbk": np.zeros(E, dtype=np.int64), "fr": np.zeros((E, n)), "clock_min": np.empty(X.shape[0]),
-               "bstr": slice_strides(full, axis), "level": level, "axis": axis, "last": last}
+               "sbk": np.zeros(E, dtype=np.int64), "fr": np.zeros((E, grid.ndim)), "clock_min": np.empty(X.shape[0]),
+               "bstr": block_strides(grid.shape, axis, block), "level": level, "last": last,
+               "strides": ga.strides, "offsets": ga.offsets, "stage_stride": int(grid.strides[axis])}
         _clk.record(problem.jit_dynamics, g_inside, v_inside, X, U_switch, u_base, ga.axes, ga.starts, ga.lens,
                     ga.strides, ga.uniform, ga.spacing, int(max_steps), ptr, rec["length"], rec["kk"], rec["ct"],
                     rec["ft"], rec["dr"], rec["inv"], rec["bb"], rec["sbk"], rec["fr"], rec["bstr"],
@@ -220,19 +215,18 @@ class NumbaBackend:
         return rec
 
     @staticmethod
-    def clock_replay(rec, V, grid, m, bound=None, line=None):
+    def clock_replay(rec, V, m, bound=None, line=None):
         """The values of a record's starts at level m of its stage axis (:meth:`clock_record`), as ``staged_level``
         gives them (bit for bit) with ``bound`` (level m - 1's, as ``staged_level`` takes it, over the record's
         blocks) and ``line`` (its largest value per node of the last axis); without them nothing is skipped."""
         from . import clock_source as _clk
 
-        ga = GridArrays.from_grid(grid)
         best = np.empty(rec["length"].size)
         bound = np.zeros(0, dtype=V.dtype) if bound is None else np.ascontiguousarray(bound, dtype=V.dtype)
         line = np.zeros(0, dtype=V.dtype) if line is None else np.ascontiguousarray(line, dtype=V.dtype)
-        shift_to = (int(m) - rec["level"]) * int(grid.strides[rec["axis"]])
+        shift_to = (int(m) - rec["level"]) * rec["stage_stride"]
         _clk.replay(V, rec["ptr"], rec["length"], rec["kk"], rec["ct"], rec["ft"], rec["dr"], rec["inv"], rec["bb"],
-                    rec["sbk"], rec["fr"], ga.strides, ga.offsets, shift_to, int(m), bound.reshape(-1),
+                    rec["sbk"], rec["fr"], rec["strides"], rec["offsets"], shift_to, int(m), bound.reshape(-1),
                     line.reshape(-1), rec["bstr"], rec["last"], numba.get_num_threads(), best)
         return best
 
