@@ -35,7 +35,7 @@ def main():
     active = op.value_in_G
     V = np.where(active, rng.uniform(0, 500, grid.size * nW), 0.0)
     out, ref = np.empty_like(V), np.empty_like(V)
-    gain = GainState.unit(V.size)
+    gain = GainState.unit()
     fast, reference = get_backend("numba"), get_backend("numpy")
 
     def compiled():

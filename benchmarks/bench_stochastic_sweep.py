@@ -37,7 +37,7 @@ def main():
         V = np.where(np.repeat(op.in_G, nW), rng.uniform(0, 100, grid.size * nW), 0.0)
         active = np.repeat(op.in_G, nW)
         out = np.empty_like(V)
-        gain = GainState.unit(V.size)
+        gain = GainState.unit()
         fast, reference = get_backend("numba"), get_backend("numpy")
         ref = np.empty_like(V)
 

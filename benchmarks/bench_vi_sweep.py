@@ -41,7 +41,7 @@ def main():
     rng = np.random.default_rng(0)
     V = np.where(op.in_G, 1.0 + rng.random(S), 0.0)
     V2 = V.copy()
-    gain = GainState.unit(S)
+    gain = GainState.unit()
     fast = get_backend("numba")
     active = op.in_G.copy()
 

@@ -31,7 +31,8 @@ def _assert_rounding_below(got, plain, d, levels=1):
     bad = plain - got > tol
     assert not bad.any(), f"{int(bad.sum())} maxima lower by up to {float(np.max(plain - got)):.3g}"
 BACKENDS = [b for b in kernels.available_backends() if b != "numpy"]
-RULES = [GainRule(1.0), GainRule(1.3), GainRule(0.8, 0.05, bounds=(0.5, 1.6)), GainRule(1.1, 0.02, 0.9)]
+RULES = [GainRule(1.0), GainRule(1.3), GainRule(0.8, 0.05, bounds=(0.5, 1.6)), GainRule(1.1, 0.02, 0.9), "per-state"]
+RULE_IDS = ["k1", "k1.3", "adaptive", "damped", "k-per-state"]
 
 
 def _problem(rng, yield_kind):
@@ -51,8 +52,12 @@ def _grid():
 
 
 def _state(rng, rule, size):
-    gain = rule.state(size)
-    gain.K[:] = rule.k0 + 0.1 * rng.standard_normal(size)
+    """Random gains of ``rule``'s shape: one for all states under a constant rule (as GainRule.state makes them),
+    one per state under the adaptive rules; ``"per-state"``: a constant rule with a gain per state."""
+    gain = GainRule(1.0).state(size) if rule == "per-state" else rule.state(size)
+    if rule == "per-state":
+        gain.K = np.ones(size)
+    gain.K[:] = (1.0 if rule == "per-state" else rule.k0) + 0.1 * rng.standard_normal(gain.K.size)
     gain.e_prev[:] = rng.standard_normal(gain.e_prev.size)
     return gain
 
@@ -78,7 +83,7 @@ def _compare(a, b):
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("seed", range(2))
 @pytest.mark.parametrize("yield_kind", ["time", "state"])
-@pytest.mark.parametrize("rule", RULES, ids=["k1", "k1.3", "adaptive", "damped"])
+@pytest.mark.parametrize("rule", RULES, ids=RULE_IDS)
 @pytest.mark.parametrize("sweep", ["jacobi", "inplace"])
 def test_deterministic_sweep_matches_reference(backend, seed, yield_kind, rule, sweep):
     rng = np.random.default_rng(seed)
@@ -178,7 +183,7 @@ def _stochastic(rng, modes):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("modes", [False, True], ids=["stochastic", "hybrid"])
-@pytest.mark.parametrize("rule", RULES, ids=["k1", "k1.3", "adaptive", "damped"])
+@pytest.mark.parametrize("rule", RULES, ids=RULE_IDS)
 @pytest.mark.parametrize("sweep", ["jacobi", "inplace"])
 def test_stochastic_sweep_matches_reference(backend, modes, rule, sweep):
     rng = np.random.default_rng(5 + modes)
@@ -733,3 +738,19 @@ def test_shared_successors_compiled_as_by_the_numpy_step():
     for be in (get_backend("numba"), REF):
         with pytest.raises(ValueError, match="between the levels of state 4"):
             SharedSuccessors(half, grid, 4, np.zeros(2), U_switch, settings, be)
+
+
+@pytest.mark.parametrize("backend", [*BACKENDS, "numpy"])
+def test_gains_the_kernels_would_index_past_their_end_are_refused(backend):
+    rng = np.random.default_rng(5)
+    p, g = _problem(rng, "time"), _grid()
+    op = StencilOperator(p, g)
+    V = np.where(op.in_G, 1.0, 0.0)
+    adaptive = kernels.GainState(np.ones(1), np.zeros(1), kernels.GAIN_ADAPTIVE, 0.05)
+    with pytest.raises(ValueError, match="gain.K has 1 entries; expected 35 \\(one per state\\)$"):
+        op.sweep(get_backend(backend), V, V.copy(), op.in_G, adaptive)
+    with pytest.raises(ValueError, match="or 1 \\(a uniform constant gain\\)"):
+        op.sweep(get_backend(backend), V, V.copy(), op.in_G, kernels.GainState(np.ones(3), np.zeros(1)))
+    damped = kernels.GainState(np.ones(g.size), np.zeros(1), kernels.GAIN_DAMPED, 0.05, 0.9)
+    with pytest.raises(ValueError, match="e_prev has 1 entries"):
+        op.sweep(get_backend(backend), V, V.copy(), op.in_G, damped)

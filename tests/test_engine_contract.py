@@ -77,7 +77,7 @@ def test_damaged_or_foreign_checkpoints_are_refused(damage, drift, drift_grid, t
     if damage == "shape":
         z["a_V"] = z["a_V"][:-1]
     elif damage == "nan":
-        z["a_K"][2] = np.nan
+        z["a_K"][-1] = np.nan
     elif damage == "dtype":
         z["a_V"] = z["a_V"].astype(np.float32)
     elif damage == "errs":

@@ -37,7 +37,9 @@ class GainRule:
     def state(self, size: int) -> GainState:
         """Fresh per-state gains for ``size`` states (the kernels update them in place)."""
         kmin, kmax = (-np.inf, np.inf) if self.bounds is None else self.bounds
-        return GainState(np.full(size, float(self.k0)), np.zeros(size if self.mode == GAIN_DAMPED else 1),
+        # a constant gain is one number for every state; the adaptive rules keep one per state
+        return GainState(np.full(size if self.adaptive else 1, float(self.k0)),
+                         np.zeros(size if self.mode == GAIN_DAMPED else 1),
                          self.mode, float(self.delta), float(1.0 if self.zeta is None else self.zeta),
                          float(kmin), float(kmax))
 

@@ -35,7 +35,7 @@ def stochastic_backward_induction(problem_at: Callable[[int], StochasticProblem]
         if "values" not in store:
             store["values"] = np.zeros((int(horizon) + 1, active.size))
         values = store["values"]
-        op.sweep(kern, values[t + 1], values[t], active, GainState.unit(active.size))
+        op.sweep(kern, values[t + 1], values[t], active, GainState.unit())
         values[t][~active] = 0.0
 
     status, message, n = backward_layers(horizon, backup_layer, RunOptions(progress=progress), "backward layers")

@@ -76,6 +76,9 @@ class GainState:
     - ``GAIN_ADAPTIVE``: V += k e, then k = clip(k + delta e, kmin, kmax) ((2.37), (4.48));
     - ``GAIN_DAMPED``: first k = k + delta e where e_prev e >= 0 and k = zeta k where e_prev e < 0 (clipped), then
       V += k e ((4.49); e_prev is the error of the state's previous sweep, 0 before the first).
+
+    ``K`` holds one gain per state, or, under ``GAIN_CONSTANT`` only, one gain for every state (a uniform gain reads
+    no per-state array: 8 bytes a state less per sweep, and no array of the grid's size at all).
     """
 
     K: np.ndarray
@@ -91,9 +94,18 @@ class GainState:
         self.kmin, self.kmax = float(self.kmin), float(self.kmax)
 
     @classmethod
-    def unit(cls, size: int) -> "GainState":
+    def unit(cls) -> "GainState":
         """k = 1 everywhere: the conventional iteration, and the Bellman backup."""
-        return cls(np.ones(size), np.zeros(1))
+        return cls(np.ones(1), np.zeros(1))
+
+    def require(self, size: int) -> None:
+        """Refuse gains that the kernels would index past their end: the adaptive and damped rules update one gain
+        (and one e_prev) per state."""
+        if self.K.shape[0] not in (1, size) or (self.mode != GAIN_CONSTANT and self.K.shape[0] != size):
+            raise ValueError(f"gain.K has {self.K.shape[0]} entries; expected {size} (one per state)"
+                             + (" or 1 (a uniform constant gain)" if self.mode == GAIN_CONSTANT else ""))
+        if self.mode == GAIN_DAMPED and self.e_prev.shape[0] != size:
+            raise ValueError(f"gain.e_prev has {self.e_prev.shape[0]} entries; the damped rule needs {size}")
 
 
 @dataclass(frozen=True)

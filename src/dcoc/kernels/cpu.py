@@ -41,7 +41,7 @@ def gain_update(V_read, V_write, sv, best, K, e_prev, mode, delta, zeta, kmin, k
     """The update of one state under the gain rule of :class:`dcoc.kernels.common.GainState`; returns (e, k e)."""
     v = V_read[sv]
     e = best - v
-    k = K[sv]
+    k = K[sv] if K.shape[0] > 1 else K[0]  # one gain for all states (a uniform constant gain) or one per state
     if mode == 2:  # GAIN_DAMPED, (4.49)
         if e_prev[sv] * e >= 0.0:
             k = k + delta * e
@@ -181,6 +181,7 @@ def sweep(V_read, V_write, s0, block, active, gain: GainState, nchunks: int = 8)
     ``block`` has ``base``, ``frac``, ``offsets``, ``gy`` (None when g is constant ``gconst``). Jacobi when
     ``V_write is not V_read``, in place (Gauss-Seidel, lexicographic order) when it is. Returns
     (max |e_n| over active states, the signed Delta V of (2.68))."""
+    gain.require(V_read.shape[0])
     gy, use_gy, gconst = _yield_args(block.gy, block.gconst)
     parallel, serial, _ = _sweep_kernels(block.frac.shape[2], gain.mode, _pattern(block))
     g = (gain.K, gain.e_prev, gain.delta, gain.zeta, gain.kmin, gain.kmax)  # the rule itself is compiled in

@@ -49,7 +49,7 @@ def _apply_gain(V_read, V_write, idx, best, gain: GainState):
     """The gain rule at the states ``idx`` (vectorized); returns (e, k e)."""
     v = V_read[idx]
     e = best - v
-    k = gain.K[idx]
+    k = gain.K[idx] if gain.K.size > 1 else np.full(len(idx), gain.K[0])
     if gain.mode == GAIN_DAMPED:
         k = np.where(gain.e_prev[idx] * e >= 0.0, k + gain.delta * e, gain.zeta * k)
         k = np.clip(k, gain.kmin, gain.kmax)
@@ -129,6 +129,7 @@ class ReferenceBackend:
         return q.max(axis=1)
 
     def sweep(self, V_read, V_write, s0, block, active, gain: GainState, nchunks: int = 8):
+        gain.require(V_read.size)
         S = len(block)
         mats = stencil_csr(block, V_read.size)
         rows = np.nonzero(active[s0:s0 + S])[0]
@@ -177,6 +178,7 @@ class ReferenceBackend:
         return q.max(axis=1)
 
     def stochastic_sweep(self, V_read, V_write, op, active, gain: GainState):
+        gain.require(V_read.size)
         nW = op.table.shape[1]
         flat = np.nonzero(active)[0]
         if V_write is not V_read:

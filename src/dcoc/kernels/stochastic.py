@@ -73,6 +73,7 @@ def stochastic_sweep(V_read, V_write, op, active, gain: GainState):
     the sign test, k_{n+1} = k_n + delta e_{n+1}. With it the stochastic pendulum needs 489 in-place sweeps at
     delta = 0.00375, zeta = 0.95 (the dissertation's 488 counts the sweep that passes the test out); the literal
     k_n + delta e_n, applied before or after the update, takes 515 or 535."""
+    gain.require(V_read.shape[0])
     use_gy = op.gy is not None
     # Jacobi sweeps read V of the last sweep only, so the expectation over w' is taken once per grid node and row
     # (a matrix product) and interpolated after: linear interpolation commutes with the expectation. It pays where
