@@ -124,6 +124,22 @@ def test_layered_pass_equals_global_sweeps():
         layered_value_iteration(p, g, 0)
 
 
+def test_layered_pass_through_a_file_when_the_reordered_values_do_not_fit(monkeypatch):
+    """With too little memory for the reordered copy beside the time-first values, the layer pass returns them
+    memory-mapped from a temporary file: the same values bit for bit, and a solution that evaluates as usual."""
+    import dcoc.dp.layered as layered
+
+    p, g = _timed_budget_problem()
+    plain = layered.layered_value_iteration(p, g, 2, eps=1e-6)
+    monkeypatch.setattr(layered, "available_memory", lambda total=False: 1)
+    mapped = layered.layered_value_iteration(p, g, 2, eps=1e-6)
+    assert isinstance(mapped.values, np.memmap) and not isinstance(plain.values, np.memmap)
+    assert mapped.values.tobytes() == plain.values.tobytes()
+    x = g.points()[::7]
+    np.testing.assert_array_equal(mapped.value_function()(x), plain.value_function()(x))
+    assert plain.values.tobytes() != layered.layered_value_iteration(p, g, 2, eps=1e-1).values.tobytes()
+
+
 def _timed_budget_problem():
     """x = [a, b, t]: a' = a + 0.45 + 0.25 sin(0.7 t) - u, b' = b - 0.4 u, t' = t + 1, u in {0, 1}, G = [0, 4] x
     [0, 3] (t free). Neither the t grid (spacing 2.4) nor the budget levels are aligned with the step, so a

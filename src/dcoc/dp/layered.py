@@ -5,18 +5,24 @@ the later layers already final, and it needs iterating at all only where a succe
 cell (a time grid coarser than the step); on a time grid of one step per layer each layer takes one sweep.
 
 Internally the state is permuted so that time is the first (slowest) grid axis, which makes every layer one
-contiguous block of the successor operator; values are returned in the caller's grid order.
+contiguous block of states; values are returned in the caller's grid order. A layer's successors are computed when
+the pass reaches it and dropped after it, so the pass holds the values and one layer's successor operator, not the
+grid's (geo-ns nominal: 2.2 GB peak against 3.9 GB for the whole operator; the dense grid's would be 104 GB).
 """
 
 from __future__ import annotations
 
+import os
+import tempfile
 import time
 
 import numpy as np
 
 from ..grid import Grid
 from ..kernels import GainState, get_backend
-from ..operator import StencilBlock, StencilOperator
+from ..interpolation import check_beyond_grid
+from ..kernels.common import corner_offsets
+from ..operator import available_memory, stencil_range
 from ..problem import Problem
 from ..result import Status
 from ..validation import check_int
@@ -25,6 +31,8 @@ from .result import VIResult
 from .settings import LayeredSettings, RunOptions, apply_overrides
 
 __all__ = ["layered_value_iteration"]
+
+LAYER_CHUNK = 200_000  # states whose successors are computed at once
 
 
 def _permuted_set(G, perm, inv):
@@ -61,6 +69,29 @@ def _time_first(problem: Problem, grid: Grid, time_axis: int):
     return pproblem, pgrid, inv
 
 
+def _grid_order(held: list, shape, inv) -> np.ndarray:
+    """The values ``held[0]`` (time-first order, ``shape``) in the caller's grid order, taking the array out of
+    ``held``. Where the reordered copy does not fit in memory beside them (geo-ns dense: 2 x 13.9 GB), it is written
+    to a temporary file chunk by chunk and returned memory-mapped, once the time-first array is dropped."""
+    V = held.pop()
+    moved = V.reshape(shape).transpose(inv)
+    if list(inv) == sorted(inv):
+        return V
+    if V.nbytes < 0.8 * available_memory():
+        return np.ascontiguousarray(moved).reshape(-1)
+    fd, path = tempfile.mkstemp(prefix="dcoc-values-", suffix=".npy")
+    os.close(fd)
+    out = np.lib.format.open_memmap(path, mode="w+", dtype=V.dtype, shape=moved.shape)
+    step = max(1, moved.shape[0] // 64)
+    for i in range(0, moved.shape[0], step):
+        out[i:i + step] = moved[i:i + step]
+    out.flush()
+    del V, moved, out
+    values = np.load(path, mmap_mode="r+").reshape(-1)
+    os.unlink(path)  # the mapping keeps the file's pages until the array is released
+    return values
+
+
 def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settings: LayeredSettings | None = None,
                             *, progress: bool = False, callback=None, **overrides) -> VIResult:
     """Conventional VI (k = 1) layer by layer from the last time layer back to the first.
@@ -79,13 +110,15 @@ def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settin
         raise ValueError(f"grid has {grid.ndim} axes but the problem's state has dimension {n}")
     t_start = time.perf_counter()
     pproblem, pgrid, inv = _time_first(problem, grid, int(time_axis))
-    op = StencilOperator(pproblem, pgrid, beyond_grid=settings.beyond_grid)
-    blk = op.block
+    check_beyond_grid(settings.beyond_grid)
+    offsets = corner_offsets(pgrid.strides, pgrid.shape)
     L = pgrid.shape[0]
     size = pgrid.size // L
-    V = np.where(op.in_G, float(settings.initial), 0.0)
-    gain = GainState.unit(pgrid.size)
-    active = op.in_G.copy()
+    # every layer's successors are computed when the pass reaches it and dropped after (one layer's operator in
+    # memory, not the grid's); V of the earlier layers is set to V_0 on G then, as the layer is the first to read it
+    held = [np.zeros(pgrid.size)]  # V, held in a list: the reordering at the end drops it before it copies
+    active = np.zeros(pgrid.size, dtype=np.bool_)
+    gain = GainState.unit()
     errs, dvs, per_layer = [], [], []
     layers = iter(range(L - 1, -1, -1))
     stop = Tolerance(settings.eps, settings.threshold)
@@ -93,10 +126,12 @@ def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settin
     failed: list = []
 
     def layer_step():
+        V = held[0]
         k = next(layers)
         s0, s1 = k * size, (k + 1) * size
-        sub = StencilBlock(blk.base[s0:s1], blk.frac[s0:s1], None if blk.gy is None else blk.gy[s0:s1],
-                           blk.gconst, blk.offsets)
+        in_g, sub = stencil_range(pproblem, pgrid, s0, s1, None, offsets, LAYER_CHUNK, settings.beyond_grid)
+        active[s0:s1] = in_g
+        V[s0:s1] = np.where(in_g, float(settings.initial), 0.0)
         inner = Monitor(quiet, settings.max_iter, 0, "")
         status, msg, m = iterate(lambda: backend.sweep(V, V, s0, sub, active, gain), stop, n0=0,
                                  max_iter=settings.max_iter, monitor=inner)
@@ -121,7 +156,7 @@ def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settin
     elif status == Status.CONVERGED:
         message = f"every layer reached max |e| <= {settings.eps:g}; {sum(per_layer)} layer sweeps"
     per_layer = per_layer[::-1]
-    values = V.reshape(pgrid.shape).transpose(inv).reshape(-1)
+    values = _grid_order(held, pgrid.shape, inv)
     info = {"solver": "layered_value_iteration", "time_axis": int(time_axis), "sweeps_per_layer": per_layer,
             "equivalent_global_sweeps": round(sum(per_layer) / L, 2), "grid_shape": list(grid.shape),
             "problem": problem.name}
