@@ -207,6 +207,15 @@ class Study:
         return MappingProxyType(cfg)
 
 
+def peak_memory_gb() -> float | None:
+    """The process's peak resident memory so far in GB (None where the platform does not report it)."""
+    try:
+        import resource
+    except ImportError:  # pragma: no cover - not POSIX
+        return None
+    return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 1e9, 2)  # ru_maxrss: KiB on Linux
+
+
 def _kind(value) -> str:
     """The JSON kind of a setting: overrides keep it (a number may stand for a number, a list for a list)."""
     if isinstance(value, bool):
@@ -287,7 +296,7 @@ def redraw(out: str | os.PathLike, log: Callable[[str], None] = print, fmt: str 
 # machine to machine. Seconds and milliseconds that are results are not: exit times, periods, values, survival
 # times, a Delta v in m/s, a velocity, a sampling period
 TIMING_KEYS = (r"^(?!.*(exit|period|value|survival|dv_ms|_m_per_s|dt_mpc))"
-               r".*(tcomp|_s$|_s_|solve_s|_ms|wall|build_s|fallbacks|_seconds)")
+               r".*(tcomp|_s$|_s_|solve_s|_ms|wall|build_s|fallbacks|_seconds|peak_memory)")
 
 
 def compare_runs(a: str | os.PathLike, b: str | os.PathLike, ignore: str = TIMING_KEYS) -> dict:

@@ -11,7 +11,7 @@ from ..dp.layered import layered_value_iteration
 from ..grid import Grid, gd
 from ..models.geo_ns import DT, STEPS, X0, GeoNSModel, geo_ns_grid
 from ..models.geo_perturbations import perturbations
-from ._base import Study, StudyRun, register
+from ._base import Study, StudyRun, peak_memory_gb, register
 
 REFERENCE = {"exit_bt_nominal_steps": 116650, "exit_vi_nominal_steps": 90967, "exit_bt_nominal_days": 13.5,
              "exit_vi_nominal_days": 10.53, "delta_v_bt_nominal": 0.97, "delta_v_vi_nominal": 1.173,
@@ -58,11 +58,13 @@ def run(ctx: StudyRun) -> None:
                         horizon_steps=model.horizon, i_th=30, epoch_utc="2015-09-03 05:00:00",
                         ephemeris="astropy builtin", interpolation="linear")
     _perturbation_orders(ctx)
-    results = {"bt": base_trajectory_vi(problem, grid, stage_axis=2, clock_axis=3, i_th=30,
-                                        max_steps=2 * model.horizon // STEPS, **ctx.solve_options("values_bt")),
-               "vi": layered_value_iteration(problem, grid, 3, eps=1e-3)}
+    # each solve is evaluated and dropped before the next starts: on the dense grid each holds 13.9 GB of values
+    solves = {"bt": lambda: base_trajectory_vi(problem, grid, stage_axis=2, clock_axis=3, i_th=30,
+                                               max_steps=2 * model.horizon // STEPS, **ctx.solve_options("values_bt")),
+              "vi": lambda: layered_value_iteration(problem, grid, 3, eps=1e-3, progress=ctx.progress)}
     runs = {}
-    for name, r in results.items():
+    for name, solve in solves.items():
+        r = solve()
         states, controls, tau, why = closed_loop(model, r.policy(), X0)
         v0 = float(r.value_function()(X0))
         steps = tau if tau is not None else len(controls)
@@ -80,15 +82,18 @@ def run(ctx: StudyRun) -> None:
             ctx.note(f"{name}: fuel used up before the grid's horizon ({model.horizon} steps), coasted with u = 0 "
                      f"to the exit at step {tau}")
         ctx.metric(f"exit_{name}_within_horizon", tau is not None and tau <= model.horizon)
-        runs[name] = (states, controls, r)
-    ctx.metric("equivalent_global_sweeps_vi_nominal", results["vi"].info["equivalent_global_sweeps"])
+        if name == "vi":
+            ctx.metric("equivalent_global_sweeps_vi_nominal", r.info["equivalent_global_sweeps"])
+        runs[LABELS[name]] = _figure_run(states, controls, r)
+        del r
+    ctx.metric("peak_memory_gb_solves", peak_memory_gb())
     _paths_agree(ctx, model, problem, cfg["reduced_grid"])
-    ctx.note("dense grid 251 x 251 x 11 x 2500 not run: its 1.73e9 states need 13.9 GB for the values alone and "
-             "104 GB for the conventional VI's successor operator (24 GB here); the matrix-free base-trajectory "
-             "pass would fit but needs about 56 times the nominal grid's time")
+    if cfg["grid"] == "dense":
+        ctx.note("dense grid: the keys named _nominal hold the dense grid's numbers (settings.grid)")
     if ctx.quick:
         ctx.note("quick mode: an 11 x 11 x 11 x 40 grid replaces the nominal one (keys filled, numbers not comparable)")
-    _figures(ctx, model, runs)
+    ctx.figure("figure_2_12", draw_figure_2_12, runs=runs)
+    ctx.figure("figure_2_13", draw_figure_2_13, runs=runs)
 
 
 def _perturbation_orders(ctx):
@@ -126,18 +131,15 @@ def _paths_agree(ctx, model, problem, shape):
                float(f"{np.max(np.abs(lay.values - glob.values)):.3g}"))
 
 
-def _figures(ctx, model, runs):
-    """Figures 2.12-2.13 from the runs sampled at the decision instants (every STEPS steps of DT): the controls are
-    held between them, so they are kept exactly; the states are drawn at that sampling."""
-    labels = {"bt": "base-trajectory VI", "vi": "conventional VI"}
-    data = {}
-    for name, (states, controls, r) in runs.items():
-        k = np.arange(0, len(states), STEPS)
-        data[labels[name]] = {"days": k * DT / DAY, "states": states[k, :3], "values": r.value_function()(states[k]),
-                              "control_days": np.arange(0, len(controls), STEPS) * DT / DAY,
-                              "controls": controls[::STEPS] * 1e6}
-    ctx.figure("figure_2_12", draw_figure_2_12, runs=data)
-    ctx.figure("figure_2_13", draw_figure_2_13, runs=data)
+LABELS = {"bt": "base-trajectory VI", "vi": "conventional VI"}
+
+
+def _figure_run(states, controls, r) -> dict:
+    """What Figures 2.12-2.13 draw of a run, sampled at the decision instants (every STEPS steps of DT): the controls
+    are held between them, so they are kept exactly; the states and the values along the run at that sampling."""
+    k = np.arange(0, len(states), STEPS)
+    return {"days": k * DT / DAY, "states": states[k, :3], "values": r.value_function()(states[k]),
+            "control_days": np.arange(0, len(controls), STEPS) * DT / DAY, "controls": controls[::STEPS] * 1e6}
 
 
 def draw_figure_2_12(d):
