@@ -16,7 +16,10 @@ from ._base import Study, StudyRun, peak_memory_gb, register
 REFERENCE = {"exit_bt_nominal_steps": 116650, "exit_vi_nominal_steps": 90967, "exit_bt_nominal_days": 13.5,
              "exit_vi_nominal_days": 10.53, "delta_v_bt_nominal": 0.97, "delta_v_vi_nominal": 1.173,
              "tcomp_s_bt_nominal": 1871, "tcomp_s_vi_nominal": 959, "iterations_bt_nominal": 11,
-             "iterations_vi_nominal": 1920}
+             "iterations_vi_nominal": 1920,
+             # Table 2.7's dense grid 251 x 251 x 11 x 2500 (dcoc run geo-ns --set grid=dense)
+             "exit_bt_dense_steps": 116596, "exit_vi_dense_steps": 112356, "delta_v_bt_dense": 0.996,
+             "delta_v_vi_dense": 0.887, "tcomp_s_bt_dense": 67530, "tcomp_s_vi_dense": 64739}
 DAY = 86400.0
 
 
@@ -45,22 +48,35 @@ def closed_loop(model: GeoNSModel, policy, x0):
             return np.array(states), np.array(controls), t + k, "exit"
     return np.array(states), np.array(controls), None, "inside G at the end of the coast"
 
-MODES = {"full": {"grid": "nominal", "reduced_grid": [15, 15, 11, 60]},
-         "quick": {"grid": [11, 11, 11, 40], "reduced_grid": [7, 7, 11, 20]}}
+MODES = {"full": {"grids": {"nominal": "nominal", "dense": "dense"}, "reduced_grid": [15, 15, 11, 60]},
+         "quick": {"grids": {"nominal": [11, 11, 11, 40], "dense": [15, 15, 11, 60]}, "reduced_grid": [7, 7, 11, 20]}}
 
 
 def run(ctx: StudyRun) -> None:
     cfg = ctx.config
     model = GeoNSModel(coast_steps=60_000)
     problem = model.problem()
-    grid = geo_ns_grid(cfg["grid"]) if isinstance(cfg["grid"], str) else _grid(model, cfg["grid"])
-    ctx.settings.update(x0=X0.tolist(), grid=list(grid.shape), dt_s=DT, decision_steps=STEPS, eps=1e-3,
-                        horizon_steps=model.horizon, i_th=30, epoch_utc="2015-09-03 05:00:00",
-                        ephemeris="astropy builtin", interpolation="linear")
+    ctx.settings.update(x0=X0.tolist(), dt_s=DT, decision_steps=STEPS, eps=1e-3, horizon_steps=model.horizon,
+                        i_th=30, epoch_utc="2015-09-03 05:00:00", ephemeris="astropy builtin",
+                        interpolation="linear")
     _perturbation_orders(ctx)
-    # each solve is evaluated and dropped before the next starts: on the dense grid each holds 13.9 GB of values
+    for tag in ("nominal", "dense"):  # Table 2.7's two grids, each a part (--set 'parts=["nominal"]')
+        spec = cfg["grids"][tag]
+        grid = geo_ns_grid(spec) if isinstance(spec, str) else _grid(model, spec)
+        ctx.part(tag, _table_2_7_grid, ctx, model, problem, grid, tag)
+    _paths_agree(ctx, model, problem, cfg["reduced_grid"])
+    if ctx.quick:
+        ctx.note("quick mode: 11 x 11 x 11 x 40 and 15 x 15 x 11 x 60 grids replace the nominal and dense ones (keys "
+                 "filled, numbers not comparable)")
+
+
+def _table_2_7_grid(ctx: StudyRun, model: GeoNSModel, problem, grid: Grid, tag: str) -> None:
+    """Both solvers on one of Table 2.7's grids, each evaluated by its closed loop and dropped before the next
+    starts (on the dense grid each holds 13.9 GB of values); Figures 2.12-2.13 from the nominal grid's runs."""
+    ctx.settings[f"grid_{tag}"] = list(grid.shape)
     solves = {"bt": lambda: base_trajectory_vi(problem, grid, stage_axis=2, clock_axis=3, i_th=30,
-                                               max_steps=2 * model.horizon // STEPS, **ctx.solve_options("values_bt")),
+                                               max_steps=2 * model.horizon // STEPS,
+                                               **ctx.solve_options(f"values_bt_{tag}")),
               "vi": lambda: layered_value_iteration(problem, grid, 3, eps=1e-3, progress=ctx.progress)}
     runs = {}
     for name, solve in solves.items():
@@ -68,32 +84,28 @@ def run(ctx: StudyRun) -> None:
         states, controls, tau, why = closed_loop(model, r.policy(), X0)
         v0 = float(r.value_function()(X0))
         steps = tau if tau is not None else len(controls)
-        ctx.metric(f"exit_{name}_nominal_steps", tau)
-        ctx.metric(f"exit_{name}_nominal_days", None if tau is None else round(tau * DT / DAY, 2))
-        ctx.metric(f"delta_v_{name}_nominal", round(v0 / (steps / STEPS), 3))
-        ctx.metric(f"tcomp_s_{name}_nominal", round(r.wall_time, 1))
+        ctx.metric(f"exit_{name}_{tag}_steps", tau)
+        ctx.metric(f"exit_{name}_{tag}_days", None if tau is None else round(tau * DT / DAY, 2))
+        ctx.metric(f"delta_v_{name}_{tag}", round(v0 / (steps / STEPS), 3))
+        ctx.metric(f"tcomp_s_{name}_{tag}", round(r.wall_time, 1))
         # the base-trajectory pass counts one exact pass a fuel level (taken by the nodes of t, r.iterations)
-        ctx.metric(f"iterations_{name}_nominal", r.info.get("level_passes", r.iterations))
-        ctx.metric(f"status_{name}_nominal", r.status)
-        ctx.metric(f"fuel_used_{name}", round(float(X0[2] - states[-1, 2]), 3))
+        ctx.metric(f"iterations_{name}_{tag}", r.info.get("level_passes", r.iterations))
+        ctx.metric(f"status_{name}_{tag}", r.status)
+        ctx.metric(f"fuel_used_{name}_{tag}", round(float(X0[2] - states[-1, 2]), 3))
         if tau is None:
-            ctx.note(f"{name}: censored after {len(controls)} steps ({why})")
+            ctx.note(f"{tag} grid, {name}: censored after {len(controls)} steps ({why})")
         elif tau > model.horizon:
-            ctx.note(f"{name}: fuel used up before the grid's horizon ({model.horizon} steps), coasted with u = 0 "
-                     f"to the exit at step {tau}")
-        ctx.metric(f"exit_{name}_within_horizon", tau is not None and tau <= model.horizon)
+            ctx.note(f"{tag} grid, {name}: fuel used up before the grid's horizon ({model.horizon} steps), coasted "
+                     f"with u = 0 to the exit at step {tau}")
+        ctx.metric(f"exit_{name}_{tag}_within_horizon", tau is not None and tau <= model.horizon)
         if name == "vi":
-            ctx.metric("equivalent_global_sweeps_vi_nominal", r.info["equivalent_global_sweeps"])
+            ctx.metric(f"equivalent_global_sweeps_vi_{tag}", r.info["equivalent_global_sweeps"])
         runs[LABELS[name]] = _figure_run(states, controls, r)
         del r
-    ctx.metric("peak_memory_gb_solves", peak_memory_gb())
-    _paths_agree(ctx, model, problem, cfg["reduced_grid"])
-    if cfg["grid"] == "dense":
-        ctx.note("dense grid: the keys named _nominal hold the dense grid's numbers (settings.grid)")
-    if ctx.quick:
-        ctx.note("quick mode: an 11 x 11 x 11 x 40 grid replaces the nominal one (keys filled, numbers not comparable)")
-    ctx.figure("figure_2_12", draw_figure_2_12, runs=runs)
-    ctx.figure("figure_2_13", draw_figure_2_13, runs=runs)
+    ctx.metric(f"peak_memory_gb_{tag}", peak_memory_gb())
+    if tag == "nominal":
+        ctx.figure("figure_2_12", draw_figure_2_12, runs=runs)
+        ctx.figure("figure_2_13", draw_figure_2_13, runs=runs)
 
 
 def _perturbation_orders(ctx):
@@ -176,4 +188,4 @@ def draw_figure_2_13(d):
 
 
 register(Study("geo-ns", "2.6.3.2", "N-S GEO station keeping: base-trajectory VI against conventional VI",
-               REFERENCE, run, MODES))
+               REFERENCE, run, MODES, parts=("nominal", "dense")))
