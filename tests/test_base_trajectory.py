@@ -140,6 +140,21 @@ def test_layered_pass_through_a_file_when_the_reordered_values_do_not_fit(monkey
     assert plain.values.tobytes() != layered.layered_value_iteration(p, g, 2, eps=1e-1).values.tobytes()
 
 
+def test_the_layer_pass_never_builds_the_whole_grids_points(monkeypatch):
+    """A grid of 1.73e9 states (geo-ns dense) has 55 GB of points: the pass takes them layer by layer."""
+    import dcoc.dp.layered as layered
+    from dcoc.grid import Grid as GridClass
+
+    p, g = _timed_budget_problem()
+    plain = layered.layered_value_iteration(p, g, 2, eps=1e-6)
+
+    def refuse(self):
+        raise AssertionError("Grid.points() called")
+
+    monkeypatch.setattr(GridClass, "points", refuse)
+    assert layered.layered_value_iteration(p, g, 2, eps=1e-6).values.tobytes() == plain.values.tobytes()
+
+
 def _timed_budget_problem():
     """x = [a, b, t]: a' = a + 0.45 + 0.25 sin(0.7 t) - u, b' = b - 0.4 u, t' = t + 1, u in {0, 1}, G = [0, 4] x
     [0, 3] (t free). Neither the t grid (spacing 2.4) nor the budget levels are aligned with the step, so a

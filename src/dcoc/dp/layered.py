@@ -61,7 +61,7 @@ def _time_first(problem: Problem, grid: Grid, time_axis: int):
     Gp = _permuted_set(problem.G, perm, inv)
     pproblem = Problem(fp, Gp, problem.U, problem._yield if problem._yield is not None else problem.constant_yield,
                        name=f"{problem.name} (time first)")
-    probe = pgrid.points()[:: max(1, pgrid.size // 1000)]
+    probe = pgrid.points_at(np.arange(0, pgrid.size, max(1, pgrid.size // 1000)))  # not the whole grid's points
     rises = [np.asarray(fp(probe, np.broadcast_to(u, (len(probe), problem.p))))[:, 0] > probe[:, 0]
              for u in problem.U.points]
     if not np.all(rises):
