@@ -9,10 +9,11 @@ conventional 959 s.
 The nominal grid's base-trajectory solve takes about 1.5 minutes by the clock's nodes on 2 idle cores (95 s on the
 machine of 2026-12-24) and 3 minutes level by level (181 s: 16-19 s a level; 256 s before ties with the bound were
 skipped, when levels 9-10, whose values saturate at the horizon, took 43-54 s); the layer pass holds one time
-layer's operator at a time (peak 2.2 GB with the values; 3.9 GB when it held the whole grid's); its global sweeps
-(about 2000 of 31 M states) are not run, only the reduced grid's. ``--levels`` runs only the base-trajectory solve as ``dcoc run geo-ns`` calls it (the coast past
-the horizon, i_th = 30, max_steps, by the nodes of t), then level by level, printing the wall time of every fuel
-level (level 0 has no switching and includes the compilation), the ratio and whether the values agree.
+layer's operator at a time (peak 0.78 GB; 4.0 GB when it held the whole grid's); its global sweeps
+(about 2000 of 31 M states) are not run, only the reduced grid's. ``--levels`` runs only the base-trajectory solve
+as ``dcoc run geo-ns`` calls it (the coast past the horizon, i_th = 30, max_steps, by the nodes of t), then level by
+level, printing the wall time of every fuel level (level 0 has no switching and includes the compilation), the
+ratio and whether the values agree.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ cell (a time grid coarser than the step); on a time grid of one step per layer e
 Internally the state is permuted so that time is the first (slowest) grid axis, which makes every layer one
 contiguous block of states; values are returned in the caller's grid order. A layer's successors are computed when
 the pass reaches it and dropped after it, so the pass holds the values and one layer's successor operator, not the
-grid's (geo-ns nominal: 2.2 GB peak against 3.9 GB for the whole operator; the dense grid's would be 104 GB).
+grid's (geo-ns nominal: a peak of 0.78 GB against 4.0 GB with the whole operator; the dense grid's would be 104 GB).
 """
 
 from __future__ import annotations
