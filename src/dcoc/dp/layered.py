@@ -20,7 +20,6 @@ import numpy as np
 
 from ..grid import Grid
 from ..kernels import GainState, get_backend
-from ..interpolation import check_beyond_grid
 from ..kernels.common import corner_offsets
 from ..operator import available_memory, stencil_range
 from ..problem import Problem
@@ -74,9 +73,9 @@ def _grid_order(held: list, shape, inv) -> np.ndarray:
     ``held``. Where the reordered copy does not fit in memory beside them (geo-ns dense: 2 x 13.9 GB), it is written
     to a temporary file chunk by chunk and returned memory-mapped, once the time-first array is dropped."""
     V = held.pop()
-    moved = V.reshape(shape).transpose(inv)
-    if list(inv) == sorted(inv):
+    if np.array_equal(inv, np.arange(len(inv))):  # time is the caller's first axis already
         return V
+    moved = V.reshape(shape).transpose(inv)
     if V.nbytes < 0.8 * available_memory():
         return np.ascontiguousarray(moved).reshape(-1)
     fd, path = tempfile.mkstemp(prefix="dcoc-values-", suffix=".npy")
@@ -110,7 +109,6 @@ def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settin
         raise ValueError(f"grid has {grid.ndim} axes but the problem's state has dimension {n}")
     t_start = time.perf_counter()
     pproblem, pgrid, inv = _time_first(problem, grid, int(time_axis))
-    check_beyond_grid(settings.beyond_grid)
     offsets = corner_offsets(pgrid.strides, pgrid.shape)
     L = pgrid.shape[0]
     size = pgrid.size // L

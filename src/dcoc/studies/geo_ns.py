@@ -17,7 +17,7 @@ REFERENCE = {"exit_bt_nominal_steps": 116650, "exit_vi_nominal_steps": 90967, "e
              "exit_vi_nominal_days": 10.53, "delta_v_bt_nominal": 0.97, "delta_v_vi_nominal": 1.173,
              "tcomp_s_bt_nominal": 1871, "tcomp_s_vi_nominal": 959, "iterations_bt_nominal": 11,
              "iterations_vi_nominal": 1920,
-             # Table 2.7's dense grid 251 x 251 x 11 x 2500 (dcoc run geo-ns --set grid=dense)
+             # Table 2.7's dense grid 251 x 251 x 11 x 2500 (the part dense: dcoc run geo-ns --set 'parts=["dense"]')
              "exit_bt_dense_steps": 116596, "exit_vi_dense_steps": 112356, "delta_v_bt_dense": 0.996,
              "delta_v_vi_dense": 0.887, "tcomp_s_bt_dense": 67530, "tcomp_s_vi_dense": 64739}
 DAY = 86400.0
