@@ -47,9 +47,9 @@ def test_the_clocked_pass_gives_the_level_by_level_values(nodes, values):
 
 
 def test_an_interrupted_clocked_pass_resumes(tmp_path):
-    """Interrupted after 5 clock nodes, resumed from its checkpoint (the values memory-mapped beside it, the bounds
-    of the nodes already final rebuilt): the uninterrupted values bit for bit, the resumed run doing the nodes
-    left only."""
+    """Interrupted after 5 clock nodes, resumed from its checkpoint (the final nodes' values in the clock-major file
+    beside it, the bounds of the nodes already final rebuilt): the uninterrupted values bit for bit, the resumed
+    run doing the nodes left only."""
     p, g = _geo()
     kw = dict(stage_axis=2, clock_axis=3, max_steps=400)
     whole = base_trajectory_vi(p, g, **kw)
@@ -68,6 +68,40 @@ def test_an_interrupted_clocked_pass_resumes(tmp_path):
     np.testing.assert_array_equal(np.asarray(rest.values), np.asarray(whole.values))
     with pytest.raises(ValueError, match="other settings"):  # a level-by-level checkpoint counts levels, not nodes
         base_trajectory_vi(p, g, checkpoint=ck, resume=True, stage_axis=2, max_steps=400)
+
+
+def test_the_clocked_checkpoint_keeps_the_final_nodes_clock_major(tmp_path):
+    """The values stay in memory (a node's values lie one in every nt: written through a mapped file, each node
+    would touch all its pages); at each checkpoint the nodes final since the last are copied into
+    CHECKPOINT.nodes.npy, row i = node i. After 5 nodes the file holds exactly those nodes' values of the whole
+    solve, and the rows not final are zero; a damaged or missing file is refused by name."""
+    p, g = _geo()
+    kw = dict(stage_axis=2, clock_axis=3, max_steps=400)
+    whole = np.asarray(base_trajectory_vi(p, g, **kw).values).reshape(g.shape)
+    ck = tmp_path / "clock.npz"
+
+    def stop_at_5(n, e):
+        if n == 5:
+            raise KeyboardInterrupt
+
+    cut = base_trajectory_vi(p, g, checkpoint=ck, checkpoint_every=0.0, callback=stop_at_5, **kw)
+    assert not isinstance(cut.values, np.memmap)
+    rows = np.load(f"{ck}.nodes.npy")
+    nt = g.shape[3]
+    assert rows.shape == (nt, g.size // nt)
+    np.testing.assert_array_equal(rows[nt - 5:], np.moveaxis(whole, 3, 0)[nt - 5:].reshape(5, -1))
+    assert np.abs(rows[nt - 5:]).max() > 10 and not rows[: nt - 5].any()
+    bad = rows.copy()
+    bad[nt - 2, 3] = np.nan
+    np.save(f"{ck}.nodes.npy", bad)
+    with pytest.raises(ValueError, match=r"nodes.npy holds NaN or inf \(node 11\)"):
+        base_trajectory_vi(p, g, checkpoint=ck, resume=True, **kw)
+    np.save(f"{ck}.nodes.npy", rows[:, :-1])
+    with pytest.raises(ValueError, match=r"nodes.npy holds float64 .*, expected float64"):
+        base_trajectory_vi(p, g, checkpoint=ck, resume=True, **kw)
+    (tmp_path / "clock.npz.nodes.npy").unlink()
+    with pytest.raises(ValueError, match="its values file .*nodes.npy cannot be opened"):
+        base_trajectory_vi(p, g, checkpoint=ck, resume=True, **kw)
 
 
 def test_a_backend_without_the_kernels_runs_level_by_level():

@@ -116,7 +116,9 @@ def base_trajectory_vi(problem: Problem, grid: Grid, settings: BaseTrajectorySet
         backend.
     options, or progress, callback, checkpoint, checkpoint_every, resume : the run options
         (:class:`dcoc.dp.RunOptions`). A checkpoint of the sweeps holds V_n and the maximizers; one of the per-level
-        pass holds the number of final levels, its values being memory-mapped in ``CHECKPOINT.values.npy``.
+        pass holds the number of final levels, its values being memory-mapped in ``CHECKPOINT.values.npy``; the
+        pass by the nodes of ``clock_axis`` holds its values in memory and copies the final nodes into
+        ``CHECKPOINT.nodes.npy`` (:func:`dcoc.dp.clocked.clock_values`).
     """
     from .value_iteration import check_problem_grid
 
@@ -580,7 +582,19 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
     U_switch = np.ascontiguousarray(problem.U.points[switch], dtype=np.float64)
     levels = grid.axes[axis]
     meta = _meta(problem, grid, settings, options)
-    V, n0, restored = _level_values(grid, settings, options, meta, {"longest": np.zeros(1, dtype=np.int64)})
+    clocked = False
+    if settings.clock_axis is not None:
+        from .clocked import clock_applies, clock_values, clocked_pass, clocked_result
+
+        why_not = clock_applies(backend, grid, axis, int(settings.clock_axis))
+        clocked = why_not is None
+        if not clocked:
+            warnings.warn(f"clock_axis: {why_not}; the pass runs level by level (the same values)", stacklevel=3)
+    extra = {"longest": np.zeros(1, dtype=np.int64)}
+    if clocked:
+        V, n0, restored, save_nodes = clock_values(grid, int(settings.clock_axis), settings, options, meta, extra)
+    else:
+        V, n0, restored = _level_values(grid, settings, options, meta, extra)
     longest = int(restored["longest"][0])
     mapped = V
     V = np.asarray(V)  # the kernels take a plain array (a view of the mapped file where there is one)
@@ -589,20 +603,18 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
 
     def saved():
         """The checkpoint's arrays, once the levels (or clock nodes) it counts are on disk."""
-        mapped.flush()
+        if clocked:
+            save_nodes(state["done"])
+        else:
+            mapped.flush()
         return {"longest": np.array([state["longest"]], dtype=np.int64)}
 
-    if settings.clock_axis is not None:
-        from .clocked import clock_applies, clocked_pass, clocked_result
-
-        why_not = clock_applies(backend, grid, axis, int(settings.clock_axis))
-        if why_not is None:
-            _clock_invariance(problem, grid, axis, np.asarray(base_control, dtype=float), U_switch, settings)
-            status, message, n = clocked_pass(problem, grid, np.asarray(base_control, dtype=float), U_switch,
-                                              settings, options, backend, V, n0, state, saved, meta)
-            return clocked_result(problem, grid, mapped, status, message, n, state["longest"], settings, t_start,
-                                  U_switch)
-        warnings.warn(f"clock_axis: {why_not}; the pass runs level by level (the same values)", stacklevel=3)
+    if clocked:
+        _clock_invariance(problem, grid, axis, np.asarray(base_control, dtype=float), U_switch, settings)
+        status, message, n = clocked_pass(problem, grid, np.asarray(base_control, dtype=float), U_switch,
+                                          settings, options, backend, V, n0, state, saved, meta)
+        return clocked_result(problem, grid, mapped, status, message, n, state["longest"], settings, t_start,
+                              U_switch)
     t_plan = time.perf_counter()
     shared, why_not = _shared_plan(problem, grid, axis, np.asarray(base_control, dtype=float), U_switch, settings,
                                    backend, V)

@@ -18,6 +18,7 @@ goes the other way within a rounding, which changes a value by at most the round
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -27,10 +28,11 @@ from ..kernels.common import block_maxima, block_shape, line_axis
 from ..kernels.cpu import EXACT_TOL
 from ..problem import Problem
 from ..result import Status
-from .engine import Monitor, Passes, iterate
+from ..io import SolutionFileError
+from .engine import Monitor, Passes, iterate, read_checkpoint, write_checkpoint
 from .result import VIResult
 
-__all__ = ["clocked_pass", "clock_applies", "clocked_result"]
+__all__ = ["clocked_pass", "clock_applies", "clock_values", "clocked_result"]
 
 
 def clock_applies(backend, grid: Grid, axis: int, clock: int):
@@ -49,6 +51,53 @@ def clock_applies(backend, grid: Grid, axis: int, clock: int):
         if not callable(getattr(backend, name, None)):
             return f"the backend {type(backend).__name__} has no {name}"
     return None
+
+
+def clock_values(grid: Grid, clock: int, settings, options, meta: dict, extra: dict):
+    """The clocked pass's value array (in memory), the nodes already final, the small arrays ``extra`` as the
+    checkpoint left them, and ``save(done)``, which makes the last ``done`` nodes durable. A node's values lie one
+    in every nt along the array (the clock is the innermost axis but the stage axis); on a memory-mapped values
+    file each node would write into every page of it again (geo-ns dense: 13.9 GB a node, the pass 3x slower).
+    So with a checkpoint the values stay in memory and ``save`` copies the nodes final since its last call into
+    ``CHECKPOINT.nodes.npy``, clock-major (row i: node i, the other axes in the grid's order), and flushes it
+    before the checkpoint records them; a resumed pass reads the final nodes back."""
+    V = np.zeros(grid.size, dtype=settings.values)
+    if options.checkpoint is None:
+        return V, 0, extra, lambda done: None
+    nt = grid.shape[clock]
+    by_node = np.moveaxis(V.reshape(grid.shape), clock, 0)  # a view: by_node[i] is node i
+    shape = (nt, grid.size // nt)
+    path = os.fspath(options.checkpoint)
+    nodes_path = f"{path}.nodes.npy"
+    if options.resume and os.path.exists(path):
+        arrays, n0, _, _, _ = read_checkpoint(path, meta, extra, resumable=settings.RESUMABLE)
+        try:
+            F = np.load(nodes_path, mmap_mode="r+")
+        except Exception as exc:  # missing, truncated or not a .npy file
+            raise SolutionFileError(f"checkpoint {path}: its values file {nodes_path} cannot be opened: "
+                                    f"{type(exc).__name__}: {exc}") from None
+        if F.shape != shape or F.dtype != V.dtype:
+            raise SolutionFileError(f"checkpoint {path}: {nodes_path} holds {F.dtype} {F.shape}, expected "
+                                    f"{V.dtype} {shape}")
+        for i in range(nt - n0, nt):
+            row = np.asarray(F[i])
+            if not np.isfinite(row).all():
+                raise SolutionFileError(f"checkpoint {path}: {nodes_path} holds NaN or inf (node {i})")
+            by_node[i] = row.reshape(by_node.shape[1:])
+    else:
+        write_checkpoint(path, extra, 0, [], [], meta)  # before the values file is emptied: no stale node count
+        F = np.lib.format.open_memmap(nodes_path, mode="w+", dtype=V.dtype, shape=shape)
+        n0, arrays = 0, extra
+    written = [n0]
+
+    def save(done: int) -> None:
+        lo, hi = nt - done, nt - written[0]
+        if lo < hi:
+            F[lo:hi] = by_node[lo:hi].reshape(hi - lo, -1)
+            F.flush()
+        written[0] = done
+
+    return V, n0, arrays, save
 
 
 def _node_bound(backend, V, grid: Grid, axis: int, m: int, i: int, block: int, bound, line) -> None:
