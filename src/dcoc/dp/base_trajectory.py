@@ -230,32 +230,45 @@ def _meta(problem: Problem, grid: Grid, settings, options) -> dict:
             "fingerprint": problem.fingerprint() if options.checkpoint is not None else None}
 
 
-def _level_values(grid: Grid, settings, options, meta: dict, extra: dict):
-    """The value array of the per-level (or per-layer) pass, the levels already final and the small arrays
-    ``extra`` (name -> initial array) as the checkpoint left them. In memory without a checkpoint. With one, the
-    values are memory-mapped in ``CHECKPOINT.values.npy`` (a .npy file, written level by level and flushed before
-    each checkpoint records how many levels are final): a resumed pass starts at the first level not final, and a
-    grid whose values exceed the free memory still runs, the operating system paging the file."""
-    if options.checkpoint is None:
-        return np.zeros(grid.size, dtype=settings.values), 0, extra
+def values_file(options, suffix: str, shape: tuple, dtype, meta: dict, extra: dict, resumable):
+    """The values file ``CHECKPOINT + suffix`` (a .npy file, memory-mapped), the steps already final and the small
+    arrays ``extra`` as the checkpoint left them: opened where a run resumes (refused by name where it is missing,
+    damaged or of another shape or dtype), else created empty after a checkpoint that counts no step is written
+    (so no stale count ever describes it)."""
     path = os.fspath(options.checkpoint)
-    values_path = f"{path}.values.npy"
+    values_path = f"{path}{suffix}"
     if options.resume and os.path.exists(path):
-        arrays, n0, _, _, _ = read_checkpoint(path, meta, extra, resumable=settings.RESUMABLE)
+        arrays, n0, _, _, _ = read_checkpoint(path, meta, extra, resumable=resumable)
         try:
-            V = np.load(values_path, mmap_mode="r+")
+            F = np.load(values_path, mmap_mode="r+")
         except Exception as exc:  # missing, truncated or not a .npy file
             raise SolutionFileError(f"checkpoint {path}: its values file {values_path} cannot be opened: "
                                     f"{type(exc).__name__}: {exc}") from None
-        if V.shape != (grid.size,) or V.dtype != np.dtype(settings.values):
-            raise SolutionFileError(f"checkpoint {path}: {values_path} holds {V.dtype} {V.shape}, expected "
-                                    f"{settings.values} ({grid.size},)")
+        if F.shape != tuple(shape) or F.dtype != np.dtype(dtype):
+            raise SolutionFileError(f"checkpoint {path}: {values_path} holds {F.dtype} {F.shape}, expected "
+                                    f"{np.dtype(dtype)} {tuple(shape)}")
+        return F, n0, arrays
+    write_checkpoint(path, extra, 0, [], [], meta)
+    return np.lib.format.open_memmap(values_path, mode="w+", dtype=dtype, shape=tuple(shape)), 0, extra
+
+
+def _level_values(grid: Grid, settings, options, meta: dict, extra: dict):
+    """The value array of the per-level (or per-layer) pass, the levels already final and the small arrays
+    ``extra`` (name -> initial array) as the checkpoint left them. In memory without a checkpoint. With one, the
+    values are memory-mapped in ``CHECKPOINT.values.npy`` (:func:`values_file`, written level by level and
+    flushed before each checkpoint records how many levels are final): a resumed pass starts at the first level
+    not final, and a grid whose values exceed the free memory still runs, the operating system paging the file."""
+    if options.checkpoint is None:
+        return np.zeros(grid.size, dtype=settings.values), 0, extra
+    resumed = options.resume and os.path.exists(options.checkpoint)
+    V, n0, arrays = values_file(options, ".values.npy", (grid.size,), settings.values, meta, extra,
+                                settings.RESUMABLE)
+    if resumed:
         for lo in range(0, grid.size, 1 << 26):
             if not np.isfinite(V[lo:lo + (1 << 26)]).all():
-                raise SolutionFileError(f"checkpoint {path}: {values_path} holds NaN or inf")
-        return V, n0, arrays
-    write_checkpoint(path, extra, 0, [], [], meta)  # before the values file is emptied: no stale level count
-    return np.lib.format.open_memmap(values_path, mode="w+", dtype=settings.values, shape=(grid.size,)), 0, extra
+                raise SolutionFileError(f"checkpoint {options.checkpoint}: {options.checkpoint}.values.npy holds "
+                                        "NaN or inf")
+    return V, n0, arrays
 
 
 def _thresholds(i_th, points: np.ndarray) -> np.ndarray:

@@ -18,7 +18,6 @@ goes the other way within a rounding, which changes a value by at most the round
 
 from __future__ import annotations
 
-import os
 import time
 
 import numpy as np
@@ -29,7 +28,7 @@ from ..kernels.cpu import EXACT_TOL
 from ..problem import Problem
 from ..result import Status
 from ..io import SolutionFileError
-from .engine import Monitor, Passes, iterate, read_checkpoint, write_checkpoint
+from .engine import Monitor, Passes, iterate
 from .result import VIResult
 
 __all__ = ["clocked_pass", "clock_applies", "clock_values", "clocked_result"]
@@ -61,33 +60,21 @@ def clock_values(grid: Grid, clock: int, settings, options, meta: dict, extra: d
     So with a checkpoint the values stay in memory and ``save`` copies the nodes final since its last call into
     ``CHECKPOINT.nodes.npy``, clock-major (row i: node i, the other axes in the grid's order), and flushes it
     before the checkpoint records them; a resumed pass reads the final nodes back."""
+    from .base_trajectory import values_file
+
     V = np.zeros(grid.size, dtype=settings.values)
     if options.checkpoint is None:
         return V, 0, extra, lambda done: None
     nt = grid.shape[clock]
     by_node = np.moveaxis(V.reshape(grid.shape), clock, 0)  # a view: by_node[i] is node i
-    shape = (nt, grid.size // nt)
-    path = os.fspath(options.checkpoint)
-    nodes_path = f"{path}.nodes.npy"
-    if options.resume and os.path.exists(path):
-        arrays, n0, _, _, _ = read_checkpoint(path, meta, extra, resumable=settings.RESUMABLE)
-        try:
-            F = np.load(nodes_path, mmap_mode="r+")
-        except Exception as exc:  # missing, truncated or not a .npy file
-            raise SolutionFileError(f"checkpoint {path}: its values file {nodes_path} cannot be opened: "
-                                    f"{type(exc).__name__}: {exc}") from None
-        if F.shape != shape or F.dtype != V.dtype:
-            raise SolutionFileError(f"checkpoint {path}: {nodes_path} holds {F.dtype} {F.shape}, expected "
-                                    f"{V.dtype} {shape}")
-        for i in range(nt - n0, nt):
-            row = np.asarray(F[i])
-            if not np.isfinite(row).all():
-                raise SolutionFileError(f"checkpoint {path}: {nodes_path} holds NaN or inf (node {i})")
-            by_node[i] = row.reshape(by_node.shape[1:])
-    else:
-        write_checkpoint(path, extra, 0, [], [], meta)  # before the values file is emptied: no stale node count
-        F = np.lib.format.open_memmap(nodes_path, mode="w+", dtype=V.dtype, shape=shape)
-        n0, arrays = 0, extra
+    F, n0, arrays = values_file(options, ".nodes.npy", (nt, grid.size // nt), V.dtype, meta, extra,
+                                settings.RESUMABLE)
+    for i in range(nt - n0, nt):
+        row = np.asarray(F[i])
+        if not np.isfinite(row).all():
+            raise SolutionFileError(f"checkpoint {options.checkpoint}: {options.checkpoint}.nodes.npy holds NaN or "
+                                    f"inf (node {i})")
+        by_node[i] = row.reshape(by_node.shape[1:])
     written = [n0]
 
     def save(done: int) -> None:
