@@ -155,6 +155,44 @@ def test_the_layer_pass_never_builds_the_whole_grids_points(monkeypatch):
     assert layered.layered_value_iteration(p, g, 2, eps=1e-6).values.tobytes() == plain.values.tobytes()
 
 
+def test_an_interrupted_layer_pass_resumes(tmp_path):
+    """layered_value_iteration interrupted after 3 of 6 layers (its values time-first in the file beside the
+    checkpoint) and resumed: the uninterrupted values and sweeps per layer bit for bit, the resumed run doing the
+    layers left only; a finished checkpoint is returned as it is; layers that missed eps before the interrupt are
+    still reported after it; a checkpoint of other settings or a damaged values file is refused."""
+    from dcoc.dp.layered import layered_value_iteration
+
+    p, g = _timed_budget_problem()
+    whole = layered_value_iteration(p, g, 2, eps=1e-6)
+    ck, seen, later = tmp_path / "lay.npz", [], []
+    cut = layered_value_iteration(p, g, 2, eps=1e-6, checkpoint=ck, checkpoint_every=1e9,
+                                  callback=_interrupt_at(3, seen))
+    assert cut.status == "interrupted" and seen == [1, 2, 3]
+    rest = layered_value_iteration(p, g, 2, eps=1e-6, checkpoint=ck, resume=True,
+                                   callback=lambda n, e: later.append(n))
+    assert rest.success and later == [4, 5, 6], rest.message
+    assert rest.values.tobytes() == whole.values.tobytes()
+    assert rest.info["sweeps_per_layer"] == whole.info["sweeps_per_layer"] and rest.iterations == whole.iterations
+    assert min(whole.info["sweeps_per_layer"]) >= 2  # the layers iterate: a resumed layer must start afresh
+    done = layered_value_iteration(p, g, 2, eps=1e-6, checkpoint=ck, resume=True)
+    assert done.success and done.values.tobytes() == whole.values.tobytes()
+    few = layered_value_iteration(p, g, 2, eps=1e-11, max_iter=2)
+    ck2 = tmp_path / "few.npz"
+    layered_value_iteration(p, g, 2, eps=1e-11, max_iter=2, checkpoint=ck2, checkpoint_every=1e9,
+                            callback=_interrupt_at(3, []))
+    again = layered_value_iteration(p, g, 2, eps=1e-11, max_iter=2, checkpoint=ck2, resume=True)
+    assert few.status == again.status == "max_iter" and again.message == few.message
+    assert again.message.count("did not reach") == 6
+    with pytest.raises(ValueError, match="other settings"):
+        layered_value_iteration(p, g, 2, eps=1e-6, initial=1.0, checkpoint=ck, resume=True)
+    v = np.load(f"{ck}.values.npy", mmap_mode="r+")
+    v[-1] = np.nan  # the last layer, final in the checkpoint
+    v.flush()
+    del v
+    with pytest.raises(ValueError, match="holds NaN or inf"):
+        layered_value_iteration(p, g, 2, eps=1e-6, checkpoint=ck, resume=True)
+
+
 def _timed_budget_problem():
     """x = [a, b, t]: a' = a + 0.45 + 0.25 sin(0.7 t) - u, b' = b - 0.4 u, t' = t + 1, u in {0, 1}, G = [0, 4] x
     [0, 3] (t free). Neither the t grid (spacing 2.4) nor the budget levels are aligned with the step, so a

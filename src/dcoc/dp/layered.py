@@ -19,7 +19,8 @@ import time
 import numpy as np
 
 from ..grid import Grid
-from ..kernels import GainState, get_backend
+from ..io import SolutionFileError
+from ..kernels import GainState
 from ..kernels.common import corner_offsets
 from ..operator import available_memory, stencil_range
 from ..problem import Problem
@@ -27,7 +28,7 @@ from ..result import Status
 from ..validation import check_int
 from .engine import Monitor, Passes, Tolerance, iterate
 from .result import VIResult
-from .settings import LayeredSettings, RunOptions, apply_overrides
+from .settings import LayeredSettings, RunOptions, prepare_run
 
 __all__ = ["layered_value_iteration"]
 
@@ -92,17 +93,24 @@ def _grid_order(held: list, shape, inv) -> np.ndarray:
 
 
 def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settings: LayeredSettings | None = None,
-                            *, progress: bool = False, callback=None, **overrides) -> VIResult:
+                            *, progress: bool = False, callback=None, checkpoint=None, checkpoint_every: float = 60.0,
+                            resume: bool = False, **overrides) -> VIResult:
     """Conventional VI (k = 1) layer by layer from the last time layer back to the first.
 
     ``time_axis`` is the state component (and grid axis) holding the time; the dynamics must increase it.
     settings : :class:`dcoc.dp.LayeredSettings` (eps, max_iter sweeps per layer, initial, beyond_grid, backend),
         or its fields as keywords. ``nit`` is the total number of layer sweeps; ``info['equivalent_global_sweeps']``
-        weights them by the layer size, for comparison with :func:`dcoc.value_iteration`."""
+        weights them by the layer size, for comparison with :func:`dcoc.value_iteration`.
+    progress, callback (after each layer: callback(layers done, 0)), checkpoint, checkpoint_every, resume : the
+        run options (:class:`dcoc.dp.RunOptions`). A checkpoint counts the final layers and their sweeps; the
+        values, time-first (each layer one contiguous block), are memory-mapped in ``CHECKPOINT.values.npy``. A
+        resumed pass starts at the first layer not final; its ``max_error`` and ``delta_v`` hold the sweeps of
+        the resumed part."""
     if not isinstance(problem, Problem) or problem.time_varying:
         raise TypeError("problem must be a time-invariant dcoc.Problem with the time in the state")
-    settings = apply_overrides(LayeredSettings, settings, overrides, "layered_value_iteration")
-    backend = get_backend(settings.backend)
+    settings, options, backend = prepare_run(LayeredSettings, settings, overrides, "layered_value_iteration", None,
+                                             dict(progress=progress, callback=callback, checkpoint=checkpoint,
+                                                  checkpoint_every=checkpoint_every, resume=resume))
     n = problem.n
     time_axis = check_int(time_axis, "time_axis", 0, n - 1)
     if grid.ndim != n:
@@ -112,16 +120,33 @@ def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settin
     offsets = corner_offsets(pgrid.strides, pgrid.shape)
     L = pgrid.shape[0]
     size = pgrid.size // L
+    meta = {"solver": "layered_value_iteration", "problem": problem.name, "grid_shape": list(grid.shape),
+            "states": int(grid.size), "time_axis": int(time_axis), "settings": settings.record(),
+            "fingerprint": problem.fingerprint() if options.checkpoint is not None else None}
+    sweeps = np.zeros(L, dtype=np.int64)  # per layer, as far as final
+    unconverged = np.zeros(L, dtype=np.bool_)  # a final layer that did not reach eps in max_iter sweeps
+    if options.checkpoint is None:
+        V, n0 = np.zeros(pgrid.size), 0
+    else:
+        from .base_trajectory import values_file
+
+        V, n0, arrays = values_file(options, ".values.npy", (pgrid.size,), np.float64, meta,
+                                    {"sweeps": sweeps, "unconverged": unconverged}, settings.RESUMABLE)
+        sweeps, unconverged = arrays["sweeps"], arrays["unconverged"]
+        if not np.isfinite(V[(L - n0) * size:]).all():
+            raise SolutionFileError(f"checkpoint {options.checkpoint}: {options.checkpoint}.values.npy holds NaN or "
+                                    "inf")
     # every layer's successors are computed when the pass reaches it and dropped after (one layer's operator in
     # memory, not the grid's); V of the earlier layers is set to V_0 on G then, as the layer is the first to read it
-    held = [np.zeros(pgrid.size)]  # V, held in a list: the reordering at the end drops it before it copies
+    held = [V]  # V, held in a list: the reordering at the end drops it before it copies
+    del V
     active = np.zeros(pgrid.size, dtype=np.bool_)
     gain = GainState.unit()
-    errs, dvs, per_layer = [], [], []
-    layers = iter(range(L - 1, -1, -1))
+    errs, dvs = [], []
+    per_layer = [int(m) for m in sweeps[L - n0:][::-1]]  # from the last layer back, as the pass appends them
+    layers = iter(range(L - 1 - n0, -1, -1))
     stop = Tolerance(settings.eps, settings.threshold)
     quiet = RunOptions()
-    failed: list = []
 
     def layer_step():
         V = held[0]
@@ -136,17 +161,28 @@ def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settin
         errs.extend(inner.errs)
         dvs.extend(inner.dvs)
         per_layer.append(m)
+        sweeps[k] = m
         if status == Status.DIVERGED:
             return float("nan"), float("nan")
         if status == Status.INTERRUPTED:
             raise KeyboardInterrupt
-        if status != Status.CONVERGED:  # later layers are still computed, as the message says
-            failed.append(f"layer {k} did not reach max |e| <= {settings.eps:g} in {settings.max_iter} sweeps")
+        unconverged[k] = status != Status.CONVERGED  # later layers are still computed, as the message says
         return 0.0, 0.0
 
-    options = RunOptions(progress=progress, callback=callback)
-    monitor = Monitor(options, L, 0, "layer pass", unit="layer")
-    status, message, _ = iterate(layer_step, Passes(L, ""), n0=0, max_iter=L, monitor=monitor)
+    def saved():
+        """The checkpoint's arrays, once the layers it counts are on disk."""
+        held[0].flush()
+        return {"sweeps": sweeps, "unconverged": unconverged}
+
+    monitor = Monitor(options, L, n0, "layer pass", saved if options.checkpoint is not None else None, meta,
+                      unit="layer")
+    monitor.errs, monitor.dvs = [0.0] * n0, [0.0] * n0
+    if n0 >= L:
+        status, message = Status.CONVERGED, "resumed a finished pass"
+    else:
+        status, message, _ = iterate(layer_step, Passes(L, ""), n0=n0, max_iter=L, monitor=monitor)
+    failed = [f"layer {k} did not reach max |e| <= {settings.eps:g} in {settings.max_iter} sweeps"
+              for k in np.flatnonzero(unconverged)[::-1]]
     if status == Status.CONVERGED and failed:
         status, message = Status.MAX_ITER, "; ".join(failed)
     elif status == Status.DIVERGED:

@@ -77,7 +77,8 @@ def _table_2_7_grid(ctx: StudyRun, model: GeoNSModel, problem, grid: Grid, tag: 
     solves = {"bt": lambda: base_trajectory_vi(problem, grid, stage_axis=2, clock_axis=3, i_th=30,
                                                max_steps=2 * model.horizon // STEPS,
                                                **ctx.solve_options(f"values_bt_{tag}")),
-              "vi": lambda: layered_value_iteration(problem, grid, 3, eps=1e-3, progress=ctx.progress)}
+              "vi": lambda: layered_value_iteration(problem, grid, 3, eps=1e-3,
+                                                    **ctx.solve_options(f"values_vi_{tag}"))}
     runs = {}
     for name, solve in solves.items():
         r = solve()
