@@ -23,11 +23,11 @@ import time
 import numpy as np
 
 from ..grid import Grid
+from ..io import SolutionFileError
 from ..kernels.common import block_maxima, block_shape, line_axis
 from ..kernels.cpu import EXACT_TOL
 from ..problem import Problem
 from ..result import Status
-from ..io import SolutionFileError
 from .engine import Monitor, Passes, iterate
 from .result import VIResult
 
