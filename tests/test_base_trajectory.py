@@ -189,8 +189,16 @@ def test_an_interrupted_layer_pass_resumes(tmp_path):
     v[-1] = np.nan  # the last layer, final in the checkpoint
     v.flush()
     del v
-    with pytest.raises(ValueError, match="holds NaN or inf"):
+    with pytest.raises(ValueError, match=rf"values.npy holds NaN or inf \(state {g.size - 1}\)"):
         layered_value_iteration(p, g, 2, eps=1e-6, checkpoint=ck, resume=True)
+    ck3 = tmp_path / "cut.npz"
+    layered_value_iteration(p, g, 2, eps=1e-6, checkpoint=ck3, checkpoint_every=1e9, callback=_interrupt_at(3, []))
+    v = np.load(f"{ck3}.values.npy", mmap_mode="r+")
+    v[0] = np.nan  # the first layer (time first), not final yet: it is computed afresh
+    v.flush()
+    del v
+    assert layered_value_iteration(p, g, 2, eps=1e-6, checkpoint=ck3, resume=True).values.tobytes() == \
+        whole.values.tobytes()
 
 
 def _timed_budget_problem():
@@ -317,7 +325,7 @@ def test_a_damaged_level_checkpoint_is_refused(tmp_path):
     v[7] = np.nan
     v.flush()
     del v
-    with pytest.raises(ValueError, match="NaN"):
+    with pytest.raises(ValueError, match=r"values.npy holds NaN or inf \(state 7\)"):
         base_trajectory_vi(p, g, stage_axis=1, checkpoint=ck, resume=True)
     np.save(values, np.zeros(g.size, dtype=np.float32))
     with pytest.raises(ValueError, match="expected float64"):

@@ -230,11 +230,13 @@ def _meta(problem: Problem, grid: Grid, settings, options) -> dict:
             "fingerprint": problem.fingerprint() if options.checkpoint is not None else None}
 
 
-def values_file(options, suffix: str, shape: tuple, dtype, meta: dict, extra: dict, resumable):
+def values_file(options, suffix: str, shape: tuple, dtype, meta: dict, extra: dict, resumable,
+                final=lambda n0: 0, unit: str = "state"):
     """The values file ``CHECKPOINT + suffix`` (a .npy file, memory-mapped), the steps already final and the small
     arrays ``extra`` as the checkpoint left them: opened where a run resumes (refused by name where it is missing,
-    damaged or of another shape or dtype), else created empty after a checkpoint that counts no step is written
-    (so no stale count ever describes it)."""
+    damaged or of another shape or dtype, or where the part the checkpoint counts as final, rows ``final(n0):``
+    along the first axis, holds NaN or inf: the first such row is named as ``unit``), else created empty after a
+    checkpoint that counts no step is written (so no stale count ever describes it)."""
     path = os.fspath(options.checkpoint)
     values_path = f"{path}{suffix}"
     if options.resume and os.path.exists(path):
@@ -247,6 +249,12 @@ def values_file(options, suffix: str, shape: tuple, dtype, meta: dict, extra: di
         if F.shape != tuple(shape) or F.dtype != np.dtype(dtype):
             raise SolutionFileError(f"checkpoint {path}: {values_path} holds {F.dtype} {F.shape}, expected "
                                     f"{np.dtype(dtype)} {tuple(shape)}")
+        step = max(1, (1 << 26) // max(1, int(np.prod(shape[1:]))))  # rows a chunk, about 0.5 GB of float64
+        for lo in range(int(final(n0)), shape[0], step):
+            ok = np.isfinite(F[lo:lo + step]).reshape(min(step, shape[0] - lo), -1).all(axis=1)
+            if not ok.all():
+                raise SolutionFileError(f"checkpoint {path}: {values_path} holds NaN or inf ({unit} "
+                                        f"{lo + int(np.argmin(ok))})")
         return F, n0, arrays
     write_checkpoint(path, extra, 0, [], [], meta)
     return np.lib.format.open_memmap(values_path, mode="w+", dtype=dtype, shape=tuple(shape)), 0, extra
@@ -260,15 +268,7 @@ def _level_values(grid: Grid, settings, options, meta: dict, extra: dict):
     not final, and a grid whose values exceed the free memory still runs, the operating system paging the file."""
     if options.checkpoint is None:
         return np.zeros(grid.size, dtype=settings.values), 0, extra
-    resumed = options.resume and os.path.exists(options.checkpoint)
-    V, n0, arrays = values_file(options, ".values.npy", (grid.size,), settings.values, meta, extra,
-                                settings.RESUMABLE)
-    if resumed:
-        for lo in range(0, grid.size, 1 << 26):
-            if not np.isfinite(V[lo:lo + (1 << 26)]).all():
-                raise SolutionFileError(f"checkpoint {options.checkpoint}: {options.checkpoint}.values.npy holds "
-                                        "NaN or inf")
-    return V, n0, arrays
+    return values_file(options, ".values.npy", (grid.size,), settings.values, meta, extra, settings.RESUMABLE)
 
 
 def _thresholds(i_th, points: np.ndarray) -> np.ndarray:

@@ -23,7 +23,6 @@ import time
 import numpy as np
 
 from ..grid import Grid
-from ..io import SolutionFileError
 from ..kernels.common import block_maxima, block_shape, line_axis
 from ..kernels.cpu import EXACT_TOL
 from ..problem import Problem
@@ -68,13 +67,9 @@ def clock_values(grid: Grid, clock: int, settings, options, meta: dict, extra: d
     nt = grid.shape[clock]
     by_node = np.moveaxis(V.reshape(grid.shape), clock, 0)  # a view: by_node[i] is node i
     F, n0, arrays = values_file(options, ".nodes.npy", (nt, grid.size // nt), V.dtype, meta, extra,
-                                settings.RESUMABLE)
+                                settings.RESUMABLE, final=lambda n0: nt - n0, unit="node")
     for i in range(nt - n0, nt):
-        row = np.asarray(F[i])
-        if not np.isfinite(row).all():
-            raise SolutionFileError(f"checkpoint {options.checkpoint}: {options.checkpoint}.nodes.npy holds NaN or "
-                                    f"inf (node {i})")
-        by_node[i] = row.reshape(by_node.shape[1:])
+        by_node[i] = np.asarray(F[i]).reshape(by_node.shape[1:])
     written = [n0]
 
     def save(done: int) -> None:

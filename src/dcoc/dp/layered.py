@@ -19,7 +19,6 @@ import time
 import numpy as np
 
 from ..grid import Grid
-from ..io import SolutionFileError
 from ..kernels import GainState
 from ..kernels.common import corner_offsets
 from ..operator import available_memory, stencil_range
@@ -131,11 +130,9 @@ def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settin
         from .base_trajectory import values_file
 
         V, n0, arrays = values_file(options, ".values.npy", (pgrid.size,), np.float64, meta,
-                                    {"sweeps": sweeps, "unconverged": unconverged}, settings.RESUMABLE)
+                                    {"sweeps": sweeps, "unconverged": unconverged}, settings.RESUMABLE,
+                                    final=lambda n0: (L - n0) * size)
         sweeps, unconverged = arrays["sweeps"], arrays["unconverged"]
-        if not np.isfinite(V[(L - n0) * size:]).all():
-            raise SolutionFileError(f"checkpoint {options.checkpoint}: {options.checkpoint}.values.npy holds NaN or "
-                                    "inf")
     # every layer's successors are computed when the pass reaches it and dropped after (one layer's operator in
     # memory, not the grid's); V of the earlier layers is set to V_0 on G then, as the layer is the first to read it
     held = [V]  # V, held in a list: the reordering at the end drops it before it copies
@@ -143,7 +140,7 @@ def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settin
     active = np.zeros(pgrid.size, dtype=np.bool_)
     gain = GainState.unit()
     errs, dvs = [], []
-    per_layer = [int(m) for m in sweeps[L - n0:][::-1]]  # from the last layer back, as the pass appends them
+    touched = [n0]  # layers reached, the one interrupted included (its sweeps so far count in nit)
     layers = iter(range(L - 1 - n0, -1, -1))
     stop = Tolerance(settings.eps, settings.threshold)
     quiet = RunOptions()
@@ -160,7 +157,7 @@ def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settin
                                  max_iter=settings.max_iter, monitor=inner)
         errs.extend(inner.errs)
         dvs.extend(inner.dvs)
-        per_layer.append(m)
+        touched[0] += 1
         sweeps[k] = m
         if status == Status.DIVERGED:
             return float("nan"), float("nan")
@@ -177,19 +174,18 @@ def layered_value_iteration(problem: Problem, grid: Grid, time_axis: int, settin
     monitor = Monitor(options, L, n0, "layer pass", saved if options.checkpoint is not None else None, meta,
                       unit="layer")
     monitor.errs, monitor.dvs = [0.0] * n0, [0.0] * n0
-    if n0 >= L:
-        status, message = Status.CONVERGED, "resumed a finished pass"
-    else:
+    status, message = Status.CONVERGED, None  # a finished checkpoint: the message is set below
+    if n0 < L:
         status, message, _ = iterate(layer_step, Passes(L, ""), n0=n0, max_iter=L, monitor=monitor)
     failed = [f"layer {k} did not reach max |e| <= {settings.eps:g} in {settings.max_iter} sweeps"
               for k in np.flatnonzero(unconverged)[::-1]]
+    per_layer = [int(m) for m in sweeps[L - touched[0]:]]
     if status == Status.CONVERGED and failed:
         status, message = Status.MAX_ITER, "; ".join(failed)
-    elif status == Status.DIVERGED:
-        message = f"non-finite values in layer {L - len(per_layer)}"
     elif status == Status.CONVERGED:
         message = f"every layer reached max |e| <= {settings.eps:g}; {sum(per_layer)} layer sweeps"
-    per_layer = per_layer[::-1]
+    elif status == Status.DIVERGED:
+        message = f"non-finite values in layer {L - touched[0]}"
     values = _grid_order(held, pgrid.shape, inv)
     info = {"solver": "layered_value_iteration", "time_axis": int(time_axis), "sweeps_per_layer": per_layer,
             "equivalent_global_sweeps": round(sum(per_layer) / L, 2), "grid_shape": list(grid.shape),
