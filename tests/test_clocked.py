@@ -3,11 +3,16 @@ level-by-level pass's values bit for bit, a checkpoint resumed, and the cases wh
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from dcoc import Box, FiniteControls, Grid, Problem
 from dcoc.dp.base_trajectory import base_trajectory_vi
 from dcoc.grid import gd
 from dcoc.kernels import get_backend, jit
+from dcoc.kernels.clock_source import _next_step, line_table
+from dcoc.kernels.compiled import _clock_table
+from dcoc.kernels.staged_source import _along_last
 from dcoc.models.geo_ns import GeoNSModel
 
 
@@ -44,6 +49,8 @@ def test_the_clocked_pass_gives_the_level_by_level_values(nodes, values):
     assert np.asarray(plain.values).max() > 10  # switching pays: the levels differ
     np.testing.assert_array_equal(np.asarray(clocked.values), np.asarray(plain.values))
     assert clocked.info["longest_base_trajectory"] == plain.info["longest_base_trajectory"]
+    # the saturated starts pass over the steps whose line bounds cannot raise them: most successors unseen
+    assert 0 < clocked.info["replayed_successors"] < 0.5 * clocked.info["successors"]
 
 
 def test_an_interrupted_clocked_pass_resumes(tmp_path):
@@ -154,3 +161,43 @@ def test_the_clock_must_run_forward_and_the_levels_move_alike():
     drag, _ = _drifting(0.7, 0.5)
     with pytest.raises(ValueError, match="clock_axis does not apply: control"):
         base_trajectory_vi(drag, g, stage_axis=1, clock_axis=2, max_steps=200)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-5.0, 5.0), min_size=2, max_size=9), st.integers(1, 40), st.integers(0, 2**31),
+       st.floats(-2.0, 50.0), st.integers(0, 45))
+def test_the_jump_finds_the_first_step_whose_line_bound_may_raise(line, K, seed, v, k):
+    """_next_step over line_table against a scan of every step: the first step k' >= k (none: K) whose line bound
+    (k' + 1 + the line interpolated at its node and fraction, -inf where the step has no successor) exceeds v."""
+    rng = np.random.default_rng(seed)
+    line = np.asarray(line)
+    tct = rng.integers(-1, line.size - 1, K)
+    tft = np.where(rng.random(K) < 0.3, 0.0, rng.random(K))
+    table = line_table(line, tct, tft, 0, 1)
+    cix, frac = np.zeros(1, dtype=np.int64), np.zeros(1)
+
+    def bound(j):
+        if tct[j] < 0:
+            return -np.inf
+        cix[0], frac[0] = tct[j], tft[j]
+        return _along_last(j + 1.0, line, 0, 1, 0, cix, frac)
+
+    bounds = [bound(j) for j in range(K)]
+    assert table[0].tolist() == bounds
+    want = next((j for j in range(k, K) if bounds[j] > v), max(K, k))
+    assert _next_step(table, k, v) == want
+
+
+def test_the_clock_table_merges_the_threads_and_sees_disagreement():
+    """Threads that saw different steps merge into one table (a step no thread saw ends it); a thread whose
+    successors of a step differed, or two threads that saw a step differently, make the clock not the same."""
+    tct = np.array([[3, -1, 5, -1, -1], [3, 4, -1, 6, -1]])
+    tft = np.array([[0.5, 0.0, 0.25, 0.0, 0.0], [0.5, 0.75, 0.0, 0.125, 0.0]])
+    t = _clock_table(tct, tft, np.array([True, True]))
+    assert t["same_clock"] and t["tct"].tolist() == [3, 4, 5, 6] and t["tft"].tolist() == [0.5, 0.75, 0.25, 0.125]
+    assert not _clock_table(tct, tft, np.array([True, False]))["same_clock"]
+    other = tft.copy()
+    other[1, 0] = 0.625
+    assert not _clock_table(tct, other, np.array([True, True]))["same_clock"]
+    none = _clock_table(np.full((2, 3), -1), np.zeros((2, 3)), np.array([True, True]))
+    assert none["same_clock"] and none["tct"].size == 0

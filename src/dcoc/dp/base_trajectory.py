@@ -626,8 +626,7 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
         _clock_invariance(problem, grid, axis, np.asarray(base_control, dtype=float), U_switch, settings)
         status, message, n = clocked_pass(problem, grid, np.asarray(base_control, dtype=float), U_switch,
                                           settings, options, backend, V, n0, state, saved, meta)
-        return clocked_result(problem, grid, mapped, status, message, n, state["longest"], settings, t_start,
-                              U_switch)
+        return clocked_result(problem, grid, mapped, status, message, n, state, settings, t_start, U_switch)
     t_plan = time.perf_counter()
     shared, why_not = _shared_plan(problem, grid, axis, np.asarray(base_control, dtype=float), U_switch, settings,
                                    backend, V)

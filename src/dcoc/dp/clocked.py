@@ -119,7 +119,7 @@ def clocked_pass(problem: Problem, grid: Grid, base_control, U_switch, settings,
         for m in range(top + 1):
             _node_bound(backend, V, grid, axis, m, i, block, bounds[m], lines[m])
     node_starts = np.arange(slice_size).reshape(-1, nt)  # the slice's starts by node of the clock (innermost)
-    state.update(done=n0, checked=False)
+    state.update(done=n0, checked=False, successors=0, replayed=0)
 
     def step():
         i = nt - 1 - state["done"]
@@ -146,8 +146,10 @@ def clocked_pass(problem: Problem, grid: Grid, base_control, U_switch, settings,
                     best = rec["length"].astype(np.float64)
                 else:
                     best = backend.clock_replay(rec, V, m, bounds[m - 1], lines[m - 1])
+                    state["successors"] += int(rec["ptr"][-1])
                 V[flat + (m - top) * stride] = best
                 _node_bound(backend, V, grid, axis, m, i, block, bounds[m], lines[m])
+            state["replayed"] += int(rec.get("replayed", rec["ptr"][-1] * top))
         # (a node without starts in G keeps its zeros, and their bounds, 0)
         state["done"] += 1
         return 0.0, 0.0
@@ -161,13 +163,17 @@ def clocked_pass(problem: Problem, grid: Grid, base_control, U_switch, settings,
     return iterate(step, stop, n0=n0, max_iter=nt, monitor=monitor)
 
 
-def clocked_result(problem, grid, mapped, status, message, n, longest, settings, t_start, U_switch) -> VIResult:
+def clocked_result(problem, grid, mapped, status, message, n, state, settings, t_start, U_switch) -> VIResult:
     """The VIResult of a clocked pass: ``nit`` counts its steps (clock nodes); ``info["level_passes"]`` the
-    passes per level as the level-by-level pass counts them (one a level, each exact)."""
+    passes per level as the level-by-level pass counts them (one a level, each exact); ``info["successors"]`` the
+    switching successors that the replays of the levels above the lowest held, ``info["replayed_successors"]``
+    those they looked at before the tail stopped them (:mod:`dcoc.kernels.clock_source`; both over the nodes
+    that this call computed, so after a resume over the resumed part)."""
     info = {"solver": "base_trajectory_vi", "grid_shape": list(grid.shape), "problem": problem.name,
-            "longest_base_trajectory": int(longest), "switch_controls": int(len(U_switch)), "matrix_free": True,
-            "compiled": True, "shared_successors": False, "clock_axis": int(settings.clock_axis),
-            "level_passes": int(grid.shape[int(settings.stage_axis)])}
+            "longest_base_trajectory": int(state["longest"]), "switch_controls": int(len(U_switch)),
+            "matrix_free": True, "compiled": True, "shared_successors": False, "clock_axis": int(settings.clock_axis),
+            "level_passes": int(grid.shape[int(settings.stage_axis)]), "successors": int(state.get("successors", 0)),
+            "replayed_successors": int(state.get("replayed", 0))}
     return VIResult(problem=problem, grid=grid, values=mapped, status=status, message=message, nit=n,
                     max_error=np.zeros(n), delta_v=np.zeros(n), wall_time=time.perf_counter() - t_start,
                     settings=settings.record(), info=info)

@@ -44,6 +44,17 @@ def is_compiled(fn) -> bool:
     return isinstance(fn, CPUDispatcher)
 
 
+def _clock_table(tct, tft, agree) -> dict:
+    """The record's table of the clock (node ``tct``, fraction ``tft`` of each step's successors on the last
+    axis) merged from the threads' tables, and ``same_clock``: whether every successor of a step had it."""
+    have = tct >= 0
+    K = int(np.flatnonzero(have.any(axis=0)).max()) + 1 if have.any() else 0
+    first = np.argmax(have[:, :K], axis=0)
+    node, frac = tct[first, np.arange(K)], tft[first, np.arange(K)]
+    same = bool(agree.all()) and bool(np.all(~have[:, :K] | ((tct[:, :K] == node) & (tft[:, :K] == frac))))
+    return {"tct": node, "tft": frac, "same_clock": same}
+
+
 class NumbaBackend:
     name = "numba"
     sweep = staticmethod(_cpu.sweep)
@@ -203,15 +214,21 @@ class NumbaBackend:
                "inv": np.empty(E, dtype=np.bool_), "bb": np.zeros(E, dtype=np.int64),
                "sbk": np.zeros(E, dtype=np.int64), "fr": np.zeros((E, grid.ndim)), "clock_min": np.empty(X.shape[0]),
                "bstr": block_strides(grid.shape, axis, block), "level": level, "last": last,
-               "strides": ga.strides, "offsets": ga.offsets, "stage_stride": int(grid.strides[axis])}
+               "strides": ga.strides, "offsets": ga.offsets, "stage_stride": int(grid.strides[axis]),
+               "switches": int(U_switch.shape[0])}
+        threads = numba.get_num_threads()
+        tct, tft = np.full((threads, int(max_steps)), -1, dtype=np.int64), np.zeros((threads, int(max_steps)))
+        agree = np.ones(threads, dtype=np.bool_)
+        drange = np.tile(np.array([np.iinfo(np.int64).max, np.iinfo(np.int64).min]), (threads, 1))
         _clk.record(problem.jit_dynamics, g_inside, v_inside, X, U_switch, u_base, ga.axes, ga.starts, ga.lens,
                     ga.strides, ga.uniform, ga.spacing, int(max_steps), ptr, rec["length"], rec["kk"], rec["ct"],
                     rec["ft"], rec["dr"], rec["inv"], rec["bb"], rec["sbk"], rec["fr"], rec["bstr"],
-                    int(block).bit_length() - 1, axis, last, int(clock), level, rec["clock_min"],
-                    numba.get_num_threads())
+                    int(block).bit_length() - 1, axis, last, int(clock), level, rec["clock_min"], threads,
+                    tct, tft, agree, drange)
         if np.any(rec["length"] < 0):
             raise ValueError(f"{int(np.sum(rec['length'] < 0))} base trajectories are still in G after max_steps = "
                              f"{max_steps} (Assumption 2.4 needs a finite exit time)")
+        rec.update(_clock_table(tct, tft, agree), dr_range=(int(drange[:, 0].min()), int(drange[:, 1].max())))
         return rec
 
     @staticmethod
@@ -225,9 +242,17 @@ class NumbaBackend:
         bound = np.zeros(0, dtype=V.dtype) if bound is None else np.ascontiguousarray(bound, dtype=V.dtype)
         line = np.zeros(0, dtype=V.dtype) if line is None else np.ascontiguousarray(line, dtype=V.dtype)
         shift_to = (int(m) - rec["level"]) * rec["stage_stride"]
+        lo, hi = rec["dr_range"]
+        checked = lo >= 1 if m == 1 else lo == hi == 1  # every successor passes through the line check
+        table = np.zeros((0, 0))
+        if bound.size and rec["same_clock"] and checked:
+            table = _clk.line_table(line.reshape(-1), rec["tct"], rec["tft"], rec["last"], rec["fr"].shape[1])
+        threads = numba.get_num_threads()
+        seen = np.zeros(threads, dtype=np.int64)
         _clk.replay(V, rec["ptr"], rec["length"], rec["kk"], rec["ct"], rec["ft"], rec["dr"], rec["inv"], rec["bb"],
                     rec["sbk"], rec["fr"], rec["strides"], rec["offsets"], shift_to, int(m), bound.reshape(-1),
-                    line.reshape(-1), rec["bstr"], rec["last"], numba.get_num_threads(), best)
+                    line.reshape(-1), rec["bstr"], rec["last"], threads, best, table, rec["switches"], seen)
+        rec["replayed"] = rec.get("replayed", 0) + int(seen.sum())
         return best
 
     @staticmethod
