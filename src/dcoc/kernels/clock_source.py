@@ -72,6 +72,7 @@ def record(step, in_g, in_v, X, U_switch, u_base, axes, starts, lens, strides, u
         cell = np.zeros(n, dtype=np.int64)
         cix = np.zeros(n, dtype=np.int64)
         frac = np.zeros(n)
+        same, lo, hi = True, drange[th, 0], drange[th, 1]  # (kept here: the threads' entries share a cache line)
         for s0 in range(th * size, S, threads * size):
             for s in range(s0, min(S, s0 + size)):
                 for i in range(n):
@@ -97,9 +98,9 @@ def record(step, in_g, in_v, X, U_switch, u_base, axes, starts, lens, strides, u
                             tct[th, k] = ct[e]
                             tft[th, k] = ft[e]
                         elif tct[th, k] != ct[e] or tft[th, k] != ft[e]:
-                            agree[th] = False
-                        drange[th, 0] = min(drange[th, 0], dr[e])
-                        drange[th, 1] = max(drange[th, 1], dr[e])
+                            same = False
+                        lo = min(lo, dr[e])
+                        hi = max(hi, dr[e])
                         inv[e] = in_v(y)
                         if inv[e]:
                             bb[e] = _cell_at(y, axes, starts, lens, strides, uni, spacing, yprev, cell, cix, frac)
@@ -111,6 +112,7 @@ def record(step, in_g, in_v, X, U_switch, u_base, axes, starts, lens, strides, u
                         length[s] = k + 1
                         break
                 clock_min[s] = low
+        agree[th], drange[th, 0], drange[th, 1] = same, lo, hi
 
 
 @njit(error_model="numpy", cache=True)
@@ -171,12 +173,13 @@ def replay(V, ptr, length, kk, ct, ft, dr, inv, bb, sbk, fr, strides, offsets, s
         obuf = np.empty(offsets.shape[0], dtype=np.int64)
         cix = np.zeros(n, dtype=np.int64)
         frac = np.zeros(n)
+        looked = 0
         for s0 in range(th * size, S, threads * size):
             for s in range(s0, min(S, s0 + size)):
                 v = 0.0
                 e = ptr[s]
                 while e < ptr[s + 1]:
-                    seen[th] += 1
+                    looked += 1
                     q = kk[e] + 1.0
                     d = dr[e]
                     on_level = bounded and (d == 1 or (m == 1 and d > 1))
@@ -201,3 +204,4 @@ def replay(V, ptr, length, kk, ct, ft, dr, inv, bb, sbk, fr, strides, offsets, s
                 if length[s] > v:
                     v = np.float64(length[s])
                 best[s] = v
+        seen[th] = looked
