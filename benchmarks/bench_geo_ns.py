@@ -5,6 +5,7 @@ conventional 959 s.
 
     python benchmarks/bench_geo_ns.py [--grid reduced|nominal] [--repeats 3]
     python benchmarks/bench_geo_ns.py --levels [--grid reduced|nominal]
+    python benchmarks/bench_geo_ns.py --clock-jump [--grid reduced|nominal|25]
 
 The nominal grid's base-trajectory solve takes about 1.5 minutes by the clock's nodes on 2 idle cores (95 s on the
 machine of 2026-12-24) and 3 minutes level by level (181 s: 16-19 s a level; 256 s before ties with the bound were
@@ -13,7 +14,11 @@ layer's operator at a time (peak 0.78 GB; 4.0 GB when it held the whole grid's);
 (about 2000 of 31 M states) are not run, only the reduced grid's. ``--levels`` runs only the base-trajectory solve
 as ``dcoc run geo-ns`` calls it (the coast past the horizon, i_th = 30, max_steps, by the nodes of t), then level by
 level, printing the wall time of every fuel level (level 0 has no switching and includes the compilation), the
-ratio and whether the values agree.
+ratio and whether the values agree. ``--clock-jump`` runs the study's solve by the nodes of t once and replays every
+level of every node's record twice, with the jump over the steps whose line bounds cannot raise a start's maximum
+and checking every successor in turn (alternating which goes first), printing both kernels' total times, the ratio,
+the successors each looked at and whether their values agree (``25``: a 25 x 25 x 11 x 2500 grid, the dense
+grid's clock).
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from dcoc import Problem, value_iteration
 from dcoc.dp.base_trajectory import base_trajectory_vi
 from dcoc.dp.layered import layered_value_iteration
 from dcoc.grid import Grid, gd
+from dcoc.kernels import get_backend
 from dcoc.models.geo_ns import STEPS, X0, GeoNSModel, geo_ns_grid
 
 
@@ -37,17 +43,20 @@ def _reduced_grid() -> Grid:
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--grid", choices=["reduced", "nominal"], default="reduced")
+    ap.add_argument("--grid", choices=["reduced", "nominal", "25"], default="reduced")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--levels", action="store_true", help="one solve as the study runs it, timed per fuel level")
+    ap.add_argument("--clock-jump", action="store_true", help="the clocked replay with and without its jump")
     args = ap.parse_args()
     if args.levels:
         return time_levels(args.grid)
+    if args.clock_jump:
+        return time_clock_jump(args.grid)
     model = GeoNSModel()
     problem = model.problem()
     reduced = _reduced_grid()
     reps = args.repeats if args.grid == "reduced" else 1
-    grid = reduced if args.grid == "reduced" else geo_ns_grid("nominal")
+    grid = reduced if args.grid != "nominal" else geo_ns_grid("nominal")
     bt = median_time(lambda: base_trajectory_vi(problem, grid, stage_axis=2), reps)
     bt_clock = median_time(lambda: base_trajectory_vi(problem, grid, stage_axis=2, clock_axis=3), reps)
     lay = median_time(lambda: layered_value_iteration(problem, grid, 3, eps=1e-3), reps)
@@ -90,6 +99,47 @@ def time_levels(which: str) -> None:
     print(f"level by level: {res.status} in {res.wall_time:.1f} s; the clock's nodes "
           f"{res.wall_time / clocked.wall_time:.2f}x faster, the same values bit for bit: {same}; dissertation "
           f"nominal 1871 s")
+
+
+class _BothReplays:
+    """The numba backend whose clock_replay runs each replay with and without the jump, times both, checks that
+    they agree and returns one (so the solve goes on as usual)."""
+
+    def __init__(self):
+        self._be = get_backend("numba")
+        self.time = {True: 0.0, False: 0.0}
+        self.seen = {True: 0, False: 0}
+        self.calls, self.same = 0, True
+
+    def __getattr__(self, name):
+        return getattr(self._be, name)
+
+    def clock_replay(self, rec, V, m, bound=None, line=None):
+        out = {}
+        for jump in ((True, False) if self.calls % 2 else (False, True)):
+            before = rec.get("replayed", 0)
+            t = time.perf_counter()
+            out[jump] = self._be.clock_replay(rec, V, m, bound, line, jump=jump)
+            self.time[jump] += time.perf_counter() - t
+            self.seen[jump] += rec["replayed"] - before
+        self.calls += 1
+        self.same &= bool(np.array_equal(out[True], out[False]))
+        return out[True]
+
+
+def time_clock_jump(which: str) -> None:
+    model = GeoNSModel(coast_steps=60_000)
+    grid = {"reduced": _reduced_grid(), "nominal": geo_ns_grid("nominal"),
+            "25": Grid([gd(-7400.0, 7400.0, 25), gd(-0.65, 0.65, 25), np.arange(11.0),
+                        gd(0.0, float(model.horizon), 2500)])}[which]
+    both = _BothReplays()
+    res = base_trajectory_vi(model.problem(), grid, stage_axis=2, clock_axis=3, i_th=30,
+                             max_steps=2 * model.horizon // STEPS, backend=both)
+    t_j, t_p = both.time[True], both.time[False]
+    print(f"{which} grid {grid.shape}, {both.calls} replays ({res.status}, {res.wall_time:.1f} s in all): with the "
+          f"jump {t_j:.1f} s, every successor in turn {t_p:.1f} s ({t_p / t_j:.2f}x); successors looked at "
+          f"{both.seen[True]:.3e} against {both.seen[False]:.3e} ({both.seen[True] / both.seen[False]:.1%}); the "
+          f"same values bit for bit: {both.same}")
 
 
 if __name__ == "__main__":

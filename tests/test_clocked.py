@@ -36,6 +36,28 @@ class _WithoutClock:
         return getattr(self._be, name)
 
 
+class _WithoutJump(_WithoutClock):
+    """The numba backend whose replays check every successor in turn (``jump=False``)."""
+
+    def __getattr__(self, name):
+        return getattr(self._be, name)
+
+    def clock_replay(self, *args, **kw):
+        return self._be.clock_replay(*args, jump=False, **kw)
+
+
+def test_the_jump_changes_what_is_looked_at_not_the_values():
+    """Without the jump every successor of the levels above the lowest is looked at, and the values are the jump's
+    bit for bit."""
+    p, g = _geo()
+    kw = dict(stage_axis=2, clock_axis=3, max_steps=400)
+    jumped = base_trajectory_vi(p, g, **kw)
+    each = base_trajectory_vi(p, g, backend=_WithoutJump(), **kw)
+    np.testing.assert_array_equal(np.asarray(each.values), np.asarray(jumped.values))
+    assert each.info["replayed_successors"] == each.info["successors"] == jumped.info["successors"] > 0
+    assert jumped.info["replayed_successors"] < each.info["replayed_successors"]
+
+
 @pytest.mark.parametrize("nodes", [(9, 9, 4, 13), (7, 11, 3, 20)])
 @pytest.mark.parametrize("values", ["float64", "float32"])
 def test_the_clocked_pass_gives_the_level_by_level_values(nodes, values):

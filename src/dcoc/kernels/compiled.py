@@ -232,10 +232,13 @@ class NumbaBackend:
         return rec
 
     @staticmethod
-    def clock_replay(rec, V, m, bound=None, line=None):
+    def clock_replay(rec, V, m, bound=None, line=None, jump=True):
         """The values of a record's starts at level m of its stage axis (:meth:`clock_record`), as ``staged_level``
         gives them (bit for bit) with ``bound`` (level m - 1's, as ``staged_level`` takes it, over the record's
-        blocks) and ``line`` (its largest value per node of the last axis); without them nothing is skipped."""
+        blocks) and ``line`` (its largest value per node of the last axis); without them nothing is skipped.
+        ``jump``: pass over the steps whose line bounds cannot raise a start's maximum in one query where the
+        record allows it (:func:`dcoc.kernels.clock_source.line_table`); False checks every successor in turn,
+        the same values (the reference of ``benchmarks/bench_geo_ns.py --clock-jump``)."""
         from . import clock_source as _clk
 
         best = np.empty(rec["length"].size)
@@ -245,7 +248,7 @@ class NumbaBackend:
         lo, hi = rec["dr_range"]
         checked = lo >= 1 if m == 1 else lo == hi == 1  # every successor passes through the line check
         table = np.zeros((0, 0))
-        if bound.size and rec["same_clock"] and checked:
+        if jump and bound.size and rec["same_clock"] and checked:
             table = _clk.line_table(line.reshape(-1), rec["tct"], rec["tft"], rec["last"], rec["fr"].shape[1])
         threads = numba.get_num_threads()
         seen = np.zeros(threads, dtype=np.int64)
