@@ -167,7 +167,7 @@ def clocked_result(problem, grid, mapped, status, message, n, state, settings, t
     """The VIResult of a clocked pass: ``nit`` counts its steps (clock nodes); ``info["level_passes"]`` the
     passes per level as the level-by-level pass counts them (one a level, each exact); ``info["successors"]`` the
     switching successors that the replays of the levels above the lowest held, ``info["replayed_successors"]``
-    those they looked at before the tail stopped them (:mod:`dcoc.kernels.clock_source`; both over the nodes
+    those they looked at, the rest passed over by its jump (:mod:`dcoc.kernels.clock_source`; both over the nodes
     that this call computed, so after a resume over the resumed part)."""
     info = {"solver": "base_trajectory_vi", "grid_shape": list(grid.shape), "problem": problem.name,
             "longest_base_trajectory": int(state["longest"]), "switch_controls": int(len(U_switch)),
