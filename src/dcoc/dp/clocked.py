@@ -146,10 +146,11 @@ def clocked_pass(problem: Problem, grid: Grid, base_control, U_switch, settings,
                     best = rec["length"].astype(np.float64)
                 else:
                     best = backend.clock_replay(rec, V, m, bounds[m - 1], lines[m - 1])
-                    state["successors"] += int(rec["ptr"][-1])
                 V[flat + (m - top) * stride] = best
                 _node_bound(backend, V, grid, axis, m, i, block, bounds[m], lines[m])
-            state["replayed"] += int(rec.get("replayed", rec["ptr"][-1] * top))
+            held = int(rec["ptr"][-1]) * top  # the record replayed at each level above the lowest
+            state["successors"] += held
+            state["replayed"] += int(rec.get("replayed", held))
         # (a node without starts in G keeps its zeros, and their bounds, 0)
         state["done"] += 1
         return 0.0, 0.0
