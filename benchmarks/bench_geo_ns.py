@@ -3,8 +3,8 @@ against its NumPy lockstep form, conventional VI by the backward layer pass agai
 in the same process. Dissertation (C, 12 cores), nominal grid 75 x 75 x 11 x 500: base-trajectory 1871 s,
 conventional 959 s.
 
-    python benchmarks/bench_geo_ns.py [--grid reduced|nominal] [--repeats 3]
-    python benchmarks/bench_geo_ns.py --levels [--grid reduced|nominal]
+    python benchmarks/bench_geo_ns.py [--grid reduced|nominal|25] [--repeats 3]
+    python benchmarks/bench_geo_ns.py --levels [--grid reduced|nominal|25]
     python benchmarks/bench_geo_ns.py --clock-jump [--grid reduced|nominal|25]
 
 The nominal grid's base-trajectory solve takes about 1.5 minutes by the clock's nodes on 2 idle cores (95 s on the
@@ -41,6 +41,16 @@ def _reduced_grid() -> Grid:
     return Grid([gd(-7400.0, 7400.0, 15), gd(-0.65, 0.65, 15), np.arange(11.0), gd(0.0, 120000.0, 60)])
 
 
+def _grid(which: str) -> Grid:
+    """The grid that ``--grid`` names: reduced, nominal, or 25 (25 x 25 x 11 x 2500, the dense grid's clock)."""
+    if which == "nominal":
+        return geo_ns_grid("nominal")
+    if which == "25":
+        return Grid([gd(-7400.0, 7400.0, 25), gd(-0.65, 0.65, 25), np.arange(11.0),
+                     gd(0.0, float(GeoNSModel().horizon), 2500)])
+    return _reduced_grid()
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--grid", choices=["reduced", "nominal", "25"], default="reduced")
@@ -56,7 +66,7 @@ def main():
     problem = model.problem()
     reduced = _reduced_grid()
     reps = args.repeats if args.grid == "reduced" else 1
-    grid = reduced if args.grid != "nominal" else geo_ns_grid("nominal")
+    grid = _grid(args.grid)
     bt = median_time(lambda: base_trajectory_vi(problem, grid, stage_axis=2), reps)
     bt_clock = median_time(lambda: base_trajectory_vi(problem, grid, stage_axis=2, clock_axis=3), reps)
     lay = median_time(lambda: layered_value_iteration(problem, grid, 3, eps=1e-3), reps)
@@ -83,7 +93,7 @@ def time_levels(which: str) -> None:
     solve level by level, with the wall time of every fuel level from the callback: the two times, the ratio and
     whether the values are the same bit for bit."""
     model = GeoNSModel(coast_steps=60_000)
-    grid = geo_ns_grid("nominal") if which == "nominal" else _reduced_grid()
+    grid = _grid(which)
     kw = dict(stage_axis=2, i_th=30, max_steps=2 * model.horizon // STEPS)
     clocked = base_trajectory_vi(model.problem(), grid, clock_axis=3, **kw)
     print(f"{which} grid {grid.shape}, by the clock's nodes (as the study runs it): {clocked.status} in "
@@ -129,9 +139,7 @@ class _BothReplays:
 
 def time_clock_jump(which: str) -> None:
     model = GeoNSModel(coast_steps=60_000)
-    grid = {"reduced": _reduced_grid(), "nominal": geo_ns_grid("nominal"),
-            "25": Grid([gd(-7400.0, 7400.0, 25), gd(-0.65, 0.65, 25), np.arange(11.0),
-                        gd(0.0, float(model.horizon), 2500)])}[which]
+    grid = _grid(which)
     both = _BothReplays()
     res = base_trajectory_vi(model.problem(), grid, stage_axis=2, clock_axis=3, i_th=30,
                              max_steps=2 * model.horizon // STEPS, backend=both)
