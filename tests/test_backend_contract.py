@@ -451,12 +451,20 @@ def test_the_per_level_pass_with_bounds_gives_every_value_of_the_plain_one(monke
 
 
 def test_level_bound_takes_the_smallest_block_that_fits():
-    from dcoc.dp.base_trajectory import level_bound
+    """The smallest power of 2 whose bound fits the limit, but never blocks of more than LEVEL_BLOCK_MAX (4) cells
+    along an axis: with 8 bytes (one value) the bound is blocks of 4 (3 x 2 x 6 values), not one block covering
+    the 9 x 5 cells; and each entry the largest of its block's cells (a brute-force maximum)."""
+    from dcoc.dp.base_trajectory import LEVEL_BLOCK_MAX, level_bound
 
-    maxima = np.arange(9 * 5 * 6, dtype=float)
-    for limit, block, size in [(8 * 270, 1, 270), (8 * 269, 2, 5 * 3 * 6), (8 * 36, 4, 3 * 2 * 6), (8, 16, 6)]:
+    assert LEVEL_BLOCK_MAX == 4
+    maxima = np.random.default_rng(3).random(9 * 5 * 6)
+    for limit, block, size in [(8 * 270, 1, 270), (8 * 269, 2, 5 * 3 * 6), (8 * 36, 4, 3 * 2 * 6), (8, 4, 36)]:
         bound, got = level_bound(maxima, (9, 5, 6), limit)
         assert (got, bound.size) == (block, size)
+        A, B = maxima.reshape(9, 5, 6), bound.reshape(-(-9 // block), -(-5 // block), 6)
+        for i, j in np.ndindex(B.shape[:2]):
+            np.testing.assert_array_equal(B[i, j], A[i * block:(i + 1) * block, j * block:(j + 1) * block].max(
+                axis=(0, 1)))
 
 
 def _simulate_case(returns: bool = False):

@@ -691,22 +691,29 @@ def _staged(problem: Problem, grid: Grid, base_control, switch, settings, option
 # as large as the level costs about as much as the interpolation it saves (geo-ns nominal, level 5: 22 MB, 95 % of
 # the interpolations skipped, no faster; blocks of 2 x 2, 5.6 MB, 93 % skipped, 1.6x faster)
 LEVEL_BOUND_BYTES = 8 * 2**20
+# ... but never coarser than this many cells along an axis, where the values are so large that the bound within
+# LEVEL_BOUND_BYTES would be loose: on the geo-ns dense grid (13.9 GB of values, an 8 MB bound is blocks of 16 x 16
+# cells), a clock node far from the horizon (its values not saturated) interpolated 17-27 % of its successors with
+# blocks of 16 x 16 and 6-11 % with 4 x 4 (79 MB a level), and took 1.2-1.8x longer (3 runs); 8 x 8 was no faster
+# than 16 x 16 and 2 x 2 (318 MB a level) slower than 4 x 4 (benchmarks/bench_level_block.py)
+LEVEL_BLOCK_MAX = 4
 
 
 def level_bound(maxima: np.ndarray, shape, limit: int | None = None) -> tuple:
     """(bound, block) for the per-level pass: ``maxima`` (cell maxima of a level's slice of ``shape`` along every
     axis but the last) reduced over blocks of ``block`` cells, the smallest power of 2 that fits ``limit`` bytes
-    (default LEVEL_BOUND_BYTES) or covers every axis but the last."""
+    (default LEVEL_BOUND_BYTES) or covers every axis but the last, at most LEVEL_BLOCK_MAX (:func:`level_block`)."""
     block = level_block(shape, maxima.itemsize, limit)
     return block_maxima(maxima, shape, block), block
 
 
 def level_block(shape, itemsize: int, limit: int | None = None) -> int:
     """The block of :func:`level_bound`: the smallest power of 2 whose bound over ``shape`` fits ``limit`` bytes
-    (default LEVEL_BOUND_BYTES) at ``itemsize`` bytes a value, or that covers every axis but the last."""
+    (default LEVEL_BOUND_BYTES) at ``itemsize`` bytes a value, or that covers every axis but the last, and at most
+    LEVEL_BLOCK_MAX."""
     limit = LEVEL_BOUND_BYTES if limit is None else limit
     block = 1
-    widest = max([int(q) for q in shape[:-1]], default=1)
+    widest = min(max([int(q) for q in shape[:-1]], default=1), LEVEL_BLOCK_MAX)
     while block < widest and np.prod(block_shape(shape, block)) * itemsize > limit:
         block *= 2
     return block
