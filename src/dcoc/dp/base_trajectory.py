@@ -696,8 +696,7 @@ LEVEL_BOUND_BYTES = 8 * 2**20
 # cells) a clock node far from the horizon, its values no longer saturated, interpolated 17-27 % of its successors
 # with blocks of 16 x 16 and 6-11 % with 4 x 4 (79 MB a level), and its replays took 1.2-1.8x longer (the node
 # 1.15-1.7x; 4 runs on a shared 2-core machine); 8 x 8 and 2 x 2 (318 MB a level) took 0.9-1.3x the time of 4 x 4,
-# as noisy as the machine
-# (benchmarks/bench_level_block.py)
+# as noisy as the machine (benchmarks/bench_level_block.py)
 LEVEL_BLOCK_MAX = 4
 
 

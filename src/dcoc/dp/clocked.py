@@ -102,7 +102,9 @@ def clocked_pass(problem: Problem, grid: Grid, base_control, U_switch, settings,
     """The clocked pass over the nodes of ``settings.clock_axis`` not yet final (``n0`` of them are, from the
     last): (status, message, steps done). V is written in place; ``state["longest"]`` (the longest base
     trajectory, as far as a checkpoint had it) is kept up to date for ``saved``, the checkpoint's arrays. Each node
-    is one step of the engine (progress, callback, checkpoint, Ctrl-C)."""
+    is one step of the engine (progress, callback, checkpoint, Ctrl-C). Besides V and one node's record, the pass
+    holds the bounds of every level, over the blocks of :func:`dcoc.dp.base_trajectory.level_block` (geo-ns dense:
+    11 x 79 MB)."""
     from .base_trajectory import _check_levels, level_block, level_points
 
     axis, clock = int(settings.stage_axis), int(settings.clock_axis)
