@@ -29,11 +29,11 @@ import dcoc.dp.clocked as clocked
 from dcoc.dp.base_trajectory import base_trajectory_vi
 from dcoc.grid import Grid, gd
 from dcoc.kernels import get_backend
-from dcoc.models.geo_ns import STEPS, GeoNSModel, geo_ns_grid
+from dcoc.models.geo_ns import R_MAX, STEPS, V_MAX, GeoNSModel, geo_ns_grid
 
 
 def _coarse_values(model) -> tuple:
-    coarse = Grid([gd(-7400.0, 7400.0, 25), gd(-0.65, 0.65, 25), np.arange(11.0), gd(0.0, float(model.horizon), 2500)])
+    coarse = Grid([gd(-R_MAX, R_MAX, 25), gd(-V_MAX, V_MAX, 25), np.arange(11.0), gd(0.0, float(model.horizon), 2500)])
     res = base_trajectory_vi(model.problem(), coarse, **_study_settings(model))
     return np.asarray(res.values).reshape(coarse.shape), res.wall_time
 
