@@ -23,17 +23,19 @@ import argparse
 import time
 
 import numpy as np
+from bench_geo_ns import _grid
 
 import dcoc.dp.base_trajectory as bt
 import dcoc.dp.clocked as clocked
 from dcoc.dp.base_trajectory import base_trajectory_vi
-from dcoc.grid import Grid, gd
+from dcoc.grid import Grid
 from dcoc.kernels import get_backend
-from dcoc.models.geo_ns import R_MAX, STEPS, V_MAX, GeoNSModel, geo_ns_grid
+from dcoc.models.geo_ns import STEPS, GeoNSModel, geo_ns_grid
+from dcoc.studies._base import peak_memory_gb
 
 
 def _coarse_values(model) -> tuple:
-    coarse = Grid([gd(-R_MAX, R_MAX, 25), gd(-V_MAX, V_MAX, 25), np.arange(11.0), gd(0.0, float(model.horizon), 2500)])
+    coarse = _grid("25")  # the dense grid's fuel levels and clock, 25 x 25 nodes of r and v
     res = base_trajectory_vi(model.problem(), coarse, **_study_settings(model))
     return np.asarray(res.values).reshape(coarse.shape), res.wall_time
 
@@ -93,14 +95,6 @@ class _Timed:
         return out
 
 
-def _rss_gb() -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) / 2**20
-    return float("nan")
-
-
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--blocks", type=int, nargs="+", default=[16, 8, 4, 2])
@@ -150,13 +144,13 @@ def main():
                   f"{node_s:.2f} s a node over {nodes} (record {be.record / nodes:.2f} s, replays "
                   f"{be.replay / nodes:.2f} s), {be.entries / nodes:.3e} successors a node, looked at "
                   f"{be.looked / (be.entries * (grid.shape[2] - 1)):.1%}; setup {marks[0] - t:.0f} s; "
-                  f"peak RSS {_rss_gb():.1f} GB; values against the first block's: largest difference "
+                  f"peak RSS {peak_memory_gb()} GB; values against the first block's: largest difference "
                   f"{np.abs(done - first).max():.2e} steps, {np.count_nonzero(done != first)} of {done.size} differ",
                   flush=True)
     finally:
         clocked.clock_values = given
         bt.LEVEL_BOUND_BYTES, bt.LEVEL_BLOCK_MAX = limit, cap
-    chosen = bt.level_block([251, 251, nt], 8)
+    chosen = bt.level_block([q for k, q in enumerate(grid.shape) if k != 2], V.itemsize)
     if chosen in results:
         print("a node against the chosen block (" + str(chosen) + "): " +
               ", ".join(f"{b}: {s / results[chosen]:.2f}x" for b, s in results.items()))
